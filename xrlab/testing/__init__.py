@@ -1,0 +1,35 @@
+"""Helpers for the test suite and CI: where the real recordings are, the reduced dataset."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = ["project_root", "real_data_dir", "ensure_test_dataset"]
+
+
+def project_root() -> Path:
+    """The checkout's root (the folder holding ``pyproject.toml``)."""
+    return Path(__file__).resolve().parents[2]
+
+
+def real_data_dir() -> Path | None:
+    """The real recordings: ``$XRLAB_REAL_DATA`` or ``../shared/data/real`` beside the checkout.
+
+    Returns None when absent, so tests can skip with a reason.
+    """
+    env = os.environ.get("XRLAB_REAL_DATA")
+    p = Path(env) if env else project_root().parent / "shared" / "data" / "real"
+    return p if p.is_dir() else None
+
+
+def ensure_test_dataset() -> Path:
+    """Generate (once) the reduced simulated dataset the notebooks run on under ``make test``."""
+    out = project_root() / "build" / "test-data"
+    marker = out / ".complete"
+    if not marker.exists():
+        from ..sim.testbed import generate_dataset, REDUCED
+
+        generate_dataset(out, **REDUCED)
+        marker.write_text("ok\n")
+    return out
