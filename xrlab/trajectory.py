@@ -52,7 +52,10 @@ class Trajectory:
     frame : str
         Frame convention, one of :data:`xrlab.frames.FRAMES` or ``"unknown"``.
     meta : dict
-        Free-form provenance (source file, clock, load report...). Not used by the maths.
+        Free-form provenance (source file, clock, load report...). Not used by the maths,
+        except ``meta["allow_repeated_timestamps"] = True``, set by the nearest-time
+        association when it pairs one pose twice, which relaxes the timestamps to
+        non-decreasing.
 
     Examples
     --------
@@ -88,8 +91,11 @@ class Trajectory:
                 )
         if n > 1:
             dt = np.diff(t)
-            if not np.all(dt > 0):
-                k = int(np.argmax(~(dt > 0)))
+            # an associated trajectory may hold one pose twice (nearest-time matching is not
+            # one-to-one); it says so in meta, and then only non-decreasing time is required
+            ok = dt >= 0 if (self.meta or {}).get("allow_repeated_timestamps") else dt > 0
+            if not np.all(ok):
+                k = int(np.argmax(~ok))
                 raise XrlabError(
                     f"trajectory {self.name!r}: timestamps must be strictly increasing; t[{k}]={t[k]!r} "
                     f">= t[{k + 1}]={t[k + 1]!r} (readers sort and drop duplicates by policy)"
