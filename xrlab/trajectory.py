@@ -29,7 +29,8 @@ QUAT_NORM_TOLERANCE = 1e-2
 
 
 def _readonly(a):
-    a = np.ascontiguousarray(a, dtype=np.float64)
+    # always a private copy: never alias (or freeze) the caller's array
+    a = np.array(a, dtype=np.float64, order="C", copy=True)
     a.setflags(write=False)
     return a
 
@@ -301,4 +302,9 @@ class Trajectory:
         frac = np.clip((times - t[i]) / (t[j] - t[i]), 0.0, 1.0)
         p = self.positions[i] + frac[:, None] * (self.positions[j] - self.positions[i])
         q = quat_slerp(self.orientations[i], self.orientations[j], frac)
+        # at a sample time return the sample itself, bit for bit (lerp/slerp are off by an ulp)
+        k = np.clip(np.searchsorted(t, times, side="left"), 0, len(t) - 1)
+        exact = t[k] == times
+        p[exact] = self.positions[k[exact]]
+        q[exact] = self.orientations[k[exact]]
         return self.replace(timestamps=times, positions=p, orientations=q)
