@@ -1,0 +1,170 @@
+"""Simulated calibration runs with a known extrinsic, world transform and clock offset.
+
+A calibration run is a slow, smooth head-like motion recorded twice: by a reference (motion
+capture: the marker rigid body ``M`` in the mocap world ``W'``) and by the device itself (its
+frame ``D`` in its own world ``W``). The two are tied by
+
+    T_W'M(t_dev + offset) @ X = Y @ T_WD(t_dev)
+
+with ``X = T_MD`` (the device pose in the marker frame; its translation is the lever arm),
+``Y = T_W'W`` (the device world in the mocap world) and the clock offset
+``t_reference = t_device + offset``. :func:`simulate_calibration_run` returns both recordings
+and the truth, so tests and benchmarks can check an estimator against it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import XrlabError
+from ..rotations import invert_poses
+from ..trajectory import Trajectory
+
+__all__ = ["SimulatedCalibrationRun", "simulate_calibration_run", "rigid", "MQ3_LEVER_ARM_M"]
+
+#: the authors' hard-coded MetaQuest3 lever arm (reference-testbed.md 3.6), metres, marker frame
+MQ3_LEVER_ARM_M = (0.024, 0.074, -0.130)
+
+
+def rigid(rotvec_deg=(0.0, 0.0, 0.0), translation=(0.0, 0.0, 0.0)):
+    """A 4x4 rigid transform from a rotation vector (degrees, axis * angle) and a translation (m)."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(np.radians(np.asarray(rotvec_deg, dtype=float))).as_matrix()
+    T[:3, 3] = np.asarray(translation, dtype=float)
+    return T
+
+
+@dataclass(frozen=True)
+class SimulatedCalibrationRun:
+    """A simulated calibration recording and its truth.
+
+    Attributes
+    ----------
+    reference : Trajectory
+        Marker rigid-body poses ``T_W'M`` on the reference clock (s), with noise.
+    device : Trajectory
+        Device poses ``T_WD`` in the device's own world, on the device clock (s), with noise.
+    extrinsic : ndarray (4, 4)
+        True ``X = T_MD``; ``extrinsic[:3, 3]`` is the lever arm (m, marker frame).
+    world : ndarray (4, 4)
+        True ``Y = T_W'W``.
+    time_offset_s : float
+        True offset, ``t_reference = t_device + time_offset_s``.
+    """
+
+    reference: Trajectory
+    device: Trajectory
+    extrinsic: np.ndarray
+    world: np.ndarray
+    time_offset_s: float
+
+    @property
+    def lever_arm_m(self):
+        """True lever arm (m): the device origin in the marker frame."""
+        return self.extrinsic[:3, 3].copy()
+
+
+def _head_motion(t, motion, rng_phase):
+    """Positions (N, 3) m and rotation vectors (N, 3) rad of a smooth head-like motion at ``t`` (s)."""
+    t = np.asarray(t, dtype=float)[:, None]
+    # sums of slow sinusoids (0.05-0.4 Hz); a person standing, looking around, stepping a little
+    f_p = np.array([[0.07, 0.11, 0.05], [0.19, 0.23, 0.13]])
+    a_p = np.array([[0.35, 0.10, 0.30], [0.08, 0.04, 0.10]])
+    pos = np.array([0.0, 1.6, 0.0]) + sum(a_p[k] * np.sin(2 * np.pi * f_p[k] * t + rng_phase[k]) for k in range(2))
+    # Euler angles yaw (about y), pitch (about x), roll (about z) in degrees
+    f_r = np.array([[0.09, 0.13, 0.17], [0.31, 0.27, 0.37]])
+    a_r = np.array([[40.0, 20.0, 12.0], [8.0, 6.0, 4.0]])
+    if motion == "head":
+        ang = sum(a_r[k] * np.sin(2 * np.pi * f_r[k] * t + rng_phase[2 + k]) for k in range(2))
+    elif motion == "yaw":  # single-axis rotation (degenerate for the hand-eye rotation)
+        ang = sum(a_r[k] * np.sin(2 * np.pi * f_r[k] * t + rng_phase[2 + k]) for k in range(2))
+        ang[:, 1:] = 0.0
+    elif motion == "translation":  # no rotation at all
+        ang = np.zeros((len(t), 3))
+    else:
+        raise XrlabError(f"unknown motion {motion!r}; use 'head', 'yaw' or 'translation'")
+    R = Rotation.from_euler("YXZ", ang, degrees=True)
+    return pos, R
+
+
+def _noisy(rng, pos, rot, sigma_m, sigma_rad):
+    p = pos + rng.normal(0.0, sigma_m, pos.shape) if sigma_m else pos
+    if sigma_rad:
+        rot = Rotation.from_rotvec(rng.normal(0.0, sigma_rad, (len(pos), 3))) * rot
+    return p, rot
+
+
+def simulate_calibration_run(
+    *,
+    duration_s=60.0,
+    ref_rate_hz=100.0,
+    dev_rate_hz=72.0,
+    extrinsic=None,
+    world=None,
+    time_offset_s=0.0,
+    ref_noise_m=3e-4,
+    ref_noise_deg=0.03,
+    dev_noise_m=5e-4,
+    dev_noise_deg=0.05,
+    dev_jitter_s=1e-3,
+    motion="head",
+    seed=0,
+):
+    """Simulate one calibration run with known ``X``, ``Y`` and clock offset.
+
+    Parameters
+    ----------
+    duration_s : float
+        Length of the device recording, seconds. The reference covers it with 1 s to spare.
+    ref_rate_hz, dev_rate_hz : float
+        Sample rates (mocap typically 100 Hz; headsets 72-90 Hz).
+    extrinsic : (4, 4) array, optional
+        ``X = T_MD``. Default: the MQ3 lever arm :data:`MQ3_LEVER_ARM_M` with a 12 degree rotation.
+    world : (4, 4) array, optional
+        ``Y = T_W'W``. Default: a yaw of 70 degrees, a tilt of 3 degrees and (1.2, -0.4, 0.1) m.
+    time_offset_s : float
+        ``t_reference = t_device + time_offset_s``.
+    ref_noise_m, ref_noise_deg, dev_noise_m, dev_noise_deg : float
+        White noise on positions (m, per axis) and orientations (degrees, per axis).
+    dev_jitter_s : float
+        Uniform jitter (s, +-) of the device timestamps around its nominal rate.
+    motion : {"head", "yaw", "translation"}
+        ``"head"`` rotates about all three axes; ``"yaw"`` about one axis only; ``"translation"``
+        not at all (the last two are the degenerate cases a calibration must refuse).
+    seed : int
+        Seed of the noise and the motion phases.
+
+    Returns
+    -------
+    SimulatedCalibrationRun
+    """
+    rng = np.random.default_rng(seed)
+    phase = rng.uniform(0, 2 * np.pi, (4, 3))
+    X = rigid((4.0, -10.0, 6.0), MQ3_LEVER_ARM_M) if extrinsic is None else np.asarray(extrinsic, float)
+    Y = rigid((3.0, 70.0, 0.0), (1.2, -0.4, 0.1)) if world is None else np.asarray(world, float)
+
+    # device clock: nominal rate with jitter; reference clock covers it (+-1 s) after the offset
+    n_dev = int(duration_s * dev_rate_hz)
+    t_dev = 5.0 + np.arange(n_dev) / dev_rate_hz + rng.uniform(-dev_jitter_s, dev_jitter_s, n_dev)
+    t_dev = np.maximum.accumulate(t_dev + np.arange(n_dev) * 1e-9)
+    t0 = t_dev[0] + time_offset_s - 1.0
+    t_ref = t0 + np.arange(int((duration_s + 2.0) * ref_rate_hz)) / ref_rate_hz
+
+    # reference: the marker pose at reference time
+    p, rot = _head_motion(t_ref, motion, phase)
+    p_m, rot_m = _noisy(rng, p, rot, ref_noise_m, np.radians(ref_noise_deg))
+    ref = Trajectory(t_ref, p_m, rot_m.as_quat(), name="mocap", frame="unknown", meta={"simulated": True})
+
+    # device: T_WD(t_dev) = Y^-1 T_W'M(t_dev + offset) X, then noise in its own world
+    p, rot = _head_motion(t_dev + time_offset_s, motion, phase)
+    T_m = np.zeros((n_dev, 4, 4))
+    T_m[:, :3, :3] = rot.as_matrix()
+    T_m[:, :3, 3] = p
+    T_m[:, 3, 3] = 1.0
+    T_d = invert_poses(Y) @ T_m @ X
+    p_d, rot_d = _noisy(rng, T_d[:, :3, 3], Rotation.from_matrix(T_d[:, :3, :3]), dev_noise_m, np.radians(dev_noise_deg))
+    dev = Trajectory(t_dev, p_d, rot_d.as_quat(), name="device", frame="unknown", meta={"simulated": True})
+    return SimulatedCalibrationRun(ref, dev, X, Y, float(time_offset_s))

@@ -1,0 +1,105 @@
+"""``xrlab calibrate REF DEV``: the device frame in the reference body frame, world and clock.
+
+Prints the lever arm, the rotation of the extrinsic, the time offset, residuals and standard
+errors (or, with ``--json``, one JSON object). See :func:`xrlab.calib.calibrate`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from ..errors import XrlabError
+from ..frames import UNKNOWN, describe_conversion, handedness
+
+DEV_FRAMES = ("unity", "arkit", "openxr", "vicon", "realsense", "unknown")
+
+
+def _time_offset(value):
+    if value is None:
+        return None
+    if value == "estimate":
+        return "estimate"
+    try:
+        v = float(value)
+    except ValueError:
+        raise XrlabError(f"--time-offset must be 'estimate' or seconds, got {value!r}") from None
+    if not math.isfinite(v):
+        raise XrlabError(f"--time-offset must be finite, got {value!r}")
+    return v
+
+
+def _right_handed(traj, label, notes):
+    """Convert a left-handed trajectory to the right-handed ARKit convention, saying so."""
+    if traj.frame != UNKNOWN and handedness(traj.frame) == "left":
+        notes.append(f"{label}: {describe_conversion(traj.frame, 'arkit')} before calibrating "
+                     "(a rigid transform cannot absorb a mirror)")
+        return traj.in_frame("arkit")
+    return traj
+
+
+def run(args):
+    from ..calib import calibrate
+    from ..io import read
+
+    offset = _time_offset(args.time_offset)
+    ref = read(args.ref, format=args.ref_format)
+    dev = read(args.dev, format=args.dev_format)
+    notes = []
+    if args.dev_frame is not None and args.dev_frame != dev.frame:
+        if dev.frame != UNKNOWN:
+            notes.append(f"device: frame {dev.frame!r} from the reader overridden by --dev-frame {args.dev_frame}")
+        dev = dev.replace(frame=args.dev_frame)
+    ref = _right_handed(ref, "reference", notes)
+    dev = _right_handed(dev, "device", notes)
+    cal = calibrate(ref, dev, time_offset=offset)
+    out = cal.to_dict()
+    out["notes"] = notes + out["notes"]
+    out.update(reference=str(args.ref), device=str(args.dev), device_frame=dev.frame)
+    if args.json:
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    for n in out["notes"]:
+        print(f"note: {n}")
+    print(f"pairs: {cal.n_pairs} of {cal.n_device} device poses")
+    print(cal.summary())
+    se = cal.std_errors
+    print("std errors (1 sigma, independent residuals; x{:.1f} for the residuals' autocorrelation): "
+          "rotation ({}) deg, world rotation ({}) deg, world translation ({}) mm".format(
+              cal.residual_stats["std_error_inflation_ar1"],
+              ", ".join(f"{v:.4f}" for v in se["rotation_deg"]) if se["rotation_deg"] is not None else "-",
+              ", ".join(f"{v:.4f}" for v in se["world_rotation_deg"]),
+              ", ".join(f"{v * 1e3:.3f}" for v in se["world_translation_m"])))
+    with np.printoptions(precision=6, suppress=True):
+        print("extrinsic T_MD (device pose in the reference body frame):")
+        print(np.asarray(cal.extrinsic))
+        print("world T_W'W (device world in the reference world):")
+        print(np.asarray(cal.world))
+    return 0
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "calibrate",
+        help="extrinsic calibration: device frame in the reference body frame (+ world, clock offset)",
+        description=("Solve T_ref(t_dev + offset) X = Y T_dev(t_dev) for the extrinsic X (the device pose in the "
+                     "reference body frame; its translation is the lever arm), the world transform Y and, "
+                     "optionally, the clock offset (t_reference = t_device + offset)."),
+    )
+    p.add_argument("ref", metavar="REF", help="reference trajectory file (motion capture rigid body, robot tool)")
+    p.add_argument("dev", metavar="DEV", help="device trajectory file (the headset's own poses)")
+    p.add_argument("--ref-format", default="auto", metavar="F", help="reference file format (default: auto)")
+    p.add_argument("--dev-format", default="auto", metavar="F", help="device file format (default: auto)")
+    p.add_argument("--dev-frame", choices=DEV_FRAMES, default=None,
+                   help="the device's frame convention; a left-handed one (unity) is converted to the "
+                        "right-handed arkit convention first (default: what the reader says)")
+    p.add_argument("--time-offset", default=None, metavar="{estimate,SECONDS}",
+                   help="'estimate' (from the data, then refined), or a known offset in seconds with "
+                        "t_reference = t_device + offset (default: 0, clocks already synchronised)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+    return p
