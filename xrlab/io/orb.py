@@ -7,10 +7,93 @@ columns by name, so any order is read.
 
 from __future__ import annotations
 
-from ..errors import XrlabError
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import FormatError, XrlabError
+from ..trajectory import Trajectory
+from ._common import check_quaternions, default_name, no_data, order_rows
+from ._text import parse_table
 from ._write import open_for_write
 
-__all__ = ["ORB_LOG_COLUMNS", "ORB_POSE_COLUMNS", "write_orb_log"]
+__all__ = ["ORB_LOG_COLUMNS", "ORB_POSE_COLUMNS", "OrbLog", "read_orb_log", "write_orb_log"]
+
+#: ORB-SLAM3 tracking state "OK"
+TRACK_OK = 2
+
+
+@dataclass(frozen=True, eq=False)
+class OrbLog:
+    """An ORB-SLAM3 log: the whole table and the trajectory of its tracked rows.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        Every valid row (all TrackModes), sorted by TimeStamp, duplicates dropped.
+    trajectory : Trajectory
+        The rows with ``TrackMode == 2`` (ORB-SLAM3 ``OK``): TimeStamp s, PX..PZ m, QX..QW xyzw.
+    """
+
+    table: object
+    trajectory: Trajectory
+
+
+def read_orb_log(path, *, name="ORB3", frame="unknown", on_bad_lines="raise"):
+    """Read an ORB-SLAM3 log CSV (``logs/log.csv``, ``xr/ORB_log.csv``): comma, header.
+
+    Columns are found by name (any order); every column must be numeric. Needs
+    :data:`ORB_POSE_COLUMNS` and ``TrackMode``.
+
+    The report describes the trajectory: rows with ``TrackMode != 2`` are in the table but
+    counted as ``refused["track_lost"]``; ``data_lines_kept`` is the trajectory length.
+
+    Returns
+    -------
+    (OrbLog, LoadReport)
+    """
+    import pandas as pd
+
+    fmt = "orb-log"
+    tab = parse_table(path, fmt, ncols=None, sep=",", on_bad_lines=on_bad_lines,
+                      expect="the header's columns, all numeric")
+    rep = tab.report
+    if tab.header is None:
+        if not len(tab.line_no) and not rep.refused_total:
+            rep.check()
+            raise no_data(tab.lines.path, rep, f"a header with {ORB_LOG_COLUMNS}")
+        raise FormatError(tab.lines.path, None, "no header line; an ORB-SLAM3 log starts with the column names "
+                          f"({', '.join(ORB_LOG_COLUMNS)})")
+    header = [h.strip() for h in tab.header]
+    need = ORB_POSE_COLUMNS + ["TrackMode"]
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise FormatError(tab.lines.path, 1, f"the header lacks {missing}; got {header}")
+    if len(set(header)) != len(header):
+        raise FormatError(tab.lines.path, 1, f"duplicate column names in the header {header}")
+    v = tab.values
+    col = {c: header.index(c) for c in header}
+    q = v[:, [col[c] for c in ("QX", "QY", "QZ", "QW")]]
+    ok = check_quaternions(tab.lines.path, q, tab.line_no, rep, on_bad_lines, order="QX QY QZ QW")
+    v, line_no = v[ok], tab.line_no[ok]
+    t = v[:, col["TimeStamp"]]
+    idx = order_rows(t, line_no, rep)
+    v, line_no = v[idx], line_no[idx]
+    df = pd.DataFrame(v, columns=header)
+    if "TrackMode" in df:
+        df["TrackMode"] = df["TrackMode"].round().astype(np.int64)
+    tracked = (df["TrackMode"] == TRACK_OK).to_numpy()
+    rep.refuse("track_lost", line_no[~tracked])
+    rep.data_lines_kept = int(tracked.sum())
+    rep.check()
+    if not tracked.any():
+        raise no_data(tab.lines.path, rep, "rows with TrackMode == 2")
+    w = v[tracked]
+    meta = {"load_report": rep, "source": str(tab.lines.path), "format": fmt}
+    traj = Trajectory(w[:, col["TimeStamp"]], w[:, [col["PX"], col["PY"], col["PZ"]]],
+                      w[:, [col["QX"], col["QY"], col["QZ"], col["QW"]]], name=default_name(path, name),
+                      frame=frame, meta=meta)
+    return OrbLog(df, traj), rep
 
 ORB_POSE_COLUMNS = ["TimeStamp", "PX", "PY", "PZ", "QX", "QY", "QZ", "QW"]
 ORB_LOG_COLUMNS = [

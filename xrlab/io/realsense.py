@@ -12,10 +12,70 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import XrlabError
-from ._write import check_finite, open_for_write, write_lines
+from pathlib import Path
 
-__all__ = ["write_realsense_imu", "write_camera_list", "camera_file_names"]
+from ..errors import XrlabError
+from ._common import make_imu, no_data, order_rows
+from ._text import parse_table
+from ._write import check_finite, open_for_write, write_lines
+from .imu import FrameList
+
+__all__ = ["read_realsense_imu", "read_camera_list", "write_realsense_imu", "write_camera_list",
+           "camera_file_names"]
+
+
+def read_realsense_imu(path, *, name="realsense", frame="realsense", on_bad_lines="raise"):
+    """Read the collector's ``imu/data.csv``: ``t,gx,gy,gz,ax,ay,az`` (s, rad/s, m/s²), no header.
+
+    An optional header line is tolerated. Frame ``"realsense"`` (x right, y down, z forward).
+    Policies as every reader (see :mod:`xrlab.io._text`, :mod:`xrlab.io._common`).
+
+    Returns
+    -------
+    (ImuSeries, LoadReport)
+    """
+    fmt = "realsense-imu"
+    expect = "t, gx, gy, gz, ax, ay, az"
+    tab = parse_table(path, fmt, ncols=7, sep=",", on_bad_lines=on_bad_lines, expect=expect)
+    v = tab.values
+    return make_imu(tab.lines.path, fmt, v[:, 0], v[:, 1:4], v[:, 4:7], tab.line_no, tab.report, name=name,
+                    frame=frame, expect=expect)
+
+
+def read_camera_list(path, *, camera=None, image_dir=None, on_bad_lines="raise"):
+    """Read a camera list (``sensor/cam0.csv``): ``t <image path>`` per line, single space.
+
+    Parameters
+    ----------
+    camera : str, optional
+        Camera name (default: the file stem, e.g. ``"cam0"``).
+    image_dir : path, optional
+        Where the images are. Default ``<list dir>/<camera>/``: the paths written by the
+        collector (``./data/cam0/...``) go stale when it renames ``data/``, so only the file
+        name is kept and joined to this folder. Existence is not checked
+        (:meth:`FrameList.missing_files`).
+
+    Returns
+    -------
+    (FrameList, LoadReport)
+    """
+    fmt = "camera-list"
+    tab = parse_table(path, fmt, ncols=2, sep=None, text_cols=(1,), on_bad_lines=on_bad_lines,
+                      expect="t ./data/cam0/<t>.png")
+    rep = tab.report
+    t = tab.values[:, 0]
+    idx = order_rows(t, tab.line_no, rep)
+    rep.data_lines_kept = int(len(idx))
+    rep.check()
+    if not len(idx):
+        raise no_data(tab.lines.path, rep, "t ./data/cam0/<t>.png")
+    p = Path(tab.lines.path)
+    cam = p.stem if camera is None else str(camera)
+    folder = Path(image_dir) if image_dir is not None else p.parent / cam
+    paths = [tab.text[1][k] for k in idx]
+    files = [folder / Path(s.replace("\\", "/")).name for s in paths]
+    meta = {"load_report": rep, "source": str(p), "format": fmt, "image_dir": str(folder)}
+    return FrameList(t[idx], paths, camera=cam, files=files, meta=meta), rep
 
 
 def write_realsense_imu(path, imu):

@@ -43,7 +43,7 @@ REPAIR_REASONS = {
     "comma_decimal": "decimal commas read as points",
     "scientific_ns": "integer nanoseconds written in scientific notation (precision of the text)",
     "ticks_disagree": "the two .NET tick columns disagree by more than the tolerance",
-    "renormalised_quaternion": "quaternion norm not 1 within 1e-6, renormalised",
+    "renormalised_quaternion": "quaternion norm off 1 by more than 1e-4 (within tolerance), renormalised",
 }
 
 

@@ -1,5 +1,14 @@
 """TUM trajectories, the Vicon logger's files (the same bytes) and KITTI pose files.
 
+Readers
+-------
+:func:`read_tum` reads everything evo's TUM reader reads, and more (all counted in the report):
+fields separated by any run of spaces or tabs (or commas: sniffed), a header line with or
+without ``#``, ``#`` comments anywhere, blank lines, a BOM, CRLF line ends, and the shared
+policies of :mod:`xrlab.io._text` / :mod:`xrlab.io._common` (NaN rows dropped, unsorted rows
+sorted, duplicate stamps keep the first, truncated last line dropped). Quaternions are
+``qx qy qz qw`` in the file and in the Trajectory (no reordering).
+
 Writers
 -------
 :func:`write_tum` and :func:`write_vicon_csv` write ``t x y z qx qy qz qw`` with a single space,
@@ -11,9 +20,96 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import FormatError
+from ..rotations import quat_from_matrix
+from ._common import make_trajectory, no_data
+from ._text import parse_table
 from ._write import check_frame, fmt_repr, write_lines
 
-__all__ = ["write_tum", "write_vicon_csv", "write_kitti"]
+__all__ = ["read_tum", "read_vicon_csv", "read_kitti", "write_tum", "write_vicon_csv", "write_kitti"]
+
+TUM_EXPECT = "t x y z qx qy qz qw"
+
+
+def read_tum(path, *, name=None, frame="unknown", sep="auto", on_bad_lines="raise", _fmt="tum"):
+    """Read a TUM trajectory file: ``t x y z qx qy qz qw`` per line.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    name : str, optional
+        Trajectory name (default: the file stem).
+    frame : str
+        Frame convention of the data (TUM files do not say; default ``"unknown"``).
+    sep : "auto", None or str
+        Field separator; "auto" sniffs (whitespace unless most lines hold commas), None = any
+        whitespace.
+    on_bad_lines : {"raise", "skip"}
+        Malformed lines inside the data: raise :class:`~xrlab.errors.FormatError` naming the
+        line (default), or drop and count them.
+
+    Returns
+    -------
+    (Trajectory, LoadReport)
+        Seconds, metres, xyzw; ``meta["load_report"]`` is the report.
+    """
+    tab = parse_table(path, _fmt, ncols=8, sep=sep, on_bad_lines=on_bad_lines, expect=TUM_EXPECT)
+    v = tab.values
+    return make_trajectory(tab.lines.path, _fmt, v[:, 0], v[:, 1:4], v[:, 4:8], tab.line_no, tab.report,
+                           name=name, frame=frame, on_bad_lines=on_bad_lines, expect=TUM_EXPECT)
+
+
+def read_vicon_csv(path, *, name=None, frame="vicon", on_bad_lines="raise"):
+    """Read a Vicon-logger file (``gt/<Device>_<timestamp>.csv``): TUM bytes, frame ``"vicon"``.
+
+    ``t`` is the mocap host's ROS time (epoch s); the pose is the rigid body in the Vicon world
+    (right-handed, z up), xyzw. Same tolerance as :func:`read_tum`.
+    """
+    return read_tum(path, name=name, frame=frame, on_bad_lines=on_bad_lines, _fmt="vicon")
+
+
+def read_kitti(path, *, name=None, frame="unknown", on_bad_lines="raise", rate=None):
+    """Read a KITTI pose file: 12 numbers per line, the rows of ``[R | t]`` (3x4).
+
+    KITTI files carry no time: ``t`` is the frame index (0, 1, ... counting every data line,
+    refused ones included, so indices stay aligned with the sequence), or index / ``rate`` s
+    if ``rate`` (Hz) is given. ``meta["time_is_index"]`` is True when no rate was given.
+    A matrix whose rotation part is not orthonormal (``|R^T R - I| > 1e-2``) is a bad line
+    (``refused["bad_rotation"]`` under ``on_bad_lines="skip"``).
+
+    Returns
+    -------
+    (Trajectory, LoadReport)
+    """
+    fmt = "kitti"
+    tab = parse_table(path, fmt, ncols=12, sep=None, header="auto", on_bad_lines=on_bad_lines,
+                      expect="r11 r12 r13 tx r21 r22 r23 ty r31 r32 r33 tz")
+    rep = tab.report
+    M = tab.values.reshape(-1, 3, 4)
+    R = M[:, :, :3]
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2)) if len(R) else np.zeros(0)
+    det = np.linalg.det(R) if len(R) else np.zeros(0)
+    bad = ~((err <= 1e-2) & (det > 0))
+    if bad.any():
+        k = int(np.argmax(bad))
+        if on_bad_lines == "raise":
+            raise FormatError(tab.lines.path, int(tab.line_no[k]),
+                              f"the 3x3 part is not a rotation (|R^T R - I| = {err[k]:.3g}, det = {det[k]:.3g}; "
+                              f"{int(bad.sum())} such lines); pass on_bad_lines='skip' to drop and count them")
+        rep.refuse("bad_rotation", tab.line_no[bad])
+    keep = ~bad
+    line_no = tab.line_no[keep]
+    frame_index = np.searchsorted(tab.data_line_no, line_no).astype(np.float64)
+    t = frame_index / rate if rate else frame_index
+    if not len(line_no):
+        rep.data_lines_kept = 0
+        rep.check()
+        raise no_data(tab.lines.path, rep, "12 numbers per line")
+    q = quat_from_matrix(R[keep])
+    meta = {"time_is_index": rate is None}
+    return make_trajectory(tab.lines.path, fmt, t, M[keep, :, 3], q, line_no, rep, name=name, frame=frame,
+                           on_bad_lines=on_bad_lines, meta=meta, expect="12 numbers per line")
 
 
 def write_tum(path, traj):

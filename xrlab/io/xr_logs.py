@@ -19,10 +19,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import XrlabError
+from ..errors import FormatError, XrlabError
+from ._common import make_trajectory
+from ._text import parse_table, seconds_from_int
 from ._write import check_frame, fmt_float32, fmt_g, fmt_repr, write_lines
 
 __all__ = [
+    "read_arkit_csv",
+    "read_unity_csv",
+    "read_unity_ticks",
     "ARKIT_HEADER",
     "UNITY_HEADER",
     "DOTNET_UNIX_EPOCH_TICKS",
@@ -35,6 +40,118 @@ ARKIT_HEADER = "timestamp pos_x pos_y pos_z qua_1 qua_2 qua_3 qua_4"
 UNITY_HEADER = "timestamp,pos_x,pos_y,pos_z,qua_1,qua_2,qua_3,qua_4"
 #: .NET ``DateTime(1970, 1, 1).Ticks``: ticks (100 ns) from 0001-01-01 to the Unix epoch
 DOTNET_UNIX_EPOCH_TICKS = 621_355_968_000_000_000
+
+
+_EXPECT8 = "timestamp x y z qx qy qz qw"
+
+
+def read_arkit_csv(path, *, name=None, frame="arkit", on_bad_lines="raise"):
+    """Read an AVP-app log: optional header, ``t x y z qx qy qz qw`` separated by whitespace.
+
+    Frame ``"arkit"`` (right-handed, y up, -z forward); t on the mocap clock (epoch s) as
+    written by the app. Tolerance and policies as :func:`xrlab.io.tum.read_tum`.
+
+    Returns
+    -------
+    (Trajectory, LoadReport)
+    """
+    fmt = "arkit"
+    tab = parse_table(path, fmt, ncols=8, sep="auto", on_bad_lines=on_bad_lines, expect=_EXPECT8)
+    v = tab.values
+    return make_trajectory(tab.lines.path, fmt, v[:, 0], v[:, 1:4], v[:, 4:8], tab.line_no, tab.report,
+                           name=name, frame=frame, on_bad_lines=on_bad_lines, expect=_EXPECT8)
+
+
+def read_unity_csv(path, *, name=None, frame="unity", on_bad_lines="raise"):
+    """Read a testbed Unity-app log: header ``timestamp,pos_x,...,qua_4``, ``t,x,y,z,qx,qy,qz,qw``.
+
+    Frame ``"unity"`` (left-handed, y up, +z forward): **no conversion is made**; use
+    ``traj.in_frame("arkit")`` etc. Culture-mangled files are read: ``;`` separators with
+    decimal commas, or ``,`` separators where every value has a decimal comma (exactly twice
+    the fields); both counted in ``repaired["comma_decimal"]``. A line with a count between is
+    ambiguous and refused as ``wrong_field_count``.
+
+    Returns
+    -------
+    (Trajectory, LoadReport)
+    """
+    fmt = "unity"
+    tab = parse_table(path, fmt, ncols=8, sep="auto", comma_decimal=True, on_bad_lines=on_bad_lines,
+                      expect=_EXPECT8)
+    v = tab.values
+    return make_trajectory(tab.lines.path, fmt, v[:, 0], v[:, 1:4], v[:, 4:8], tab.line_no, tab.report,
+                           name=name, frame=frame, on_bad_lines=on_bad_lines, expect=_EXPECT8)
+
+
+#: two tick columns further apart than this (s) count as disagreeing
+TICKS_TOLERANCE_S = 1e-3
+
+
+def read_unity_ticks(path, *, name=None, frame="unity", time_column="auto", on_bad_lines="raise"):
+    """Read a raw Unity log stamped with .NET ``DateTime`` ticks (16 fields, no header).
+
+    Fields: ``ticks_a, ticks_b, year, month, day, hour, minute, second, millisecond, x, y, z,
+    qx, qy, qz, qw``. Ticks are 100 ns since 0001-01-01, converted exactly (int64) to Unix
+    seconds assuming they are UTC: ``t = (ticks - 621355968000000000) / 1e7``.
+
+    Which column is the time: the two tick columns need not agree. In the Quest Pro log of
+    the real data ``ticks_a`` runs exactly 3600 s ahead of ``ticks_b`` (a local-time clock at
+    UTC+1), while ``ticks_b`` agrees with the date-time fields and with the robot's ROS (UTC)
+    clock. ``time_column="auto"`` (default) takes the tick column that matches the date-time
+    fields to the millisecond on more rows (``ticks_b`` on a tie); ``"a"`` or ``"b"`` force it.
+    Rows where the two columns differ by more than :data:`TICKS_TOLERANCE_S` are kept and
+    counted in ``repaired["ticks_disagree"]``; the median difference is in the notes and in
+    ``meta["ticks_a_minus_b_s"]``. A partially written last line is dropped
+    (``refused["truncated_last_line"]``).
+
+    Returns
+    -------
+    (Trajectory, LoadReport)
+        Frame ``"unity"`` (left-handed), no conversion.
+    """
+    fmt = "unity-ticks"
+    if time_column not in ("auto", "a", "b"):
+        raise XrlabError(f"time_column must be 'auto', 'a' or 'b', got {time_column!r}")
+    expect = "ticks_a, ticks_b, Y, M, D, h, m, s, ms, x, y, z, qx, qy, qz, qw"
+    tab = parse_table(path, fmt, ncols=16, sep=",", int_cols=tuple(range(9)), header="auto",
+                      on_bad_lines=on_bad_lines, expect=expect)
+    rep = tab.report
+    n = len(tab.line_no)
+    ta = tab.ints[0] - DOTNET_UNIX_EPOCH_TICKS
+    tb = tab.ints[1] - DOTNET_UNIX_EPOCH_TICKS
+    fields_ms = _date_fields_ms(tab.ints, n)
+    match_a = int((np.abs(ta // 10_000 - fields_ms) <= 1).sum()) if fields_ms is not None else 0
+    match_b = int((np.abs(tb // 10_000 - fields_ms) <= 1).sum()) if fields_ms is not None else 0
+    col = time_column if time_column != "auto" else ("a" if match_a > match_b else "b")
+    ticks = ta if col == "a" else tb
+    diff = (ta - tb).astype(np.float64) / 1e7
+    dis = np.abs(diff) > TICKS_TOLERANCE_S
+    meta = {"time_column": "ticks_" + col, "ticks_a_minus_b_s": float(np.median(diff)) if n else 0.0}
+    if n:
+        rep.notes.append(f"time = ticks_{col} as UTC (date-time fields match ticks_a on {match_a}, ticks_b on "
+                         f"{match_b} of {n} rows)")
+    if dis.any():
+        rep.repair("ticks_disagree", tab.line_no[dis])
+        rep.notes.append(f"ticks_a - ticks_b: median {np.median(diff[dis]):.6f} s on the {int(dis.sum())} "
+                         f"disagreeing rows (tolerance {TICKS_TOLERANCE_S} s)")
+    t = seconds_from_int(ticks, 10_000_000)
+    v = tab.values
+    return make_trajectory(tab.lines.path, fmt, t, v[:, 9:12], v[:, 12:16], tab.line_no, rep, name=name,
+                           frame=frame, on_bad_lines=on_bad_lines, meta=meta, expect=expect)
+
+
+def _date_fields_ms(ints, n):
+    """Unix milliseconds from the year..millisecond fields, or None when they are not a valid date."""
+    if n == 0:
+        return np.zeros(0, np.int64)
+    Y, M, D, h, m, s, ms = (ints[c] for c in range(2, 9))
+    ok = (Y >= 1970) & (Y <= 9999) & (M >= 1) & (M <= 12) & (D >= 1) & (D <= 31) & (h < 24) & (m < 60) & (s < 61)
+    out = np.full(n, -(10 ** 15), dtype=np.int64)
+    if ok.any():
+        ym = ((Y[ok] - 1970) * 12 + (M[ok] - 1)).astype("datetime64[M]")
+        days = (ym.astype("datetime64[D]") - np.datetime64("1970-01-01", "D")).astype(np.int64) + D[ok] - 1
+        out[ok] = (((days * 24 + h[ok]) * 60 + m[ok]) * 60 + s[ok]) * 1000 + ms[ok]
+    return out
 
 
 def write_arkit_csv(path, traj, *, precision="device"):

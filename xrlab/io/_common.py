@@ -1,0 +1,118 @@
+"""Turning parsed rows into a Trajectory / ImuSeries with the shared time and quaternion policies.
+
+Policies (all counted in the :class:`~xrlab.io.report.LoadReport`):
+
+unsorted
+    rows are stably sorted on time; a row that comes after a later timestamp is counted in
+    ``repaired["unsorted"]``.
+duplicate timestamps
+    after the sort, a row whose float64 time (seconds) equals the previous one is dropped;
+    the one earlier in the file is kept (``refused["duplicate_timestamp"]``).
+quaternions
+    norm farther than :data:`xrlab.trajectory.QUAT_NORM_TOLERANCE` from 1 (or 0) is a bad
+    line (raise or skip by ``on_bad_lines``: ``refused["bad_quaternion"]``); a norm off by more
+    than 1e-4 but within the tolerance is renormalised (``repaired["renormalised_quaternion"]``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatError, XrlabError
+from ..trajectory import QUAT_NORM_TOLERANCE, Trajectory
+from .imu import ImuSeries
+
+__all__ = []
+
+
+def order_rows(t, line_no, rep):
+    """Stable sort on ``t`` and drop duplicates (keep first). Returns the row index to keep."""
+    t = np.asarray(t, dtype=np.float64)
+    line_no = np.asarray(line_no)
+    if len(t) == 0:
+        return np.zeros(0, dtype=np.int64)
+    cm = np.maximum.accumulate(t)
+    late = np.nonzero(t[1:] < cm[:-1])[0] + 1
+    if len(late):
+        rep.repair("unsorted", line_no[late])
+        rep.notes.append(f"{len(late)} rows out of time order: stably sorted")
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    dup = np.zeros(len(ts), bool)
+    dup[1:] = ts[1:] == ts[:-1]
+    if dup.any():
+        rep.refuse("duplicate_timestamp", np.sort(line_no[order][dup]))
+    return order[~dup]
+
+
+def check_quaternions(path, q, line_no, rep, on_bad_lines, order="x y z w"):
+    """Mask of rows with a usable quaternion; raises or counts the others."""
+    q = np.asarray(q, dtype=np.float64)
+    n = np.linalg.norm(q, axis=1) if len(q) else np.zeros(0)
+    off = np.abs(n - 1.0)
+    bad = ~(off <= QUAT_NORM_TOLERANCE)
+    if bad.any():
+        k = int(np.argmax(bad))
+        if on_bad_lines == "raise":
+            raise FormatError(
+                path, int(line_no[k]),
+                f"quaternion ({order}) = {np.array2string(q[k], precision=6, separator=', ')} has norm {n[k]:.6g}, "
+                f"not 1 ({int(bad.sum())} such rows); check the column order, or pass on_bad_lines='skip' "
+                "to drop and count them")
+        rep.refuse("bad_quaternion", np.asarray(line_no)[bad])
+    renorm = ~bad & (off > 1e-4)
+    if renorm.any():
+        rep.repair("renormalised_quaternion", np.asarray(line_no)[renorm])
+    return ~bad
+
+
+def no_data(path, rep, expect):
+    e = FormatError(path, None, f"no usable data lines ({rep.lines_total} lines: {_brief(rep)}); expected {expect}")
+    e.report = rep
+    return e
+
+
+def _brief(rep):
+    parts = [f"{getattr(rep, k)} {k}" for k in ("header", "comment", "blank") if getattr(rep, k)]
+    parts += [f"{v} {k}" for k, v in sorted(rep.refused.items())]
+    return ", ".join(parts) or "empty file"
+
+
+def default_name(path, name):
+    return Path(path).stem if name is None else str(name)
+
+
+def make_trajectory(path, fmt, t, p, q, line_no, rep, *, name=None, frame="unknown", on_bad_lines="raise",
+                    meta=None, expect="", check_quat=True):
+    """Apply the quaternion and time policies and build the Trajectory; finish the report."""
+    t = np.asarray(t, dtype=np.float64)
+    line_no = np.asarray(line_no)
+    keep = check_quaternions(path, q, line_no, rep, on_bad_lines) if check_quat else np.ones(len(t), bool)
+    t, p, q, line_no = t[keep], np.asarray(p)[keep], np.asarray(q)[keep], line_no[keep]
+    idx = order_rows(t, line_no, rep)
+    rep.data_lines_kept = int(len(idx))
+    rep.check()
+    if len(idx) == 0:
+        raise no_data(path, rep, expect)
+    m = {"load_report": rep, "source": str(path), "format": fmt}
+    m.update(meta or {})
+    try:
+        tr = Trajectory(t[idx], p[idx], q[idx], name=default_name(path, name), frame=frame, meta=m)
+    except XrlabError as e:  # should not happen after the checks above; name the file anyway
+        raise FormatError(path, None, str(e)) from None
+    return tr, rep
+
+
+def make_imu(path, fmt, t, gyro, accel, line_no, rep, *, name=None, frame="unknown", meta=None, expect=""):
+    """Apply the time policies and build the ImuSeries; finish the report."""
+    idx = order_rows(t, line_no, rep)
+    rep.data_lines_kept = int(len(idx))
+    rep.check()
+    if len(idx) == 0:
+        raise no_data(path, rep, expect)
+    m = {"load_report": rep, "source": str(path), "format": fmt}
+    m.update(meta or {})
+    return ImuSeries(np.asarray(t)[idx], np.asarray(gyro)[idx], np.asarray(accel)[idx],
+                     name=default_name(path, name), frame=frame, meta=m), rep
