@@ -109,7 +109,10 @@ class Trajectory:
                 f"trajectory {self.name!r}: quaternion {k} has norm {norms[k]:.6g}, more than "
                 f"{QUAT_NORM_TOLERANCE} from 1; check the column order (x y z w) and units"
             )
-        q = q / norms[:, None] if n else q
+        # renormalise, but leave quaternions that are unit to a few ulp untouched, so that
+        # replace() and slicing never perturb orientations that are already normalised
+        if n:
+            q = np.where((off > 4 * np.finfo(float).eps)[:, None], q / norms[:, None], q)
         _frames.handedness(self.frame)  # validates the name
         object.__setattr__(self, "timestamps", _readonly(t))
         object.__setattr__(self, "positions", _readonly(p))

@@ -1,0 +1,464 @@
+"""xrlab.align: exact recovery of known transforms, degeneracy, gravity axes, mirror refusal."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from xrlab.align import METHODS, AlignmentResult, align, check_mirror, umeyama_yaw
+from xrlab.errors import AlignmentError
+from xrlab.trajectory import Trajectory
+
+M_Z = np.diag([1.0, 1.0, -1.0])  # the Unity -> ARKit mirror
+
+
+# ------------------------------------------------------------------------------ synthetic data
+def random_traj(seed, n=200, frame="unknown"):
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.01, 0.02, n))
+    p = np.cumsum(rng.normal(scale=0.05, size=(n, 3)), axis=0) + rng.normal(size=3)
+    q = Rotation.random(n, random_state=seed).as_quat()
+    return Trajectory(t, p, q, name=f"rand{seed}", frame=frame)
+
+
+def head_traj(seed, n=1500, rate=60.0, planar=False, pure_yaw=False, frame="unknown"):
+    """A head-like motion, y up: walking about a room (+-1 m), head height +-5 cm, yaw +-45 deg,
+    pitch +-10 deg, roll +-5 deg (planar: constant height; pure_yaw: no pitch or roll)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate
+
+    def smooth(k, amp):
+        f = rng.uniform(0.02, 0.3, k)
+        ph = rng.uniform(0, 2 * np.pi, k)
+        a = rng.normal(size=k) * amp
+        return (a * np.sin(2 * np.pi * f * t[:, None] + ph)).sum(axis=1)
+
+    p = np.column_stack([smooth(4, 0.8), 1.6 + smooth(3, 0.05), smooth(4, 0.8)])
+    if planar:
+        p[:, 1] = 1.6
+    yaw = smooth(4, 0.8)
+    pitch = np.zeros(n) if pure_yaw else smooth(3, 0.2)
+    roll = np.zeros(n) if pure_yaw else smooth(3, 0.08)
+    q = Rotation.from_euler("YXZ", np.column_stack([yaw, pitch, roll])).as_quat()
+    return Trajectory(t, p, q, name="head", frame=frame)
+
+
+def noisy_copy(tr, seed, pos_sigma, rot_sigma):
+    """tr with noise, moved into an arbitrary world frame at an arbitrary scale."""
+    rng = np.random.default_rng(seed + 1000)
+    n = len(tr)
+    p = tr.positions + rng.normal(scale=pos_sigma, size=(n, 3))
+    q = (Rotation.from_rotvec(rng.normal(scale=rot_sigma, size=(n, 3))) * Rotation.from_quat(tr.q)).as_quat()
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=seed).as_matrix()
+    T[:3, 3] = rng.normal(size=3)
+    return tr.replace(positions=p, orientations=q).transform(T, scale=rng.uniform(0.5, 2.0))
+
+
+def mirrored(tr, W=M_Z):
+    """The mirror image: positions W p, rotations W R W (body axes mirrored too)."""
+    R = np.einsum("ij,njk,kl->nil", W, tr.rotation_matrices(), W)
+    return tr.replace(positions=tr.positions @ W.T, orientations=Rotation.from_matrix(R).as_quat())
+
+
+def similarity(seed, scale=1.0):
+    rng = np.random.default_rng(seed)
+    R = Rotation.random(random_state=seed + 7).as_matrix()
+    return R, rng.normal(scale=3.0, size=3), scale
+
+
+def inverse_moved(ref, R, t, c):
+    """est such that c R est + t == ref (positions) and R R_est == R_ref."""
+    p = (ref.positions - t) @ R / c
+    Rk = np.einsum("ji,njk->nik", R, ref.rotation_matrices())
+    return ref.replace(positions=p, orientations=Rotation.from_matrix(Rk).as_quat(), name="est")
+
+
+def rot_err(a, b):
+    """Largest angle (rad) between the orientations of two trajectories."""
+    d = np.abs(np.einsum("ij,ij->i", a.orientations, b.orientations))
+    return float(np.max(2 * np.arccos(np.clip(d, -1, 1)))) if len(a) else 0.0
+
+
+def quat_close(a, b, tol):
+    return np.max(np.minimum(np.abs(a - b), np.abs(a + b)).max(axis=1)) <= tol
+
+
+def yaw_matrix(axis, theta):
+    return Rotation.from_rotvec(theta * np.eye(3)["xyz".index(axis)]).as_matrix()
+
+
+# ------------------------------------------------------------------------------ exact recovery
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_se3_recovers_known_transform_exactly(seed):
+    ref = random_traj(seed)
+    R, t, _ = similarity(seed)
+    est = inverse_moved(ref, R, t, 1.0)
+    out, res = align(est, ref, "se3")
+    assert isinstance(res, AlignmentResult)
+    np.testing.assert_allclose(res.rotation, R, atol=1e-12)
+    np.testing.assert_allclose(res.translation, t, atol=1e-12)
+    assert res.scale == 1.0 and res.n_used == len(ref) and res.method == "se3"
+    np.testing.assert_allclose(out.positions, ref.positions, atol=1e-12)
+    assert quat_close(out.orientations, ref.orientations, 1e-12)
+    assert res.rmse < 1e-12
+    np.testing.assert_array_equal(out.timestamps, est.timestamps)
+
+
+@pytest.mark.parametrize("seed,c", [(3, 0.37), (4, 2.5), (5, 1.0)])
+def test_sim3_recovers_known_similarity_exactly(seed, c):
+    ref = random_traj(seed)
+    R, t, _ = similarity(seed)
+    est = inverse_moved(ref, R, t, c)
+    out, res = align(est, ref, "sim3")
+    np.testing.assert_allclose(res.rotation, R, atol=1e-12)
+    np.testing.assert_allclose(res.translation, t, atol=1e-12)
+    assert abs(res.scale - c) < 1e-12
+    np.testing.assert_allclose(out.positions, ref.positions, atol=1e-12)
+    assert quat_close(out.orientations, ref.orientations, 1e-12)
+    # the 4x4 matrix acts on homogeneous positions
+    ph = np.column_stack([est.positions, np.ones(len(est))]) @ res.matrix.T
+    np.testing.assert_allclose(ph[:, :3], out.positions, atol=1e-12)
+
+
+def test_scale_only_multiplies_positions_and_keeps_orientations_bitwise():
+    ref = random_traj(6)
+    est = ref.replace(positions=ref.positions / 3.2)
+    out, res = align(est, ref, "scale")
+    assert abs(res.scale - 3.2) < 1e-12
+    np.testing.assert_array_equal(res.rotation, np.eye(3))
+    np.testing.assert_array_equal(res.translation, np.zeros(3))
+    np.testing.assert_allclose(out.positions, ref.positions, atol=1e-12)
+    np.testing.assert_array_equal(out.orientations, est.orientations)
+
+
+def test_scale_uses_the_scale_of_the_full_sim3_fit():
+    ref = random_traj(7)
+    R, t, _ = similarity(7)
+    est = inverse_moved(ref, R, t, 0.5)  # rotated and shifted too
+    _, res_scale = align(est, ref, "scale")
+    _, res_sim3 = align(est, ref, "sim3")
+    assert abs(res_scale.scale - res_sim3.scale) < 1e-12
+    assert abs(res_scale.scale - 0.5) < 1e-12
+
+
+def test_origin_maps_first_pose_onto_reference_first_pose():
+    ref = random_traj(8)
+    R, t, _ = similarity(8)
+    est = inverse_moved(ref, R, t, 1.0)
+    out, res = align(est, ref, "origin")
+    assert res.n_used == 1
+    np.testing.assert_allclose(res.matrix, ref.poses()[0] @ np.linalg.inv(est.poses()[0]), atol=1e-12)
+    # the relation is rigid, so every pose lands on the reference
+    np.testing.assert_allclose(out.positions, ref.positions, atol=1e-12)
+    assert quat_close(out.orientations, ref.orientations, 1e-12)
+
+
+def test_origin_works_with_one_pose():
+    ref = random_traj(9, n=1)
+    est = random_traj(10, n=1)
+    out, _ = align(est, ref, "origin")
+    np.testing.assert_allclose(out.poses(), ref.poses(), atol=1e-12)
+
+
+def test_none_is_identity_and_reports_raw_rmse():
+    ref = random_traj(11)
+    est = ref.replace(positions=ref.positions + [0.0, 0.3, 0.4])
+    out, res = align(est, ref, "none")
+    np.testing.assert_array_equal(out.positions, est.positions)
+    np.testing.assert_array_equal(out.orientations, est.orientations)
+    assert res.n_used == 0 and abs(res.rmse - 0.5) < 1e-12
+
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+def test_yaw_recovers_pure_yaw_and_translation_exactly(axis):
+    ref = random_traj(12)
+    R = yaw_matrix(axis, 2.1)
+    t = np.array([0.4, -1.2, 3.0])
+    est = inverse_moved(ref, R, t, 1.0)
+    out, res = align(est, ref, "yaw", gravity_axis=axis)
+    np.testing.assert_allclose(res.rotation, R, atol=1e-12)
+    np.testing.assert_allclose(res.translation, t, atol=1e-12)
+    np.testing.assert_allclose(out.positions, ref.positions, atol=1e-12)
+    assert quat_close(out.orientations, ref.orientations, 1e-12)
+    # the same data under the 6-DoF fit: the same answer
+    _, res6 = align(est, ref, "se3")
+    np.testing.assert_allclose(res6.rotation, R, atol=1e-12)
+
+
+def test_yaw_fit_is_a_rotation_about_gravity_and_the_least_squares_optimum():
+    ref = random_traj(13)
+    # a roll/pitch-contaminated relation: the yaw fit must stay about the gravity axis
+    R_true = Rotation.from_euler("zyx", [0.7, 0.05, -0.04]).as_matrix()
+    est = inverse_moved(ref, R_true, np.array([1.0, 2.0, 0.5]), 1.0)
+    R, t = umeyama_yaw(est.positions, ref.positions, "z")
+    np.testing.assert_allclose(R[2], [0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose(R[:, 2], [0, 0, 1], atol=1e-15)
+    assert abs(np.linalg.det(R) - 1) < 1e-12
+
+    def sse(theta):
+        Rt = yaw_matrix("z", theta)
+        tt = ref.positions.mean(0) - Rt @ est.positions.mean(0)
+        return np.sum((est.positions @ Rt.T + tt - ref.positions) ** 2)
+
+    theta = np.arctan2(R[1, 0], R[0, 0])
+    assert sse(theta) < sse(theta + 1e-4) and sse(theta) < sse(theta - 1e-4)
+    grid = np.linspace(-np.pi, np.pi, 3601)
+    assert sse(theta) <= min(sse(g) for g in grid) + 1e-12
+    assert abs(theta - 0.7) < 0.1
+
+
+def test_yaw_is_invariant_to_a_shift_along_gravity_and_to_vertical_offsets():
+    ref = random_traj(14)
+    est = inverse_moved(ref, yaw_matrix("y", -0.9), np.array([0.3, 0.1, -0.2]), 1.0)
+    _, r1 = align(est, ref, "yaw", gravity_axis="y")
+    _, r2 = align(est.replace(positions=est.positions + [0, 5.0, 0]), ref, "yaw", gravity_axis="y")
+    np.testing.assert_allclose(r1.rotation, r2.rotation, atol=1e-12)
+    np.testing.assert_allclose(r2.translation - r1.translation, [0, -5.0, 0], atol=1e-12)
+    # the yaw ignores vertical components entirely: scrambling them leaves it unchanged
+    rng = np.random.default_rng(0)
+    p = est.positions.copy()
+    p[:, 1] = rng.normal(size=len(p))
+    R3, _ = umeyama_yaw(p, ref.positions, "y")
+    np.testing.assert_allclose(R3, r1.rotation, atol=1e-12)
+
+
+def test_n_to_align_fits_only_the_first_poses():
+    ref = random_traj(15, n=300)
+    R, t, _ = similarity(15)
+    est = inverse_moved(ref, R, t, 1.0)
+    p = est.positions.copy()
+    p[100:] += np.linspace(0, 3, 200)[:, None]  # drift after pose 100
+    est = est.replace(positions=p)
+    out, res = align(est, ref, "se3", n_to_align=100)
+    np.testing.assert_allclose(res.rotation, R, atol=1e-12)
+    assert res.n_used == 100 and res.rmse < 1e-12
+    np.testing.assert_allclose(out.positions[:100], ref.positions[:100], atol=1e-12)
+    _, res_all = align(est, ref, "se3")
+    assert not np.allclose(res_all.rotation, R, atol=1e-6)
+    _, res_big = align(est, ref, "se3", n_to_align=10_000)  # like evo's slice: capped at N
+    assert res_big.n_used == 300
+
+
+def test_apply_reproduces_the_alignment_on_another_trajectory():
+    ref = random_traj(16)
+    est = inverse_moved(ref, *similarity(16, scale=1.7))
+    for method in ("se3", "sim3", "scale", "origin"):
+        out, res = align(est, ref, method)
+        again = res.apply(est)
+        np.testing.assert_allclose(again.positions, out.positions, atol=1e-15)
+        np.testing.assert_allclose(again.orientations, out.orientations, atol=1e-15)
+
+
+def test_rmse_is_the_fit_residual():
+    ref = random_traj(17)
+    rng = np.random.default_rng(1)
+    est = ref.replace(positions=ref.positions + rng.normal(scale=0.01, size=(len(ref), 3)))
+    out, res = align(est, ref, "se3")
+    d = np.linalg.norm(out.positions - ref.positions, axis=1)
+    assert abs(res.rmse - np.sqrt(np.mean(d**2))) < 1e-15
+    assert 0.005 < res.rmse < 0.02
+
+
+def test_inputs_are_not_modified():
+    ref = random_traj(18)
+    est = inverse_moved(ref, *similarity(18, scale=2.0))
+    before = est.positions.copy(), est.orientations.copy()
+    align(est, ref, "sim3")
+    np.testing.assert_array_equal(est.positions, before[0])
+    np.testing.assert_array_equal(est.orientations, before[1])
+
+
+# ------------------------------------------------------------------------------ bad input
+def test_unequal_lengths_and_bad_arguments_are_refused():
+    ref = random_traj(19)
+    with pytest.raises(AlignmentError, match="equal length"):
+        align(ref[:10], ref[:11])
+    with pytest.raises(AlignmentError, match="unknown alignment method"):
+        align(ref, ref, "umeyama")
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(AlignmentError, match="n_to_align"):
+            align(ref, ref, n_to_align=bad)
+    with pytest.raises(AlignmentError, match="Trajectory"):
+        align(ref.positions, ref)
+    with pytest.raises(AlignmentError, match="empty"):
+        align(ref[:0], ref[:0])
+    assert set(METHODS) == {"none", "se3", "sim3", "scale", "origin", "yaw"}
+
+
+@pytest.mark.parametrize("method", ["se3", "sim3", "scale"])
+def test_static_and_collinear_input_is_refused_with_reason(method):
+    n = 50
+    t = np.arange(n) * 0.1
+    q = np.tile([0, 0, 0, 1.0], (n, 1))
+    static = Trajectory(t, np.tile([1.0, 2.0, 3.0], (n, 1)), q)
+    line = Trajectory(t, np.outer(np.arange(n), [1.0, 2.0, 0.5]), q)
+    with pytest.raises(AlignmentError, match="static"):
+        align(static, static, method)
+    with pytest.raises(AlignmentError, match="collinear"):
+        align(line, line, method)
+    plane = Trajectory(t, np.column_stack([np.cos(t), np.sin(t), np.zeros(n)]), q)
+    align(plane, plane, method)  # planar motion is fine
+
+
+def test_yaw_degeneracy_static_or_vertical_only():
+    n = 30
+    t = np.arange(n) * 0.1
+    q = np.tile([0, 0, 0, 1.0], (n, 1))
+    static = Trajectory(t, np.tile([1.0, 2.0, 3.0], (n, 1)), q)
+    vertical = Trajectory(t, np.column_stack([np.ones(n), np.full(n, 2.0), np.arange(n) * 0.1]), q)
+    with pytest.raises(AlignmentError, match="static"):
+        align(static, static, "yaw", gravity_axis="z")
+    with pytest.raises(AlignmentError, match="gravity axis 'z'"):
+        align(vertical, vertical, "yaw", gravity_axis="z")
+    # the same vertical line is horizontal motion for a y-up frame: fine
+    align(vertical, vertical, "yaw", gravity_axis="y")
+    with pytest.raises(AlignmentError, match="at least 2"):
+        umeyama_yaw(static.positions[:1], static.positions[:1], "z")
+
+
+def test_gravity_axis_defaults_from_frames():
+    ref = random_traj(20, frame="vicon")
+    est = inverse_moved(ref, yaw_matrix("z", 0.4), np.zeros(3), 1.0)
+    _, res = align(est, ref, "yaw")  # vicon: z up
+    np.testing.assert_allclose(res.rotation, yaw_matrix("z", 0.4), atol=1e-12)
+    ref_y = ref.replace(frame="arkit")
+    est_y = inverse_moved(ref_y, yaw_matrix("y", 0.4), np.zeros(3), 1.0)
+    _, res = align(est_y, ref_y, "yaw")
+    np.testing.assert_allclose(res.rotation, yaw_matrix("y", 0.4), atol=1e-12)
+    _, res = align(est_y.replace(frame="unknown"), ref_y, "yaw")  # from ref
+    np.testing.assert_allclose(res.rotation, yaw_matrix("y", 0.4), atol=1e-12)
+    _, res = align(est_y, ref_y.replace(frame="unknown"), "yaw")  # from est
+    np.testing.assert_allclose(res.rotation, yaw_matrix("y", 0.4), atol=1e-12)
+    u = ref.replace(frame="unknown")
+    with pytest.raises(AlignmentError, match="gravity_axis"):
+        align(u, u, "yaw")
+    rs = ref.replace(frame="realsense")
+    with pytest.raises(AlignmentError, match="gravity_axis"):
+        align(rs, rs, "yaw")
+    with pytest.raises(AlignmentError, match="'x', 'y' or 'z'"):
+        align(u, u, "yaw", gravity_axis="up")
+    # y-up est against z-up ref: the conversion is named
+    with pytest.raises(AlignmentError, match=r"in_frame\('vicon'\)"):
+        align(ref.replace(frame="arkit"), ref, "yaw")
+    # an explicit axis overrides the frames
+    _, res = align(est.replace(frame="unknown"), ref.replace(frame="unknown"), "yaw", gravity_axis="z")
+    np.testing.assert_allclose(res.rotation, yaw_matrix("z", 0.4), atol=1e-12)
+
+
+# ------------------------------------------------------------------------------ mirrors
+def test_frames_of_opposite_handedness_are_refused_naming_the_conversion():
+    ref = head_traj(0, frame="arkit")
+    est = mirrored(ref).replace(frame="unity")
+    for method in ("se3", "sim3", "yaw", "origin", "none"):
+        with pytest.raises(AlignmentError, match=r"est\.in_frame\('arkit'\)") as ei:
+            align(est, ref, method)
+        assert "(x, y, z) -> (x, y, -z)" in str(ei.value) and "left-handed" in str(ei.value)
+    # converting first fixes it, exactly
+    out, res = align(est.in_frame("arkit"), ref, "se3")
+    assert res.rmse < 1e-12 and res.mirror_check.verdict == "proper"
+    np.testing.assert_allclose(out.positions, ref.positions, atol=1e-12)
+    # the other direction names the other conversion
+    with pytest.raises(AlignmentError, match=r"est\.in_frame\('unity'\)"):
+        align(ref, est, "se3")
+
+
+def test_vicon_against_arkit_is_not_a_mirror():
+    ref = head_traj(1, frame="arkit")
+    est = ref.in_frame("vicon")  # both right-handed: a rotation aligns them
+    _, res = align(est, ref, "se3")
+    assert res.rmse < 1e-12
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_unknown_frames_mirrored_head_trajectory_is_refused(seed):
+    ref = head_traj(seed)
+    est = mirrored(noisy_copy(ref, seed, 0.005, 0.005))
+    mc = check_mirror(est, ref)
+    assert mc.verdict == "mirrored" and mc.used_orientations
+    for method in ("se3", "sim3", "scale", "origin"):
+        with pytest.raises(AlignmentError, match="MIRRORED") as ei:
+            align(est, ref, method)
+        msg = str(ei.value)
+        assert "(x, y, z) -> (x, y, -z)" in msg and "(-qx, -qy, qz, qw)" in msg
+        assert "check_handedness=False" in msg
+    # evo's behaviour on request: a "fit" with a large residual instead of an error
+    _, res = align(est, ref, "se3", check_handedness=False)
+    assert res.mirror_check is None and res.rmse > 0.05
+    # after the named conversion it aligns
+    fixed = est.replace(frame="unity").in_frame("arkit").replace(frame="unknown")
+    _, res = align(fixed, ref, "sim3")
+    assert res.mirror_check.verdict == "proper" and res.rmse < 0.02
+
+
+def test_mirrored_planar_trajectory_with_head_rotations_is_refused():
+    # positions alone cannot tell (a planar mirror image is a rotated copy); orientations can
+    ref = head_traj(5, planar=True)
+    est = mirrored(noisy_copy(ref, 5, 0.005, 0.005))
+    assert check_mirror(est, ref).verdict == "mirrored"
+    with pytest.raises(AlignmentError, match="MIRRORED"):
+        align(est, ref, "se3")
+
+
+def test_mirror_found_from_positions_alone_when_orientations_are_constant():
+    ref = head_traj(6)
+    ref = ref.replace(positions=ref.positions * [1, 4, 1])  # +-20 cm height
+    est = mirrored(ref).replace(orientations=np.tile([0, 0, 0, 1.0], (len(ref), 1)))
+    ref = ref.replace(orientations=est.orientations)
+    mc = check_mirror(est, ref)
+    assert mc.verdict == "mirrored" and not mc.used_orientations
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("kind", ["3d", "planar", "planar_pure_yaw"])
+def test_no_false_alarm_on_noisy_proper_trajectories(seed, kind):
+    ref = head_traj(seed, n=600, planar=kind != "3d", pure_yaw=kind == "planar_pure_yaw")
+    for pos_sigma, rot_sigma in ((0.002, 0.002), (0.05, 0.05), (0.3, 0.2)):
+        est = noisy_copy(ref, seed, pos_sigma, rot_sigma)
+        mc = check_mirror(est, ref)
+        assert mc.verdict != "mirrored", mc.reason
+        if kind == "planar_pure_yaw":  # genuinely ambiguous: never decided
+            assert mc.verdict == "inconclusive"
+        align(est, ref, "sim3")
+        align(est, ref, "yaw", gravity_axis="y") if kind != "3d" else None
+
+
+def test_mirror_check_is_decisive_on_clean_3d_data_both_ways():
+    ref = head_traj(7)
+    est = noisy_copy(ref, 7, 0.002, 0.002)
+    assert check_mirror(est, ref).verdict == "proper"
+    assert check_mirror(mirrored(est), ref).verdict == "mirrored"
+    # a mirror about another axis, and with a scale change, is a mirror too
+    assert check_mirror(mirrored(est, np.diag([-1.0, 1, 1])), ref).verdict == "mirrored"
+
+
+def test_inconsistent_orientations_do_not_raise_a_false_alarm():
+    ref = head_traj(8)
+    est = noisy_copy(ref, 8, 0.01, 0.01)
+    inverted = est.replace(orientations=est.orientations * [-1, -1, -1, 1])  # world->body by mistake
+    assert check_mirror(inverted, ref).verdict != "mirrored"
+
+
+def test_mirror_check_is_inconclusive_without_evidence():
+    ref = random_traj(21, n=3)
+    assert check_mirror(ref, ref).verdict == "inconclusive"
+    n = 20
+    still = Trajectory(np.arange(n) * 0.1, np.ones((n, 3)), np.tile([0, 0, 0, 1.0], (n, 1)))
+    assert check_mirror(still, still).verdict == "inconclusive"
+
+
+@pytest.mark.real
+def test_real_quest_head_trajectory_mirrored_is_refused(real_dir):
+    d = real_dir / "quest_head_trajectory/data/experiments/linked_tum_paper_manual/traj1_cut"
+    est_a = np.loadtxt(d / "traj1_quest2_to_tool1_cut.txt", comments="#")
+    ref_a = np.loadtxt(d / "traj1_tool1_gt_cut.txt", comments="#")
+    # nearest-time association (the files are already time-synchronised)
+    j = np.clip(np.searchsorted(ref_a[:, 0], est_a[:, 0]), 1, len(ref_a) - 1)
+    j -= (est_a[:, 0] - ref_a[j - 1, 0]) < (ref_a[j, 0] - est_a[:, 0])
+    keep = (np.abs(ref_a[j, 0] - est_a[:, 0]) < 0.02) & np.r_[True, np.diff(j) > 0]
+    est = Trajectory(est_a[keep, 0], est_a[keep, 1:4], est_a[keep, 4:8], name="quest2")
+    ref = Trajectory(ref_a[j[keep], 0], ref_a[j[keep], 1:4], ref_a[j[keep], 4:8], name="tool1")
+    assert len(est) > 1000
+    _, res = align(est, ref, "se3")
+    assert res.mirror_check.verdict == "proper" and res.rmse < 0.05
+    with pytest.raises(AlignmentError, match="MIRRORED"):
+        align(mirrored(est), ref, "se3")
