@@ -458,6 +458,17 @@ def align(est, ref, method="se3", *, n_to_align=None, gravity_axis=None, check_h
 _SEG_COLUMNS = ["segment", "start_idx", "end_idx", "t_start", "t_end", "n_poses", "kind", "reason"]
 
 
+def _step_speeds(est):
+    """Speeds of the steps i -> i+1 (m/s); a repeated timestamp (an associated trajectory may hold
+    a pose twice) gives 0 for a zero step and inf otherwise, without dividing by zero."""
+    step = est.step_lengths()
+    dt = np.diff(est.timestamps)
+    pos = dt > 0
+    v = np.where(step > 0, np.inf, 0.0)
+    v[pos] = step[pos] / dt[pos]
+    return v
+
+
 def segment_tracking(est, *, lost_speed=0.0, min_lost_steps=3, jump_speed=3.0, tracking=None, ok_states=None):
     """Split a trajectory into tracking segments, lost runs and relocalisation jumps.
 
@@ -468,8 +479,9 @@ def segment_tracking(est, *, lost_speed=0.0, min_lost_steps=3, jump_speed=3.0, t
       ``<= lost_speed`` m/s (default: exactly 0, a frozen pose repeated by the tracker). The
       repeated poses ``k+1 .. m+1`` of a run of steps ``k .. m`` are lost; pose ``k`` is the last
       tracked one (a run from step 0 makes pose 0 lost too).
-    - *jump*: a step faster than ``jump_speed`` m/s (relocalisation) outside a lost run starts a
-      new segment at its second pose. ``jump_speed=None`` disables jumps.
+    - *jump*: a step faster than ``jump_speed`` m/s (relocalisation) into a pose that is not
+      lost starts a new segment at that pose (also right after a lost run, the usual case).
+      ``jump_speed=None`` disables jumps.
     - ``tracking`` (optional, shape (N,)): the tracker's own state per pose, replacing the speed
       rule for lost poses. Booleans (True = tracking), or codes with ``ok_states`` the codes that
       mean tracking, e.g. ORB-SLAM3 ``eTrackingState`` OK=2 and OK_KLT=5: ``ok_states=(2, 5)``.
@@ -498,7 +510,7 @@ def segment_tracking(est, *, lost_speed=0.0, min_lost_steps=3, jump_speed=3.0, t
     n = len(est)
     if n == 0:
         return pd.DataFrame({c: [] for c in _SEG_COLUMNS})
-    speeds = est.speeds()
+    speeds = _step_speeds(est)
     lost = np.zeros(n, bool)
     if tracking is not None:
         st = np.asarray(tracking).reshape(-1)
@@ -523,7 +535,7 @@ def segment_tracking(est, *, lost_speed=0.0, min_lost_steps=3, jump_speed=3.0, t
                 lost[(0 if s == 0 else s + 1):e + 1] = True
     jump = np.zeros(n, bool)  # jump[i]: step i-1 -> i is a jump
     if jump_speed is not None and n > 1:
-        jump[1:] = (speeds > jump_speed) & ~lost[1:] & ~lost[:-1]
+        jump[1:] = (speeds > jump_speed) & ~lost[1:]
     start = np.ones(n, bool)
     start[1:] = (lost[1:] != lost[:-1]) | jump[1:]
     starts = np.flatnonzero(start)
@@ -646,6 +658,9 @@ def align_piecewise(est, ref, method="sim3", *, segments=None, min_poses=10, gra
     seg["reason"] = reasons
     seg["scale"] = scales
     seg["rmse_m"] = rmses
+    first = ["segment", "start_idx", "end_idx", "t_start", "t_end", "n_poses", "kind", "status", "reason",
+             "scale", "rmse_m"]
+    seg = seg[[c for c in first if c in seg.columns] + [c for c in seg.columns if c not in first]]
     idx = np.concatenate(index) if index else np.zeros(0, int)
     meta = dict(est.meta)
     meta["aligned_index"] = idx
