@@ -1,8 +1,18 @@
 """xrlab: measure how well XR headsets track their own position.
 
-The short list of names a notebook needs; everything else lives in the submodules.
+The short list of names a notebook needs; everything else lives in the submodules
+(``xrlab.io``, ``xrlab.sync``, ``xrlab.calib``, ``xrlab.align``, ``xrlab.metrics``,
+``xrlab.features``, ``xrlab.stats``, ``xrlab.study``, ``xrlab.plots``, ``xrlab.sim``).
+
+>>> import xrlab                                                     # doctest: +SKIP
+>>> ref = xrlab.read("gt/MetaQuest3_2025-01-01_10-00-00.csv")        # doctest: +SKIP
+>>> est = xrlab.read("xr/MetaQuest3_2025-01-01_10-00-00.csv").in_frame("arkit")  # doctest: +SKIP
+>>> ref_m, est_m = xrlab.associate(ref, est, max_diff=0.05)          # doctest: +SKIP
+>>> est_a, T = xrlab.align(est_m, ref_m, method="se3")               # doctest: +SKIP
+>>> xrlab.ape(ref_m, est_a).stats["rmse"]                            # doctest: +SKIP
 """
 
+from .align import align  # noqa: F401
 from .errors import (  # noqa: F401
     AlignmentError,
     AssociationError,
@@ -12,6 +22,15 @@ from .errors import (  # noqa: F401
     SyncError,
     XrlabError,
 )
+from .io import read, read_with_report  # noqa: F401
+from .metrics import ape, rpe  # noqa: F401
+from .sync.associate import associate  # noqa: F401
 from .trajectory import Trajectory  # noqa: F401
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "Trajectory", "read", "read_with_report", "associate", "align", "ape", "rpe",
+    "XrlabError", "FormatError", "AlignmentError", "AssociationError", "FrameError",
+    "CalibrationError", "SyncError",
+]
