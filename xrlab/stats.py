@@ -1,0 +1,936 @@
+"""Statistics for the analysis layer: correlations with honest uncertainty, OLS, R², Bland–Altman.
+
+The authors' correlation figure is a plain ``np.mean`` of 16 per-scenario Pearson r between
+RPE and trailing-smoothed features, with no uncertainty; the samples are 30 Hz frames, strongly
+autocorrelated, so an i.i.d. p-value or interval would be far too optimistic
+(reference-testbed §3.5, §5 item 12). This module gives every correlation
+
+- a **p-value from the effective sample size** (Bretherton et al. 1999, AR(1) form):
+  ``n_eff = n (1 - ρx ρy) / (1 + ρx ρy)`` with ρ the lag-1 autocorrelations of the two series
+  (of their ranks for Spearman), clipped to ``[2, n]``; the t statistic
+  ``r sqrt((n_eff - 2) / (1 - r²))`` is referred to Student's t with ``n_eff - 2`` d.o.f.;
+- a **confidence interval from a circular block bootstrap** of the (x, y) pairs (percentile
+  interval), blocks of ``block_len`` consecutive samples (default: the Politis–White (2004)
+  automatic circular-block length with the Patton–Politis–White (2009) correction, the maximum
+  of the lengths for x, y and the correlation's influence-function series, clipped to
+  ``[1, min(3 sqrt(n), n / 3)]``); with ``groups`` (e.g. scenarios of a pooled series) blocks
+  never cross a group boundary. ``block_bootstrap=False`` gives the Fisher-z interval with
+  ``n_eff`` instead.
+
+Measured coverage (tests/test_stats_coverage.py, 200 draws of n = 300 bivariate AR(1) pairs,
+φ = 0.6, true ρ = 0.5): block bootstrap ≈ 0.9, the n_eff Fisher interval ≈ 0.94, the naive
+i.i.d. Fisher interval ≈ 0.8. The block bootstrap undercovers somewhat at this n and
+autocorrelation (a known finite-sample bias of block resampling); use ``block_bootstrap=False``
+when the series are close to AR(1).
+
+Everything takes ``nan_policy``: ``"omit"`` (default) drops incomplete pairs and counts them in
+``n_omitted``; ``"raise"`` refuses them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+from scipy import stats as _st
+
+from .errors import XrlabError
+
+__all__ = [
+    "StatsError",
+    "CorrelationResult",
+    "BootstrapResult",
+    "OlsResult",
+    "RSquared",
+    "correlate",
+    "correlation_table",
+    "average_authors_way",
+    "pooled",
+    "adjust_pvalues",
+    "effective_sample_size",
+    "lag1_autocorrelation",
+    "block_length",
+    "fisher_ci",
+    "ols",
+    "r2_regression",
+    "r2_identity",
+    "r_squared",
+    "bland_altman",
+    "bootstrap_ci",
+]
+
+
+class StatsError(XrlabError, ValueError):
+    """Input a statistic cannot use (mismatched lengths, NaN with ``nan_policy='raise'``...)."""
+
+
+# --------------------------------------------------------------------------------------------
+# small helpers
+
+
+def _vec(a, name):
+    v = np.asarray(a, dtype=np.float64)
+    if v.ndim == 0 or sum(d > 1 for d in v.shape) > 1:
+        raise StatsError(f"{name} must be one-dimensional, got shape {v.shape}")
+    return v.reshape(-1)
+
+
+def _pairs(x, y, nan_policy, extra=None):
+    x = _vec(x, "x")
+    y = _vec(y, "y")
+    if len(x) != len(y):
+        raise StatsError(f"x has {len(x)} samples, y has {len(y)}")
+    ok = np.isfinite(x) & np.isfinite(y)
+    n_bad = int((~ok).sum())
+    if n_bad and nan_policy == "raise":
+        raise StatsError(f"{n_bad} pairs with NaN/inf; clean them or use nan_policy='omit'")
+    if nan_policy not in ("omit", "raise"):
+        raise StatsError(f"nan_policy must be 'omit' or 'raise', got {nan_policy!r}")
+    if extra is not None:
+        extra = np.asarray(extra)[ok]
+    return x[ok], y[ok], n_bad, extra
+
+
+def lag1_autocorrelation(x):
+    """Sample lag-1 autocorrelation ``sum (x_t - m)(x_{t+1} - m) / sum (x_t - m)²`` (NaN if constant)."""
+    x = _vec(x, "x")
+    if len(x) < 3:
+        return float("nan")
+    d = x - x.mean()
+    den = float(d @ d)
+    if den <= 0:
+        return float("nan")
+    return float(d[:-1] @ d[1:]) / den
+
+
+def effective_sample_size(x, y):
+    """Bretherton et al. (1999) effective sample size for a correlation of two AR(1)-like series.
+
+    ``n_eff = n (1 - ρx ρy) / (1 + ρx ρy)``, ρ the lag-1 autocorrelations, clipped to ``[2, n]``
+    (negative products would give ``n_eff > n``; they are not rewarded).
+    """
+    x = _vec(x, "x")
+    n = len(x)
+    r1, r2 = lag1_autocorrelation(x), lag1_autocorrelation(y)
+    if not (np.isfinite(r1) and np.isfinite(r2)):
+        return float(n)
+    p = r1 * r2
+    return float(min(max(n * (1.0 - p) / (1.0 + p), 2.0), n))
+
+
+def _autocov(z, max_lag):
+    n = len(z)
+    d = z - z.mean()
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    f = np.fft.rfft(d, nfft)
+    ac = np.fft.irfft(f * np.conj(f), nfft)[: max_lag + 1] / n
+    return ac
+
+
+def _politis_white(z):
+    """Politis–White / Patton–Politis–White circular-block length of one series (float ≥ 1)."""
+    z = np.asarray(z, dtype=np.float64)
+    n = len(z)
+    if n < 8:
+        return 1.0
+    kn = max(5, int(math.ceil(math.sqrt(math.log10(n)))))
+    m_max = int(math.ceil(math.sqrt(n))) + kn
+    ac = _autocov(z, min(m_max + kn, n - 1))
+    if ac[0] <= 0:
+        return 1.0
+    rho = np.abs(ac / ac[0])
+    crit = 2.0 * math.sqrt(math.log10(n) / n)
+    m_hat = None
+    for m in range(0, m_max + 1):
+        window = rho[m + 1: m + 1 + kn]
+        if len(window) == kn and np.all(window < crit):
+            m_hat = m
+            break
+    big_m = m_max if m_hat is None else 2 * max(m_hat, 1)
+    big_m = min(big_m, m_max, len(ac) - 1)
+    k = np.arange(1, big_m + 1)
+    lam = np.where(k / big_m <= 0.5, 1.0, 2.0 * (1.0 - k / big_m))
+    g = 2.0 * np.sum(lam * k * ac[1: big_m + 1])
+    g0 = ac[0] + 2.0 * np.sum(lam * ac[1: big_m + 1])
+    if g0 <= 0:
+        return 1.0
+    d_cb = 4.0 / 3.0 * g0 * g0
+    b = (2.0 * g * g / d_cb) ** (1.0 / 3.0) * n ** (1.0 / 3.0)
+    return float(max(b, 1.0))
+
+
+def block_length(*series, rule="politis_white"):
+    """Block length (samples) for a block bootstrap of statistics of ``series``.
+
+    Parameters
+    ----------
+    *series : array_like (n,)
+        One or more series of the same length; the longest block any of them needs is returned.
+    rule : {"politis_white", "cube_root"}
+        ``politis_white``: automatic circular-block length (Politis & White 2004, corrected by
+        Patton, Politis & White 2009); ``cube_root``: ``ceil(n ** (1/3))``.
+
+    Returns
+    -------
+    int
+        Clipped to ``[1, min(3 sqrt(n), n / 3)]``.
+    """
+    n = len(series[0])
+    b_max = max(1, int(min(3.0 * math.sqrt(n), n / 3.0)))
+    if rule == "cube_root":
+        b = math.ceil(n ** (1.0 / 3.0))
+    elif rule == "politis_white":
+        b = max(_politis_white(s) for s in series)
+    else:
+        raise StatsError(f"rule must be 'politis_white' or 'cube_root', got {rule!r}")
+    return int(min(max(round(b), 1), b_max))
+
+
+def fisher_ci(r, n, alpha=0.05, *, spearman=False):
+    """Fisher-z interval ``tanh(atanh r ± z_{1-α/2} se)``, ``se = sqrt(c / (n - 3))``.
+
+    ``c = 1`` for Pearson, 1.06 for Spearman (Fieller, Hartley & Pearson 1957). ``n`` may be an
+    effective sample size. NaN when ``n <= 3`` or r is NaN.
+    """
+    if not np.isfinite(r) or n <= 3:
+        return float("nan"), float("nan")
+    z = math.atanh(min(max(r, -1 + 1e-15), 1 - 1e-15))
+    se = math.sqrt((1.06 if spearman else 1.0) / (n - 3))
+    q = _st.norm.ppf(1 - alpha / 2)
+    return math.tanh(z - q * se), math.tanh(z + q * se)
+
+
+def _pearson(x, y):
+    dx = x - x.mean()
+    dy = y - y.mean()
+    den = math.sqrt(float(dx @ dx) * float(dy @ dy))
+    if den <= 0:
+        return float("nan")
+    return float(np.clip(float(dx @ dy) / den, -1.0, 1.0))
+
+
+def _group_bounds(groups, n):
+    if groups is None:
+        return [(0, n)]
+    g = np.asarray(groups)
+    if len(g) != n:
+        raise StatsError(f"groups has {len(g)} labels for {n} samples")
+    change = np.flatnonzero(g[1:] != g[:-1]) + 1
+    edges = np.concatenate([[0], change, [n]])
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+
+def _draw_starts(bounds, block_len, n_boot, rng):
+    """Block starts per group: list of (B, k_g) int arrays (circular blocks within the group)."""
+    out = []
+    for a, b in bounds:
+        ng = b - a
+        lg = min(block_len, ng)
+        k = -(-ng // lg)
+        out.append(rng.integers(0, ng, size=(n_boot, k)))
+    return out
+
+
+def _boot_indices(bounds, block_len, starts):
+    """(B, n) resample indices for the given block starts (reference / rank statistics)."""
+    parts = []
+    for (a, b), s in zip(bounds, starts):
+        ng = b - a
+        lg = min(block_len, ng)
+        k = s.shape[1]
+        idx = (s[:, :, None] + np.arange(lg)) % ng  # (B, k, lg)
+        idx = idx.reshape(len(s), k * lg)[:, :ng]
+        parts.append(idx + a)
+    return np.concatenate(parts, axis=1)
+
+
+def _boot_means(z, bounds, block_len, starts, chunk=256):
+    """(B, p) means of the columns of ``z`` (n, p) over each block-bootstrap resample.
+
+    Exactly the mean over :func:`_boot_indices` resamples, computed from cumulative sums of
+    circular blocks (O(B·k) instead of O(B·n)).
+    """
+    n, p = z.shape
+    n_boot = starts[0].shape[0]
+    total = np.zeros((n_boot, p))
+    for (a, b), s in zip(bounds, starts):
+        ng = b - a
+        lg = min(block_len, ng)
+        k = s.shape[1]
+        last = ng - (k - 1) * lg
+        zg = z[a:b]
+        zc = np.vstack([zg, zg[:lg]])
+        c = np.vstack([np.zeros((1, p)), np.cumsum(zc, axis=0)])
+        pos = np.arange(ng)
+        full = c[pos + lg] - c[pos]
+        part = c[pos + last] - c[pos]
+        for i in range(0, n_boot, chunk):
+            ss = s[i:i + chunk]
+            acc = part[ss[:, -1]]
+            if k > 1:
+                acc = acc + full[ss[:, :-1]].sum(axis=1)
+            total[i:i + chunk] += acc
+    return total / n
+
+
+def _r_from_moments(m):
+    mx, my, mxx, myy, mxy = m.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vx = mxx - mx * mx
+        vy = myy - my * my
+        r = (mxy - mx * my) / np.sqrt(vx * vy)
+    r[~((vx > 1e-12) & (vy > 1e-12))] = np.nan
+    return np.clip(r, -1.0, 1.0)
+
+
+def _rowwise_pearson(a, b):
+    da = a - a.mean(axis=1, keepdims=True)
+    db = b - b.mean(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = (da * db).sum(1) / np.sqrt((da * da).sum(1) * (db * db).sum(1))
+    return np.clip(r, -1.0, 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# correlation
+
+
+@dataclass(frozen=True)
+class CorrelationResult:
+    """A correlation coefficient with its uncertainty.
+
+    Attributes
+    ----------
+    r : float
+        Pearson r (``np.corrcoef``) or Spearman ρ (``scipy.stats.spearmanr``).
+    ci_low, ci_high : float
+        ``1 - alpha`` confidence interval (``ci_method``).
+    p_value : float
+        Two-sided, H0: no correlation, from ``n_eff`` (see module docstring).
+    n : int
+        Pairs used.
+    n_eff : float
+        Effective sample size.
+    method : str
+    ci_method : str
+        ``"block_bootstrap"`` or ``"fisher_neff"``.
+    block_len : int or None
+    n_boot : int
+        Bootstrap resamples with a defined r (0 without bootstrap).
+    n_omitted : int
+        Pairs dropped for NaN/inf.
+    """
+
+    r: float
+    ci_low: float
+    ci_high: float
+    p_value: float
+    n: int
+    n_eff: float
+    method: str
+    ci_method: str = "block_bootstrap"
+    block_len: int | None = None
+    n_boot: int = 0
+    n_omitted: int = 0
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def _p_from_neff(r, n_eff):
+    if not np.isfinite(r) or n_eff <= 2:
+        return float("nan")
+    if abs(r) >= 1.0:
+        return 0.0
+    df = n_eff - 2.0
+    t = r * math.sqrt(df / (1.0 - r * r))
+    return float(2.0 * _st.t.sf(abs(t), df))
+
+
+def correlate(x, y, method="pearson", *, block_bootstrap=True, n_boot=2000, block_len=None, alpha=0.05,
+              seed=0, groups=None, nan_policy="omit"):
+    """Correlation of two time series with autocorrelation-aware uncertainty.
+
+    Parameters
+    ----------
+    x, y : array_like (n,)
+        Paired samples in time order (e.g. a smoothed feature and the RPE, one per frame).
+    method : {"pearson", "spearman"}
+    block_bootstrap : bool
+        Interval from a circular block bootstrap (default) or, if False, the Fisher-z interval
+        with ``n_eff``.
+    n_boot : int
+        Bootstrap resamples.
+    block_len : int, "cube_root" or None
+        Block length in samples; ``None``: Politis–White automatic (see module docstring).
+    alpha : float
+        1 - confidence level.
+    seed : int or numpy.random.Generator
+    groups : array_like (n,), optional
+        Labels of contiguous segments (e.g. scenarios of a pooled series): blocks are drawn
+        within each segment, never across a boundary, each segment keeping its length.
+    nan_policy : {"omit", "raise"}
+
+    Returns
+    -------
+    CorrelationResult
+        All NaN (with n) when fewer than 4 pairs or a constant series.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(1)
+    >>> x = rng.standard_normal(500); y = x + rng.standard_normal(500)
+    >>> res = correlate(x, y, n_boot=500)
+    >>> round(res.r, 2), res.ci_low < res.r < res.ci_high
+    (0.65, True)
+    """
+    if method not in ("pearson", "spearman"):
+        raise StatsError(f"method must be 'pearson' or 'spearman', got {method!r}")
+    x, y, n_bad, groups = _pairs(x, y, nan_policy, groups)
+    n = len(x)
+    spearman = method == "spearman"
+    if spearman:
+        x = _st.rankdata(x)
+        y = _st.rankdata(y)
+    r = _pearson(x, y) if n >= 2 else float("nan")
+    nan = float("nan")
+    if n < 4 or not np.isfinite(r):
+        return CorrelationResult(r, nan, nan, nan, n, nan, method, "none", None, 0, n_bad)
+    n_eff = effective_sample_size(x, y)
+    p = _p_from_neff(r, n_eff)
+    if not block_bootstrap:
+        lo, hi = fisher_ci(r, n_eff, alpha, spearman=spearman)
+        return CorrelationResult(r, lo, hi, p, n, n_eff, method, "fisher_neff", None, 0, n_bad)
+    sx = (x - x.mean()) / x.std()
+    sy = (y - y.mean()) / y.std()
+    if block_len is None or block_len == "politis_white":
+        infl = sx * sy - 0.5 * r * (sx * sx + sy * sy)
+        L = block_length(sx, sy, infl)
+    elif block_len == "cube_root":
+        L = block_length(sx, rule="cube_root")
+    else:
+        L = int(block_len)
+        if L < 1:
+            raise StatsError(f"block_len must be ≥ 1, got {block_len!r}")
+    rng = np.random.default_rng(seed)
+    bounds = _group_bounds(groups, n)
+    starts = _draw_starts(bounds, L, int(n_boot), rng)
+    if spearman:
+        reps = []
+        idx_all = _boot_indices(bounds, L, starts)
+        for i in range(0, len(idx_all), 200):
+            idx = idx_all[i:i + 200]
+            reps.append(_rowwise_pearson(_st.rankdata(x[idx], axis=1), _st.rankdata(y[idx], axis=1)))
+        rb = np.concatenate(reps)
+    else:
+        z = np.column_stack([sx, sy, sx * sx, sy * sy, sx * sy])
+        rb = _r_from_moments(_boot_means(z, bounds, L, starts))
+    rb = rb[np.isfinite(rb)]
+    if len(rb) < 10:
+        lo = hi = nan
+    else:
+        lo, hi = (float(v) for v in np.quantile(rb, [alpha / 2, 1 - alpha / 2]))
+    return CorrelationResult(r, lo, hi, p, n, n_eff, method, "block_bootstrap", L, int(len(rb)), n_bad)
+
+
+def adjust_pvalues(p, method="bh"):
+    """Multiple-comparison adjusted p-values; NaN entries are left out of the family and stay NaN.
+
+    Parameters
+    ----------
+    p : array_like
+    method : {"bh", "holm"}
+        Benjamini–Hochberg false-discovery rate, or Holm's step-down family-wise error rate
+        (``statsmodels.stats.multitest.multipletests`` ``fdr_bh`` / ``holm``).
+    """
+    from statsmodels.stats.multitest import multipletests
+
+    names = {"bh": "fdr_bh", "holm": "holm"}
+    if method not in names:
+        raise StatsError(f"method must be 'bh' or 'holm', got {method!r}")
+    p = np.asarray(p, dtype=np.float64)
+    out = np.full(p.shape, np.nan)
+    ok = np.isfinite(p)
+    if ok.any():
+        out[ok] = multipletests(p[ok], method=names[method])[1]
+    return out
+
+
+def _as_list(v):
+    if v is None:
+        return []
+    return [v] if isinstance(v, str) else list(v)
+
+
+def _add_adjusted(table, adjust, family):
+    for m in adjust:
+        col = f"p_{m}"
+        if not family:
+            table[col] = adjust_pvalues(table["p_value"].to_numpy(), m)
+        else:
+            vals = np.full(len(table), np.nan)
+            for idx in table.groupby(family, sort=False, dropna=False).indices.values():
+                vals[idx] = adjust_pvalues(table["p_value"].to_numpy()[idx], m)
+            table[col] = vals
+    return table
+
+
+def _smooth(x, window):
+    from .features.merge import smooth_trailing
+
+    return smooth_trailing(x, window)
+
+
+_RESULT_COLS = ["method", "r", "ci_low", "ci_high", "p_value", "n", "n_eff", "ci_method", "block_len",
+                "n_boot", "n_omitted"]
+
+
+def correlation_table(df, error_col, feature_cols, by=("device", "scenario"), method="pearson", *,
+                      smooth_window=None, adjust=("bh", "holm"), family=None, **correlate_kwargs):
+    """Correlation of an error with each feature, per group (device × scenario by default).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Long format: one row per frame, columns ``by``, the error(s) and the features, rows in
+        time order within each group.
+    error_col : str or list of str
+        Error column(s) (e.g. ``"RPE"``); with several, an ``error`` column names each.
+    feature_cols : sequence of str
+    by : sequence of str
+        Grouping columns; one correlation per group and feature.
+    method : {"pearson", "spearman"}
+    smooth_window : int, optional
+        Smooth each feature (not the error) within its group with the authors' trailing moving
+        average (:func:`xrlab.features.smooth_trailing`) before correlating; the authors used 5.
+    adjust : sequence of {"bh", "holm"}
+        Adds ``p_bh`` / ``p_holm``, adjusted over the family.
+    family : sequence of str, optional
+        Columns that split the table into separate families (default: the whole table is one
+        family, e.g. device × scenario × feature).
+    **correlate_kwargs
+        Passed to :func:`correlate` (``block_bootstrap``, ``n_boot``, ``block_len``, ``alpha``,
+        ``seed``, ``nan_policy``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Tidy: ``by``, [``error``], ``feature``, ``method``, ``r``, ``ci_low``, ``ci_high``,
+        ``p_value``, ``n``, ``n_eff``, ``ci_method``, ``block_len``, ``n_boot``, ``n_omitted``,
+        ``p_bh``, ``p_holm``. ``attrs["by"]`` records the grouping.
+    """
+    by = _as_list(by)
+    errors = _as_list(error_col)
+    feats = _as_list(feature_cols)
+    missing = [c for c in by + errors + feats if c not in df.columns]
+    if missing:
+        raise StatsError(f"columns not in the frame: {missing}")
+    rows = []
+    groups = df.groupby(by, sort=False, dropna=False).indices.items() if by else [((), np.arange(len(df)))]
+    for key, idx in groups:
+        key = key if isinstance(key, tuple) else (key,)
+        sub = df.iloc[idx]
+        for e in errors:
+            yv = sub[e].to_numpy(np.float64)
+            for f in feats:
+                xv = sub[f].to_numpy(np.float64)
+                if smooth_window:
+                    xv = _smooth(xv, smooth_window)
+                res = correlate(xv, yv, method, **correlate_kwargs)
+                row = dict(zip(by, key))
+                if len(errors) > 1:
+                    row["error"] = e
+                row["feature"] = f
+                row.update({k: getattr(res, k) for k in _RESULT_COLS})
+                rows.append(row)
+    cols = by + (["error"] if len(errors) > 1 else []) + ["feature"] + _RESULT_COLS
+    table = pd.DataFrame(rows, columns=cols)
+    table = _add_adjusted(table, adjust, _as_list(family))
+    table.attrs["by"] = by
+    return table
+
+
+def average_authors_way(table, *, over="scenario", value="r", keys=None, ci=True, n_boot=2000, alpha=0.05,
+                        seed=0):
+    """Average per-scenario correlations as the authors did, and a NaN-aware variant.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Output of :func:`correlation_table`.
+    over : str
+        The column averaged over (the authors: the 16 scenarios).
+    value : str
+    keys : sequence of str, optional
+        Grouping of the result (default: ``table.attrs["by"]`` without ``over``, plus ``error``
+        if present, plus ``feature``).
+    ci : bool
+        Add ``nanmean_ci_low/high``: a percentile bootstrap interval of the nanmean treating
+        the scenarios as i.i.d. (they are separate recordings).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``keys``, ``r_mean`` (the authors' ``np.mean``: NaN as soon as one scenario is NaN),
+        ``r_nanmean`` (``np.nanmean``, labelled as such), ``n_groups``, ``n_nan`` and the
+        interval columns.
+    """
+    if keys is None:
+        by = table.attrs.get("by", ["device", over])
+        keys = [c for c in by if c != over] + [c for c in ("error", "feature") if c in table.columns]
+    keys = _as_list(keys)
+    rows = []
+    for key, idx in table.groupby(keys, sort=False, dropna=False).indices.items():
+        key = key if isinstance(key, tuple) else (key,)
+        v = table[value].to_numpy(np.float64)[idx]
+        finite = v[np.isfinite(v)]
+        row = dict(zip(keys, key))
+        row["r_mean"] = float(np.mean(v)) if np.all(np.isfinite(v)) else float("nan")
+        row["r_nanmean"] = float(finite.mean()) if len(finite) else float("nan")
+        row["n_groups"] = int(len(v))
+        row["n_nan"] = int(len(v) - len(finite))
+        if ci:
+            if len(finite) >= 2:
+                b = bootstrap_ci(finite, np.mean, n_boot=n_boot, alpha=alpha, seed=seed)
+                row["nanmean_ci_low"], row["nanmean_ci_high"] = b.ci_low, b.ci_high
+            else:
+                row["nanmean_ci_low"] = row["nanmean_ci_high"] = float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def pooled(df, error_col, feature_cols, by=("device",), group_col="scenario", method="pearson", *,
+           smooth_window=None, adjust=("bh", "holm"), family=None, **correlate_kwargs):
+    """One correlation per ``by`` group and feature over all its scenarios concatenated.
+
+    The authors' pooled variant (printed for AVP only). The block bootstrap draws blocks within
+    each scenario (``groups=group_col``) so that no block spans two recordings; smoothing, if
+    asked for, is applied within each scenario. Note that pooling mixes within- and
+    between-scenario variation (a scenario with high error and dark frames drives r by
+    itself). ``p_bh`` / ``p_holm`` are adjusted over the device × feature family.
+
+    Parameters and result as :func:`correlation_table`, with ``n_groups`` (scenarios pooled).
+    """
+    by = _as_list(by)
+    errors = _as_list(error_col)
+    feats = _as_list(feature_cols)
+    missing = [c for c in by + errors + feats + [group_col] if c not in df.columns]
+    if missing:
+        raise StatsError(f"columns not in the frame: {missing}")
+    rows = []
+    groups = df.groupby(by, sort=False, dropna=False).indices.items() if by else [((), np.arange(len(df)))]
+    for key, idx in groups:
+        key = key if isinstance(key, tuple) else (key,)
+        sub = df.iloc[idx]
+        # keep each scenario contiguous (order of first appearance)
+        labels = sub[group_col].to_numpy()
+        uniq, first = np.unique(labels, return_index=True)
+        order_groups = uniq[np.argsort(first)]
+        pos = np.concatenate([np.flatnonzero(labels == g) for g in order_groups])
+        sub = sub.iloc[pos]
+        labels = labels[pos]
+        bounds = _group_bounds(labels, len(labels))
+        for e in errors:
+            yv = sub[e].to_numpy(np.float64)
+            for f in feats:
+                xv = sub[f].to_numpy(np.float64)
+                if smooth_window:
+                    xv = np.concatenate([_smooth(xv[a:b], smooth_window) for a, b in bounds])
+                res = correlate(xv, yv, method, groups=labels, **correlate_kwargs)
+                row = dict(zip(by, key))
+                if len(errors) > 1:
+                    row["error"] = e
+                row["feature"] = f
+                row.update({k: getattr(res, k) for k in _RESULT_COLS})
+                row["n_groups"] = len(order_groups)
+                rows.append(row)
+    cols = by + (["error"] if len(errors) > 1 else []) + ["feature"] + _RESULT_COLS + ["n_groups"]
+    table = pd.DataFrame(rows, columns=cols)
+    table = _add_adjusted(table, adjust, _as_list(family))
+    table.attrs["by"] = by
+    return table
+
+
+# --------------------------------------------------------------------------------------------
+# regression and agreement
+
+
+@dataclass(frozen=True)
+class OlsResult:
+    """Ordinary least squares fit.
+
+    Attributes
+    ----------
+    r2, r2_adj : float
+        Coefficient of determination and its adjusted version (with an intercept: centred).
+    n, n_omitted : int
+        Rows used / dropped for NaN.
+    coefficients : pandas.DataFrame
+        Tidy: ``term, coef, std_err, t, p_value, ci_low, ci_high``.
+    cov_type : str
+    results : statsmodels RegressionResults
+        The full statsmodels result, for anything else.
+    """
+
+    r2: float
+    r2_adj: float
+    n: int
+    n_omitted: int
+    coefficients: pd.DataFrame
+    cov_type: str
+    results: object
+
+
+def ols(y, X, *, add_constant=True, alpha=0.05, cov_type="nonrobust", hac_maxlags=None, names=None,
+        nan_policy="omit"):
+    """OLS of ``y`` on ``X`` (statsmodels) with a tidy coefficient table.
+
+    Parameters
+    ----------
+    y : array_like (n,)
+    X : array_like (n,) or (n, k), or pandas.DataFrame / Series (names from the columns)
+    add_constant : bool
+        Prepend an intercept column ``const``.
+    alpha : float
+        For the coefficient intervals.
+    cov_type : {"nonrobust", "HC3", "HAC"}
+        ``HAC`` (Newey–West) respects autocorrelated residuals, with ``hac_maxlags`` lags
+        (default ``floor(4 (n / 100) ** (2/9))``).
+    names : sequence of str, optional
+        Regressor names (default ``x0, x1, ...`` or the DataFrame columns).
+    nan_policy : {"omit", "raise"}
+
+    Returns
+    -------
+    OlsResult
+    """
+    import statsmodels.api as sm
+
+    if isinstance(X, pd.Series):
+        names = names or [X.name if X.name is not None else "x0"]
+    if isinstance(X, pd.DataFrame):
+        names = names or [str(c) for c in X.columns]
+    yv = _vec(y, "y")
+    Xv = np.asarray(X, dtype=np.float64)
+    if Xv.ndim == 1:
+        Xv = Xv[:, None]
+    if len(Xv) != len(yv):
+        raise StatsError(f"y has {len(yv)} rows, X has {len(Xv)}")
+    names = list(names) if names is not None else [f"x{i}" for i in range(Xv.shape[1])]
+    if len(names) != Xv.shape[1]:
+        raise StatsError(f"{len(names)} names for {Xv.shape[1]} regressors")
+    ok = np.isfinite(yv) & np.all(np.isfinite(Xv), axis=1)
+    n_bad = int((~ok).sum())
+    if n_bad and nan_policy == "raise":
+        raise StatsError(f"{n_bad} rows with NaN/inf; clean them or use nan_policy='omit'")
+    yv, Xv = yv[ok], Xv[ok]
+    if add_constant:
+        Xv = np.column_stack([np.ones(len(Xv)), Xv])
+        names = ["const"] + names
+    if len(yv) <= Xv.shape[1]:
+        raise StatsError(f"{len(yv)} rows for {Xv.shape[1]} coefficients: not enough data")
+    model = sm.OLS(yv, Xv)
+    if cov_type == "HAC":
+        lags = hac_maxlags if hac_maxlags is not None else int(4 * (len(yv) / 100.0) ** (2.0 / 9.0))
+        res = model.fit(cov_type="HAC", cov_kwds={"maxlags": int(lags)})
+    elif cov_type in ("nonrobust", "HC0", "HC1", "HC2", "HC3"):
+        res = model.fit(cov_type=cov_type)
+    else:
+        raise StatsError(f"cov_type must be 'nonrobust', 'HC0'..'HC3' or 'HAC', got {cov_type!r}")
+    ci = np.asarray(res.conf_int(alpha))
+    coef = pd.DataFrame({
+        "term": names,
+        "coef": np.asarray(res.params),
+        "std_err": np.asarray(res.bse),
+        "t": np.asarray(res.tvalues),
+        "p_value": np.asarray(res.pvalues),
+        "ci_low": ci[:, 0],
+        "ci_high": ci[:, 1],
+    })
+    return OlsResult(float(res.rsquared), float(res.rsquared_adj), int(len(yv)), n_bad, coef, cov_type, res)
+
+
+def r2_regression(y, x, *, nan_policy="omit"):
+    """R² of the least-squares line of ``y`` on ``x`` (with intercept) = Pearson r².
+
+    Symmetric in x and y; says how well *some* affine map of x predicts y, so a biased or
+    mis-scaled x can still score 1.
+    """
+    x, y, _, _ = _pairs(x, y, nan_policy)
+    r = _pearson(x, y) if len(x) >= 2 else float("nan")
+    return r * r
+
+
+def r2_identity(y_true, y_pred, *, nan_policy="omit"):
+    """Coefficient of determination of ``y_pred`` taken as a prediction of ``y_true``.
+
+    ``1 - sum (y_true - y_pred)² / sum (y_true - mean(y_true))²`` (sklearn's ``r2_score``): the
+    identity line is the model, so bias and scale errors lower it; it can be negative, and it
+    is not symmetric.
+    """
+    yt, yp, _, _ = _pairs(y_true, y_pred, nan_policy)
+    if len(yt) < 2:
+        return float("nan")
+    ss_tot = float(((yt - yt.mean()) ** 2).sum())
+    if ss_tot <= 0:
+        return float("nan")
+    return 1.0 - float(((yt - yp) ** 2).sum()) / ss_tot
+
+
+@dataclass(frozen=True)
+class RSquared:
+    """Both R² readings of "R² of AVP-based vs mocap-based errors" (the paper does not say which).
+
+    ``regression``: :func:`r2_regression` (squared Pearson r); ``identity``:
+    :func:`r2_identity` (the AVP-based values used directly as predictions of the
+    mocap-based ones). ``n``: pairs used.
+    """
+
+    regression: float
+    identity: float
+    n: int
+
+
+def r_squared(y_true, y_pred, *, nan_policy="omit"):
+    """:class:`RSquared` of predictions ``y_pred`` (e.g. AVP-GT errors) of ``y_true`` (mocap-GT).
+
+    Examples
+    --------
+    >>> r = r_squared([1.0, 2.0, 3.0, 4.0], [2.0, 3.0, 4.0, 5.0])  # perfect line, biased by +1
+    >>> round(r.regression, 6), round(r.identity, 6)
+    (1.0, 0.2)
+    """
+    yt, yp, _, _ = _pairs(y_true, y_pred, nan_policy)
+    return RSquared(r2_regression(yp, yt), r2_identity(yt, yp), int(len(yt)))
+
+
+def bland_altman(a, b, *, alpha=0.05, limits_sd=1.96, n_eff=None, nan_policy="omit"):
+    """Bland–Altman agreement of two measurements of the same quantity.
+
+    Differences are ``d = a - b``. Bias = mean(d), ``sd`` = std(d, ddof=1), limits of agreement
+    ``bias ± limits_sd · sd``. Intervals (Bland & Altman 1986, 1999): bias ± t·sd/sqrt(n), and
+    each limit ± t·sd·sqrt(1/n + limits_sd² / (2 (n - 1))), t the ``1 - alpha/2`` quantile of
+    Student's t with n - 1 d.o.f. These assume independent pairs; for time series pass an
+    effective sample size ``n_eff`` (e.g. :func:`effective_sample_size` of ``d`` with itself) to
+    use instead of n in the intervals.
+
+    Returns
+    -------
+    dict
+        ``bias, sd, loa_low, loa_high, n, n_eff, n_omitted, bias_ci_low, bias_ci_high,
+        loa_low_ci_low, loa_low_ci_high, loa_high_ci_low, loa_high_ci_high, limits_sd,
+        difference`` (the string ``"a - b"``).
+
+    Examples
+    --------
+    >>> ba = bland_altman([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0])
+    >>> ba["bias"], ba["sd"], ba["loa_low"]
+    (1.0, 0.0, 1.0)
+    """
+    a, b, n_bad, _ = _pairs(a, b, nan_policy)
+    d = a - b
+    n = len(d)
+    nan = float("nan")
+    out = {"difference": "a - b", "n": n, "n_omitted": n_bad, "limits_sd": limits_sd}
+    if n < 2:
+        out.update(bias=float(d.mean()) if n else nan, sd=nan, loa_low=nan, loa_high=nan, n_eff=nan,
+                   bias_ci_low=nan, bias_ci_high=nan, loa_low_ci_low=nan, loa_low_ci_high=nan,
+                   loa_high_ci_low=nan, loa_high_ci_high=nan)
+        return out
+    bias = float(d.mean())
+    sd = float(d.std(ddof=1))
+    ne = float(n if n_eff is None else min(max(n_eff, 2.0), n))
+    t = float(_st.t.ppf(1 - alpha / 2, ne - 1))
+    se_bias = sd / math.sqrt(ne)
+    se_loa = sd * math.sqrt(1.0 / ne + limits_sd ** 2 / (2.0 * (ne - 1.0)))
+    lo, hi = bias - limits_sd * sd, bias + limits_sd * sd
+    out.update(bias=bias, sd=sd, loa_low=lo, loa_high=hi, n_eff=ne,
+               bias_ci_low=bias - t * se_bias, bias_ci_high=bias + t * se_bias,
+               loa_low_ci_low=lo - t * se_loa, loa_low_ci_high=lo + t * se_loa,
+               loa_high_ci_low=hi - t * se_loa, loa_high_ci_high=hi + t * se_loa)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# generic bootstrap
+
+
+@dataclass(frozen=True)
+class BootstrapResult:
+    """Percentile bootstrap interval of a statistic."""
+
+    estimate: float
+    ci_low: float
+    ci_high: float
+    n: int
+    n_boot: int
+    block_len: int
+    n_omitted: int = 0
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def bootstrap_ci(values, statistic=np.mean, *, n_boot=2000, alpha=0.05, block_len=None, seed=0,
+                 nan_policy="omit"):
+    """Percentile bootstrap interval of ``statistic(values)``.
+
+    Parameters
+    ----------
+    values : array_like (n,)
+        E.g. per-scenario means (i.i.d. resampling), or a time series (use ``block_len``).
+    statistic : callable
+        ``statistic(a)`` of a 1-D array; called as ``statistic(resamples, axis=1)`` when it
+        accepts ``axis`` (numpy reductions do), else row by row.
+    n_boot : int
+    alpha : float
+    block_len : None, int or "auto"
+        None or 1: i.i.d. resampling; an int: circular blocks of that many samples; "auto":
+        :func:`block_length` (Politis–White).
+    seed : int or numpy.random.Generator
+    nan_policy : {"omit", "raise"}
+
+    Returns
+    -------
+    BootstrapResult
+
+    Examples
+    --------
+    >>> res = bootstrap_ci([1.0, 2.0, 3.0, 4.0, 5.0], n_boot=1000)
+    >>> res.estimate, res.ci_low <= 3.0 <= res.ci_high
+    (3.0, True)
+    """
+    v = _vec(values, "values")
+    ok = np.isfinite(v)
+    n_bad = int((~ok).sum())
+    if n_bad and nan_policy == "raise":
+        raise StatsError(f"{n_bad} NaN/inf values; clean them or use nan_policy='omit'")
+    v = v[ok]
+    n = len(v)
+    if n == 0:
+        raise StatsError("bootstrap_ci: no finite values")
+    est = float(statistic(v))
+    if block_len is None:
+        L = 1
+    elif block_len == "auto":
+        L = block_length(v)
+    else:
+        L = int(block_len)
+        if L < 1:
+            raise StatsError(f"block_len must be ≥ 1, got {block_len!r}")
+    rng = np.random.default_rng(seed)
+    bounds = [(0, n)]
+    idx = _boot_indices(bounds, min(L, n), _draw_starts(bounds, min(L, n), int(n_boot), rng))
+    samples = v[idx]
+    try:
+        reps = np.asarray(statistic(samples, axis=1), dtype=np.float64)
+        if reps.shape != (len(samples),):
+            raise TypeError
+    except TypeError:
+        reps = np.array([statistic(s) for s in samples], dtype=np.float64)
+    reps = reps[np.isfinite(reps)]
+    lo, hi = (float(q) for q in np.quantile(reps, [alpha / 2, 1 - alpha / 2])) if len(reps) else (np.nan,) * 2
+    return BootstrapResult(est, lo, hi, n, int(len(reps)), L, n_bad)
