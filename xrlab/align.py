@@ -238,9 +238,11 @@ def umeyama_yaw(x, y, axis="z"):
     hy = np.einsum("ij,ij->", yc[:, [a, b]], yc[:, [a, b]]) / n
     sin_part = np.sum(xc[:, a] * yc[:, b] - xc[:, b] * yc[:, a]) / n
     cos_part = np.sum(xc[:, a] * yc[:, a] + xc[:, b] * yc[:, b]) / n
-    if hx <= _EPS or hy <= _EPS or np.hypot(sin_part, cos_part) <= _EPS:
-        tx = np.einsum("ij,ij->", xc, xc) / n
-        ty = np.einsum("ij,ij->", yc, yc) / n
+    tx = np.einsum("ij,ij->", xc, xc) / n
+    ty = np.einsum("ij,ij->", yc, yc) / n
+    # absolute (like umeyama) and rounding-level relative tests
+    if (min(hx, hy) <= _EPS or hx <= 1e3 * _EPS * tx or hy <= 1e3 * _EPS * ty
+            or np.hypot(sin_part, cos_part) <= max(_EPS, 1e3 * _EPS * np.sqrt(hx * hy))):
         what = ("static (all positions equal)" if min(tx, ty) <= _EPS
                 else f"moving only along the gravity axis '{axis}'")
         raise AlignmentError(

@@ -163,6 +163,10 @@ def invert_poses(T):
     return out
 
 
+#: a second singular value below this many eps times the first counts as rank 1 (rounding level)
+_ROUNDING_RANK_TOL = 1e3
+
+
 def umeyama(x, y, with_scale=False):
     """Least-squares similarity ``y ~ c R x + t`` (Umeyama 1991), as evo computes it.
 
@@ -188,7 +192,9 @@ def umeyama(x, y, with_scale=False):
     ------
     AlignmentError
         Fewer than 3 points, or a covariance of rank < 2 (static or collinear points), where
-        the rotation is not determined.
+        the rotation is not determined: evo's test (fewer than two singular values above eps)
+        or a second singular value below 1000 eps times the first (collinear up to rounding,
+        which evo lets through).
 
     Notes
     -----
@@ -210,8 +216,12 @@ def umeyama(x, y, with_scale=False):
     sigma_x = np.einsum("ij,ij->", xc, xc) / n
     cov = yc.T @ xc / n
     U, D, Vt = np.linalg.svd(cov)
-    if np.count_nonzero(D > np.finfo(float).eps) < 2:
-        what = "static (all positions equal)" if np.all(D <= np.finfo(float).eps) else "collinear (motion along one line)"
+    eps = np.finfo(float).eps
+    # evo's absolute test (singular values > eps), plus a relative one: exactly collinear points
+    # leave rounding noise of ~eps * D[0] in D[1], which the absolute test lets through (the
+    # rotation about the line would then be noise)
+    if np.count_nonzero(D > eps) < 2 or D[1] <= _ROUNDING_RANK_TOL * eps * D[0]:
+        what = "static (all positions equal)" if D[0] <= eps else "collinear (motion along one line)"
         raise AlignmentError(
             f"degenerate alignment: the {n} matched positions are {what}, so the rotation is not "
             "determined; record motion in at least two directions, or use align='origin' or 'none'"
