@@ -1,0 +1,479 @@
+"""The ``make reproduce`` machinery: run the numbered notebooks, collect their figures and tables.
+
+A notebook saves what the report should show through two helpers, which work the same in
+JupyterLab and under :func:`run_notebooks`:
+
+* :func:`save_figure` ``(fig, name)`` -> ``<reports>/figures/<name>.png``
+* :func:`save_table` ``(df, name, caption=None, paper_vs_run=False)`` ->
+  ``<reports>/tables/<name>.csv``; tables flagged ``paper_vs_run`` are printed in the summary.
+
+``<reports>`` is :func:`xrlab.config.reports_dir` (``$XRLAB_REPORTS``, default
+``<checkout>/reports``), and a notebook reads its data from :func:`data_root`
+(``$XRLAB_DATA``, default ``<checkout>/data/default``). Each saved file gets a small JSON
+side-car (``<name>.json``: caption, flag, notebook, time), which is how the registrations of
+separately running kernels reach the summary.
+
+:func:`run_notebooks` executes every ``NN_*.ipynb`` in order in a fresh ``python3`` kernel of
+the running interpreter (nbconvert's ExecutePreprocessor), with ``XRLAB_DATA``,
+``XRLAB_REPORTS`` and ``XRLAB_NOTEBOOK`` set, writes ``<reports>/<name>.html``, and then
+``<reports>/summary.md``: one line per notebook (status, time, the failing cell), every
+``paper_vs_run`` table as Markdown, and the list of figures.
+
+Examples
+--------
+In a notebook::
+
+    from xrlab import report, paper
+    fig = plots.overall_comparison(run_df)
+    report.save_figure(fig, "overall_comparison", caption="Paper vs this run")
+    report.save_table(paper.compare_with_paper(run_df), "overall", caption="Overall (cm)",
+                      paper_vs_run=True)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import config
+from .config import data_root, reports_dir  # noqa: F401  (re-exported for notebooks)
+from .errors import XrlabError
+
+__all__ = [
+    "data_root",
+    "reports_dir",
+    "save_figure",
+    "save_table",
+    "NotebookResult",
+    "find_notebooks",
+    "run_notebooks",
+    "write_summary",
+    "markdown_table",
+]
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+_NOTEBOOK = re.compile(r"^\d\d_.*\.ipynb$")
+#: the matplotlib backend notebooks get under run_notebooks (figures appear in the HTML);
+#: not a GUI backend
+INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
+
+
+# ------------------------------------------------------------------------------------------
+# saving from notebooks
+# ------------------------------------------------------------------------------------------
+
+def _check_name(name):
+    name = str(name)
+    if not _NAME.match(name) or name.endswith((".png", ".csv", ".json")):
+        raise XrlabError(f"figure/table name {name!r}: use letters, digits, '_', '-', '.' and no extension "
+                         "(e.g. 'overall_rpe')")
+    return name
+
+
+def _out(out_dir):
+    return Path(out_dir) if out_dir is not None else config.reports_dir()
+
+
+def _sidecar(path, **meta):
+    meta.update({"notebook": os.environ.get(config.NOTEBOOK_ENV) or None, "saved_at": time.time()})
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n", encoding="utf-8")
+
+
+def save_figure(fig, name, *, caption=None, out_dir=None, dpi=150):
+    """Save a figure for the report: ``<reports>/figures/<name>.png`` (PNG, ``dpi``, tight).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    name : str
+        File stem: letters, digits, ``_ - .``; saving the same name again replaces it.
+    caption : str, optional
+        Shown beside the figure in ``summary.md``.
+    out_dir : path, optional
+        Report folder; default :func:`xrlab.config.reports_dir`.
+
+    Returns
+    -------
+    pathlib.Path
+        The PNG written.
+    """
+    from .plots import savefig
+
+    name = _check_name(name)
+    path = savefig(fig, _out(out_dir) / "figures" / f"{name}.png", dpi=dpi)
+    _sidecar(path, kind="figure", name=name, caption=caption, file=path.name)
+    return path
+
+
+def save_table(df, name, caption=None, paper_vs_run=False, *, out_dir=None, index=False):
+    """Save a table for the report: ``<reports>/tables/<name>.csv`` (+ its registration).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Tidy table; units belong in the column names (``value_cm``).
+    name : str
+        File stem (letters, digits, ``_ - .``).
+    caption : str, optional
+        Printed above the table in ``summary.md``.
+    paper_vs_run : bool
+        Print this table in ``summary.md`` (the paper's numbers beside this run's).
+    out_dir : path, optional
+        Report folder; default :func:`xrlab.config.reports_dir`.
+    index : bool
+        Write the frame's index as well (for frames whose index carries the keys).
+
+    Returns
+    -------
+    pathlib.Path
+        The CSV written.
+    """
+    if not isinstance(df, pd.DataFrame):
+        raise XrlabError(f"save_table: expected a pandas DataFrame, got {type(df).__name__}")
+    name = _check_name(name)
+    path = _out(out_dir) / "tables" / f"{name}.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(path, index=index)
+    _sidecar(path, kind="table", name=name, caption=caption, paper_vs_run=bool(paper_vs_run),
+             file=path.name, rows=int(len(df)), columns=[str(c) for c in df.columns])
+    return path
+
+
+def _registered(folder):
+    items = []
+    for meta_path in sorted(Path(folder).glob("*.json")):
+        try:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if (meta_path.parent / meta.get("file", "")).is_file():
+            items.append(meta)
+    return items
+
+
+# ------------------------------------------------------------------------------------------
+# running notebooks
+# ------------------------------------------------------------------------------------------
+
+@dataclass
+class NotebookResult:
+    """What happened to one notebook.
+
+    Attributes
+    ----------
+    name : str
+        Notebook stem (``"01_overall"``).
+    path : pathlib.Path
+        The source notebook.
+    html : pathlib.Path or None
+        The executed notebook as HTML (also written when it failed, up to the failing cell).
+    ok : bool
+    seconds : float
+        Wall time of the execution.
+    failed_cell : int or None
+        1-based index of the failing cell among all cells of the source notebook (an injected
+        parameters cell is not counted).
+    failed_source : str or None
+        The first line of that cell's source.
+    error : str or None
+        Exception name and message (the cell's traceback is in the HTML).
+    figures, tables : list of str
+        Names registered by this notebook.
+    """
+
+    name: str
+    path: Path
+    html: Path | None = None
+    ok: bool = False
+    seconds: float = 0.0
+    failed_cell: int | None = None
+    failed_source: str | None = None
+    error: str | None = None
+    figures: list = field(default_factory=list)
+    tables: list = field(default_factory=list)
+
+    def describe(self) -> str:
+        """One line: ``[ok] 01_overall  12.3 s`` or ``[FAILED] ... cell 4 (...): KeyError: ...``."""
+        if self.ok:
+            return f"[ok]     {self.name}  {self.seconds:.1f} s"
+        where = f"cell {self.failed_cell}" if self.failed_cell else "before the first cell"
+        src = f" `{self.failed_source}`" if self.failed_source else ""
+        return f"[FAILED] {self.name}  {self.seconds:.1f} s  {where}{src}: {self.error}"
+
+
+def find_notebooks(notebook_dir=None):
+    """The numbered notebooks ``NN_*.ipynb`` in ``notebook_dir``, sorted by name."""
+    d = Path(notebook_dir) if notebook_dir is not None else config.notebooks_dir()
+    if not d.is_dir():
+        raise XrlabError(f"notebook folder {d} does not exist; pass --notebooks DIR")
+    return sorted(p for p in d.iterdir() if p.is_file() and _NOTEBOOK.match(p.name))
+
+
+@contextmanager
+def _environ(updates):
+    old = {k: os.environ.get(k) for k in updates}
+    os.environ.update({k: str(v) for k, v in updates.items()})
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _inject_parameters(nb, parameters):
+    """Insert a cell assigning ``parameters`` after the cell tagged ``parameters`` (papermill's
+    convention; at the top when there is none). Returns the inserted index or None."""
+    import nbformat
+
+    if not parameters:
+        return None
+    for k in parameters:
+        if not str(k).isidentifier():
+            raise XrlabError(f"parameter name {k!r} is not a Python identifier")
+    src = "# Parameters injected by xrlab.report.run_notebooks\n" + "".join(
+        f"{k} = {v!r}\n" for k, v in parameters.items())
+    cell = nbformat.v4.new_code_cell(src)
+    cell.metadata["tags"] = ["injected-parameters"]
+    at = 0
+    for i, c in enumerate(nb.cells):
+        if "parameters" in c.get("metadata", {}).get("tags", []):
+            at = i + 1
+            break
+    nb.cells.insert(at, cell)
+    return at
+
+
+def _kernel_env(data, out, name):
+    env = {config.DATA_ENV: str(data), config.REPORTS_ENV: str(out), config.NOTEBOOK_ENV: name,
+           "MPLBACKEND": INLINE_BACKEND}
+    # the kernel must import the same xrlab as this process, installed or not
+    pkg_parent = str(Path(__file__).resolve().parents[1])
+    paths = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if pkg_parent not in paths:
+        env["PYTHONPATH"] = os.pathsep.join([pkg_parent] + paths)
+    return env
+
+
+def _clean(out):
+    for sub, exts in (("figures", (".png", ".json")), ("tables", (".csv", ".json"))):
+        for p in (out / sub).glob("*"):
+            if p.is_file() and p.suffix in exts:
+                p.unlink()
+
+
+def run_notebooks(notebook_dir=None, out_dir=None, data_root=None, parameters=None, timeout=600, *,
+                  kernel_name="python3", clean=True, progress=None):
+    """Execute the numbered notebooks top to bottom and write the HTML report and ``summary.md``.
+
+    Parameters
+    ----------
+    notebook_dir : path, optional
+        Folder of ``NN_*.ipynb`` (default :func:`xrlab.config.notebooks_dir`). Each runs with
+        its own folder as working directory.
+    out_dir : path, optional
+        Report folder (default :func:`xrlab.config.reports_dir`): ``<name>.html``,
+        ``figures/``, ``tables/``, ``summary.md``.
+    data_root : path, optional
+        Dataset root passed to the notebooks as ``$XRLAB_DATA`` (default
+        :func:`xrlab.config.data_root`).
+    parameters : dict, optional
+        Values injected after each notebook's ``parameters`` cell (``name = repr(value)``).
+    timeout : float
+        Seconds allowed per cell.
+    kernel_name : str
+        Jupyter kernel; ``python3`` is the running interpreter's ipykernel.
+    clean : bool
+        Remove the previous run's figures and tables from ``out_dir`` first, so the summary
+        lists only what this run produced.
+    progress : callable, optional
+        Called with one line of text per notebook as it starts and ends (e.g. ``print``).
+
+    Returns
+    -------
+    list of NotebookResult
+        In execution order. A failed notebook does not stop the others; check ``ok``.
+
+    Raises
+    ------
+    XrlabError
+        If the folder holds no numbered notebook.
+    """
+    import nbformat
+    from nbconvert import HTMLExporter
+    from nbconvert.preprocessors import ExecutePreprocessor
+
+    notebooks = find_notebooks(notebook_dir)
+    if not notebooks:
+        raise XrlabError(f"no numbered notebooks (NN_*.ipynb) in {notebook_dir or config.notebooks_dir()}")
+    out = _out(out_dir).resolve()
+    data = Path(data_root if data_root is not None else config.data_root()).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    if clean:
+        _clean(out)
+    say = progress or (lambda line: None)
+    results = []
+    started = datetime.now(timezone.utc)
+    for path in notebooks:
+        name = path.stem
+        res = NotebookResult(name=name, path=path)
+        say(f"[run]    {name} ...")
+        nb = nbformat.read(path, as_version=4)
+        injected = _inject_parameters(nb, parameters)
+        current = {"index": None}
+        ep = ExecutePreprocessor(timeout=timeout, kernel_name=kernel_name, allow_errors=False,
+                                 on_cell_start=lambda cell, cell_index: current.update(index=cell_index))
+        t0 = time.perf_counter()
+        try:
+            with _environ(_kernel_env(data, out, name)):
+                ep.preprocess(nb, {"metadata": {"path": str(path.parent.resolve())}})
+            res.ok = True
+        except Exception as exc:  # noqa: BLE001 - any failure (cell error, timeout, dead or missing
+            # kernel) is recorded against this notebook and reported; the others still run
+            res.ok = False
+            res.error = _error_text(exc)
+            idx = current["index"]
+            if idx is not None:
+                cell = nb.cells[idx]
+                res.failed_source = (cell.source.strip().splitlines() or [""])[0][:100]
+                if injected is not None and idx == injected:
+                    res.failed_cell, res.failed_source = None, "injected parameters"
+                else:
+                    res.failed_cell = idx + 1 - (1 if injected is not None and idx > injected else 0)
+        res.seconds = time.perf_counter() - t0
+        try:
+            body, _ = HTMLExporter().from_notebook_node(nb)
+            res.html = out / f"{name}.html"
+            res.html.write_text(body, encoding="utf-8")
+        except Exception as exc:  # noqa: BLE001 - a failed export must not hide the run's result
+            res.error = (res.error + "; " if res.error else "") + f"HTML export failed: {_error_text(exc)}"
+        res.figures = [m["name"] for m in _registered(out / "figures") if m.get("notebook") == name]
+        res.tables = [m["name"] for m in _registered(out / "tables") if m.get("notebook") == name]
+        say(res.describe())
+        results.append(res)
+    write_summary(out, results, data_root=data, started=started)
+    return results
+
+
+def _error_text(exc):
+    ename = getattr(exc, "ename", None)
+    evalue = getattr(exc, "evalue", None)
+    if ename:
+        return f"{ename}: {evalue}".strip()
+    text = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return f"{type(exc).__name__}: {text[0] if text else ''}"
+
+
+# ------------------------------------------------------------------------------------------
+# summary.md
+# ------------------------------------------------------------------------------------------
+
+def _fmt(v):
+    if isinstance(v, (float, np.floating)):
+        if not np.isfinite(v):
+            return "" if np.isnan(v) else str(v)
+        if v != 0 and (abs(v) >= 1e5 or abs(v) < 1e-3):
+            return f"{v:.3e}"
+        return f"{v:.4g}" if abs(v) < 1000 else f"{v:.0f}"
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return ""
+    if v is pd.NA:
+        return ""
+    return str(v).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(df, *, max_rows=60):
+    """A GitHub-flavoured Markdown table of ``df`` (floats to 4 significant digits).
+
+    Rows beyond ``max_rows`` are left out and the omission is stated under the table.
+    """
+    cols = [str(c) for c in df.columns]
+    lines = ["| " + " | ".join(_fmt(c) for c in cols) + " |",
+             "|" + "|".join("---:" if pd.api.types.is_numeric_dtype(df[c]) else "---" for c in df.columns) + "|"]
+    for row in df.head(max_rows).itertuples(index=False):
+        lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+    if len(df) > max_rows:
+        lines.append(f"\n*{len(df) - max_rows} more rows not shown.*")
+    return "\n".join(lines)
+
+
+def write_summary(out_dir, results, *, data_root=None, started=None):
+    """Write ``<out_dir>/summary.md`` from the results and the registered tables and figures.
+
+    Every table saved with ``paper_vs_run=True`` is printed (generated from its CSV, with its
+    caption); the other tables are linked; every figure is listed with its caption and embedded
+    as an image link. Returns the path written.
+    """
+    out = Path(out_dir)
+    results = list(results)
+    order = {r.name: i for i, r in enumerate(results)}
+
+    def _key(meta):
+        return (order.get(meta.get("notebook"), len(order)), meta.get("saved_at", 0.0), meta.get("name", ""))
+
+    tables = sorted(_registered(out / "tables"), key=_key)
+    figures = sorted(_registered(out / "figures"), key=_key)
+    n_fail = sum(not r.ok for r in results)
+    from . import __version__
+
+    lines = ["# xrlab reproduction report", ""]
+    when = (started or datetime.now(timezone.utc)).strftime("%Y-%m-%d %H:%M UTC")
+    lines += [f"- run: {when}, xrlab {__version__}, Python {sys.version.split()[0]}"]
+    if data_root is not None:
+        lines += [f"- data: `{data_root}`"]
+    status = "all notebooks ran" if n_fail == 0 else f"**{n_fail} of {len(results)} notebooks FAILED**"
+    lines += [f"- {status}; total {sum(r.seconds for r in results):.1f} s", "", "## Notebooks", "",
+              "| notebook | status | time (s) | report | figures | tables |", "|---|---|---:|---|---:|---:|"]
+    for r in results:
+        html = f"[{r.html.name}]({r.html.name})" if r.html else ""
+        st = "ok" if r.ok else "FAILED"
+        lines.append(f"| {r.name} | {st} | {r.seconds:.1f} | {html} | {len(r.figures)} | {len(r.tables)} |")
+    failed = [r for r in results if not r.ok]
+    if failed:
+        lines += ["", "## Failures", ""]
+        for r in failed:
+            where = f"cell {r.failed_cell}" if r.failed_cell else "before the first cell"
+            src = f" (`{_fmt(r.failed_source)}`)" if r.failed_source else ""
+            lines.append(f"- **{r.name}**: {where}{src}: {_fmt(r.error)}; see "
+                         f"[{r.html.name if r.html else r.name}]({r.html.name if r.html else ''})")
+    shown = [m for m in tables if m.get("paper_vs_run")]
+    lines += ["", "## Paper vs this run", ""]
+    if not shown:
+        lines.append("*No table was saved with `paper_vs_run=True`.*")
+    for m in shown:
+        title = m.get("caption") or m["name"]
+        src = f" ({m['notebook']})" if m.get("notebook") else ""
+        lines += [f"### {title}", "", f"`tables/{m['file']}`{src}", ""]
+        try:
+            df = pd.read_csv(out / "tables" / m["file"])
+            lines += [markdown_table(df), ""]
+        except (OSError, ValueError, pd.errors.ParserError) as exc:
+            lines += [f"*could not read the table: {exc}*", ""]
+    other = [m for m in tables if not m.get("paper_vs_run")]
+    if other:
+        lines += ["## Other tables", ""]
+        lines += [f"- [`tables/{m['file']}`](tables/{m['file']})" + (f": {m['caption']}" if m.get("caption") else "")
+                  + (f" ({m['notebook']})" if m.get("notebook") else "") for m in other]
+        lines.append("")
+    lines += ["## Figures", ""]
+    if not figures:
+        lines.append("*No figure was saved.*")
+    for m in figures:
+        cap = m.get("caption") or m["name"]
+        nbk = f" ({m['notebook']})" if m.get("notebook") else ""
+        lines += [f"**{_fmt(cap)}**{nbk}: `figures/{m['file']}`", "", f"![{_fmt(cap)}](figures/{m['file']})", ""]
+    path = out / "summary.md"
+    path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
+    return path
