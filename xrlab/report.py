@@ -23,7 +23,7 @@ Examples
 --------
 In a notebook::
 
-    from xrlab import report, paper
+    from xrlab import paper, plots, report
     fig = plots.overall_comparison(run_df)
     report.save_figure(fig, "overall_comparison", caption="Paper vs this run")
     report.save_table(paper.compare_with_paper(run_df), "overall", caption="Overall (cm)",
