@@ -352,7 +352,9 @@ def test_frames_of_opposite_handedness_are_refused_naming_the_conversion():
     for method in ("se3", "sim3", "yaw", "origin", "none"):
         with pytest.raises(AlignmentError, match=r"est\.in_frame\('arkit'\)") as ei:
             align(est, ref, method)
-        assert "(x, y, z) -> (x, y, -z)" in str(ei.value) and "left-handed" in str(ei.value)
+        msg = str(ei.value)
+        assert "(x, y, z) -> (x, y, -z)" in msg
+        assert "'unity' convention (left-handed)" in msg and "'arkit' (right-handed)" in msg
     # converting first fixes it, exactly
     out, res = align(est.in_frame("arkit"), ref, "se3")
     assert res.rmse < 1e-12 and res.mirror_check.verdict == "proper"

@@ -53,7 +53,9 @@ def handedness(name):
     _check(name)
     if name == UNKNOWN:
         return UNKNOWN
-    return "right" if np.linalg.det(FRAMES[name]) > 0 else "left"
+    # the common (right, up, forward) basis is itself left-handed (right x up = forward), so a
+    # convention whose axes have det +1 in it is left-handed, det -1 right-handed
+    return "left" if np.linalg.det(FRAMES[name]) > 0 else "right"
 
 
 def conversion_matrix(src, dst):
