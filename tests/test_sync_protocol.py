@@ -1,0 +1,308 @@
+"""UDP time-sync protocol (xrlab.sync.protocol): messages, estimators, loopback and an impaired relay.
+
+Clock convention in these tests: the server serves ``time.time``; a device's clock is
+``time.time() - true_offset``, so ``t_reference = t_device + true_offset``.
+"""
+
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from xrlab.errors import SyncError
+from xrlab.sync import protocol as P
+from xrlab.sync.protocol import OffsetEstimate, SyncClient, SyncPacket, SyncServer
+from xrlab.sync.relay import PathImpairment, UdpRelay
+
+
+def device_clock(true_offset):
+    return lambda: time.time() - true_offset
+
+
+# --------------------------------------------------------------------------- messages
+def test_authors_message_formats():
+    assert P.registration_message("AppleVisionPro", "10.197.1.2") == b"AppleVisionPro:10.197.1.2"
+    assert P.parse_registration(b"MagicLeap2:10.197.190.79") == ("MagicLeap2", "10.197.190.79")
+    assert P.timestamp_message(1706706034.25) == struct.pack("<d", 1706706034.25)
+    assert len(P.timestamp_message(0.0)) == 8
+    assert P.parse_timestamp(struct.pack("<d", 12.5)) == 12.5
+    msg = P.start_collection_message(["AppleVisionPro", "SensorCollector", "MagicLeap2"])
+    assert msg == b"Start Collection: ['AppleVisionPro', 'MagicLeap2']"
+    assert P.STOP_SYNC == b"Stop Sync" and P.STOP_COLLECTION == b"Stop Collection"
+    assert P.END_COLLECTION == b"End Collection"
+    assert (P.DEFAULT_SERVER_PORT, P.DEFAULT_DEVICE_PORT, P.DEFAULT_LOGGER_PORT) == (6666, 8888, 10000)
+    assert (P.AUTHORS_STREAM_DURATION_S, P.AUTHORS_STREAM_INTERVAL_S, P.AUTHORS_BEACON_INTERVAL_S) == (8.0, 0.1, 1.0)
+
+
+@pytest.mark.parametrize("bad", [b"", b"hello", b"Name:", b"Name:300.1.2.3", b":1.2.3.4", b"a b:1.2.3.4",
+                                 b"\xff\xfe:1.2.3.4", b"N" * 200 + b":1.2.3.4", b"Stop Sync"])
+def test_parse_registration_rejects(bad):
+    with pytest.raises(ValueError):
+        P.parse_registration(bad)
+
+
+def test_packet_roundtrip_and_rejections():
+    p = SyncPacket(P.KIND_REQUEST, 7, 0xDEADBEEF, "Quest3", 1.5, 2.5, 3.5)
+    raw = p.pack()
+    assert len(raw) == P.PACKET_SIZE == 56
+    assert raw[:4] == b"XRTS" and raw[4] == 1
+    assert SyncPacket.unpack(raw) == p
+    cases = {
+        "bad_size": raw[:-1],
+        "bad_version": raw[:4] + bytes([9]) + raw[5:],
+        "bad_kind": raw[:5] + bytes([42]) + raw[6:],
+        "bad_magic": b"XXXX" + raw[4:],
+        "bad_value": raw[:32] + struct.pack("<d", float("nan")) + raw[40:],
+    }
+    for reason, data in cases.items():
+        with pytest.raises(P.PacketError) as ei:
+            SyncPacket.unpack(data)
+        assert ei.value.reason == reason
+
+
+# --------------------------------------------------------------------------- estimators
+def test_ntp_formula_and_asymmetry():
+    off, d_up, d_down, proc = 5.0, 0.002, 0.008, 0.0003
+    t1 = np.array([100.0, 101.0])
+    t2 = t1 + off + d_up
+    t3 = t2 + proc
+    t4 = t3 - off + d_down
+    o, d = P.ntp_offsets(t1, t2, t3, t4)
+    np.testing.assert_allclose(o, off + (d_up - d_down) / 2, atol=1e-9)
+    np.testing.assert_allclose(d, d_up + d_down, atol=1e-9)
+
+
+def test_authors_estimators():
+    diffs = np.array([10.0, 1.0, 2.0, 3.0, 4.0])  # odd count: Swift suffix(from: count/2) = last 3
+    assert P.offset_last_half_mean(diffs).offset_s == pytest.approx(3.0)
+    assert P.offset_last_half_mean(diffs).n_samples == 3
+    assert P.offset_mean(diffs).offset_s == pytest.approx(4.0)
+    assert P.offset_median(diffs).offset_s == pytest.approx(3.0)
+    assert P.offset_trimmed_mean(diffs, 0.2).offset_s == pytest.approx(3.0)
+    with pytest.raises(SyncError):
+        P.offset_mean([])
+    with pytest.raises(SyncError):
+        P.offset_trimmed_mean(diffs, 0.6)
+
+
+def test_lowest_delay_estimator_ignores_queued_samples():
+    rng = np.random.default_rng(0)
+    true = 0.25
+    delay = 0.010 + rng.exponential(0.01, 200)  # queueing adds delay ...
+    extra = delay - 0.010
+    down = extra * rng.uniform(0.6, 1.0, 200)  # ... mostly on the downlink (a busy device)
+    offsets = true + ((extra - down) - down) / 2  # each sample's asymmetry error
+    est = P.offset_lowest_delay(offsets, delay, k=8)
+    assert abs(est.offset_s - true) < 5e-4
+    assert abs(P.offset_mean(offsets).offset_s - true) > 1e-3  # a plain mean is pulled away
+    assert est.details["max_error_bound_s"] == pytest.approx(delay.min() / 2)
+    assert est.method == "lowest_delay_median" and est.n_samples == 8
+    assert est.to_reference(1.0) == pytest.approx(1.0 + est.offset_s)
+    with pytest.raises(SyncError):
+        P.offset_lowest_delay([1.0, 2.0], [0.1])
+
+
+# --------------------------------------------------------------------------- loopback
+@pytest.mark.timeout(30)
+def test_ntp_on_loopback_recovers_injected_offset():
+    true = 3.25
+    with SyncServer(port=0) as srv, SyncClient(srv.address, clock=device_clock(true), name="Quest3") as c:
+        est = c.ntp_sync(n=30, interval=0.005)
+        assert isinstance(est, OffsetEstimate)
+        assert abs(est.offset_s - true) < 1e-3
+        assert est.rtt_s is not None and 0 <= est.rtt_s < 0.05
+        assert est.details["received"] == 30
+        time.sleep(0.2)
+        rep = [r for r in srv.results if r["method"] == "ntp"]
+        assert rep and rep[-1]["name"] == "Quest3" and rep[-1]["offset_s"] == pytest.approx(est.offset_s)
+        st = srv.stats()
+        assert st["ntp_requests"] == st["ntp_replies"] == 30 and st["reports"] == 1
+        assert st["received"] == sum(st.get(k, 0) for k in P.DISPOSITIONS)
+
+
+@pytest.mark.timeout(30)
+def test_authors_exact_addressing_to_device_port():
+    # reply_to="message": the stream goes to (ip in the registration, device_port), as the authors'
+    dev_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    dev_sock.bind(("127.0.0.1", 0))
+    device_port = dev_sock.getsockname()[1]
+    dev_sock.close()
+    true = -0.75
+    with SyncServer(port=0, device_port=device_port, reply_to="message", stream_duration=0.6,
+                    stream_interval=0.05, logger_address=None) as srv:
+        with SyncClient(srv.address, clock=device_clock(true), bind=("127.0.0.1", device_port),
+                        name="AppleVisionPro") as c:
+            est = c.authors_sync(averaging="last_half")
+        assert est.method == "last_half_mean" and est.details["stop_received"]
+        assert len(est.details["diffs_s"]) == 12  # 0.6 s / 0.05 s
+        assert est.n_samples == 6
+        assert abs(est.offset_s - true) < 2e-3  # loopback: the one-way delay is tiny
+        assert srv.clients()[0]["status"] == "synced"
+
+
+@pytest.mark.timeout(30)
+def test_registration_naming_another_host_is_refused():
+    with SyncServer(port=0, device_port=9, reply_to="message", logger_address=None) as srv:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.sendto(b"Evil:10.1.2.3", srv.address)
+        s.close()
+        _wait(lambda: srv.stats().get("ip_mismatch", 0) == 1)
+        assert srv.stats()["clients"] == 0 and srv.stats().get("stream_packets", 0) == 0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(40)
+def test_authors_real_timing_8s_every_100ms():
+    """The authors' exact schedule: 80 timestamps over 8 s, then one 'Stop Sync'."""
+    true = 1706706034.0  # device on boot time, server on Unix time
+    with SyncServer(port=0, reply_to="source", logger_address=None) as srv:
+        with SyncClient(srv.address, clock=device_clock(true), name="AppleVisionPro") as avp, \
+                SyncClient(srv.address, clock=device_clock(true), name="MagicLeap2") as ml2:
+            out = {}
+            th = threading.Thread(target=lambda: out.setdefault("ml2", ml2.authors_sync(averaging="all")))
+            th.start()
+            out["avp"] = avp.authors_sync(averaging="last_half")
+            th.join(20)
+        for key, method in (("avp", "last_half_mean"), ("ml2", "mean")):
+            est = out[key]
+            assert est.method == method and est.details["stop_received"]
+            assert len(est.details["diffs_s"]) == 80
+            assert abs(est.offset_s - true) < 2e-3
+        assert srv.stats()["stream_packets"] == 160 and srv.stats()["streams_completed"] == 2
+
+
+@pytest.mark.timeout(40)
+def test_many_clients_at_once():
+    offsets = [0.1 * i - 0.3 for i in range(6)]
+    results, errors = {}, []
+
+    def run(i, kind):
+        try:
+            with SyncClient(srv.address, clock=device_clock(offsets[i]), name=f"dev{i}") as c:
+                results[i] = (c.ntp_sync(n=40, interval=0.01) if kind == "ntp"
+                              else c.authors_sync(averaging="all"))
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    with SyncServer(port=0, reply_to="source", stream_duration=1.0, stream_interval=0.05,
+                    logger_address=None) as srv:
+        threads = [threading.Thread(target=run, args=(i, "ntp" if i % 2 else "authors")) for i in range(6)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(20)
+        assert not errors, errors
+        assert len(results) == 6
+        for i, est in results.items():
+            assert abs(est.offset_s - offsets[i]) < 3e-3, (i, est)
+        st = srv.stats()
+        assert st["streams_completed"] == 3 and st["ntp_replies"] == 120
+
+
+@pytest.mark.timeout(30)
+def test_collection_control_messages():
+    logger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    logger.bind(("127.0.0.1", 0))
+    logger.settimeout(2.0)
+    try:
+        with SyncServer(port=0, reply_to="source", stream_duration=0.2, stream_interval=0.05,
+                        logger_address=logger.getsockname()) as srv:
+            with SyncClient(srv.address, name="AppleVisionPro") as a, SyncClient(srv.address, name="SensorCollector") as s:
+                a.authors_sync()
+                s.authors_sync()
+                _wait(lambda: srv.stats().get("streams_completed", 0) == 2)
+                assert srv.begin_collection() == ["AppleVisionPro", "SensorCollector"]
+                assert logger.recv(1024) == b"Start Collection: ['AppleVisionPro']"
+                assert srv.end_collection() == 2
+                assert a.wait_for(P.STOP_COLLECTION, timeout=2.0)
+                assert s.wait_for(P.STOP_COLLECTION, timeout=2.0)
+                assert logger.recv(1024) == b"End Collection"
+            # begin refuses while a device is still streaming
+            with SyncClient(srv.address, name="Late") as late:
+                late._sock.sendto(P.registration_message("Late", "127.0.0.1"), srv.address)
+                _wait(lambda: any(c["status"] == "streaming" for c in srv.clients()))
+                with pytest.raises(SyncError, match="still syncing"):
+                    srv.begin_collection()
+    finally:
+        logger.close()
+
+
+@pytest.mark.timeout(20)
+def test_client_errors_are_clear():
+    # nothing listening: no reply at all
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    dead = s.getsockname()
+    s.close()
+    with SyncClient(dead) as c:
+        with pytest.raises(SyncError, match="no reply"):
+            c.ntp_sync(n=3, interval=0.01, timeout=0.2)
+        with pytest.raises(SyncError, match="no timestamp"):
+            c.authors_sync(timeout=0.3, beacon_interval=0.1)
+    with pytest.raises(SyncError, match="reply_to"):
+        SyncServer(port=0, reply_to="nowhere")
+
+
+# --------------------------------------------------------------------------- through the relay
+def _relay_run(up, down, true, *, n=400, interval=0.005, k=6, authors=True, seed=1):
+    with SyncServer(port=0, reply_to="source", stream_duration=2.0, stream_interval=0.05,
+                    logger_address=None) as srv, \
+            UdpRelay(srv.address, up=up, down=down, seed=seed) as relay:
+        with SyncClient(relay.address, clock=device_clock(true), name="Quest3") as c:
+            ntp = c.ntp_sync(n=n, interval=interval, k=k, timeout=0.5)
+        auth = None
+        if authors:
+            with SyncClient(relay.address, clock=device_clock(true), name="AppleVisionPro") as c:
+                auth = c.authors_sync(averaging="last_half")
+        counters = dict(relay.counters, mean_lateness_ms=relay.mean_lateness * 1e3,
+                        max_lateness_ms=relay.lateness_max * 1e3)
+        return ntp, auth, counters
+
+
+@pytest.mark.timeout(40)
+def test_relay_delay_jitter_loss_reorder_ntp_within_half_ms_authors_off_by_one_way():
+    true = 12.345
+    path = dict(delay=0.005, jitter=0.003, loss=0.10, reorder=0.05, reorder_s=0.01)
+    ntp, auth, counters = _relay_run(PathImpairment(**path), PathImpairment(**path), true)
+    err_ntp = ntp.offset_s - true
+    err_auth = auth.offset_s - true
+    print(f"\nrelay 5 ms +-3 ms 10% loss: NTP-style error {err_ntp * 1e3:+.3f} ms (rtt {ntp.rtt_s * 1e3:.2f} ms, "
+          f"{ntp.details['received']}/{ntp.details['sent']} replies); authors' AVP error {err_auth * 1e3:+.3f} ms "
+          f"({auth.n_samples} samples); relay {counters}")
+    # the impairments really happened
+    assert counters["up_dropped"] > 0 and counters["down_dropped"] > 0 and counters["up_reordered"] > 0
+    assert 0.6 * 400 < ntp.details["received"] < 0.95 * 400
+    assert ntp.rtt_s > 0.009
+    # the improved exchange: within 0.5 ms
+    assert abs(err_ntp) <= 0.5e-3
+    # the authors' stream: biased by about the one-way delay (5 ms), the device seeming behind
+    # (the lower bound leaves room for the relay's and the threads' own scheduling latency)
+    assert -9e-3 < err_auth < -3.5e-3
+    # the worst case NTP cannot rule out: half the lowest round trip, (5 - 3) ms each way / 2
+    assert ntp.details["max_error_bound_s"] > 1.9e-3
+
+
+@pytest.mark.timeout(40)
+def test_relay_asymmetric_delay_gives_half_the_asymmetry():
+    true = -0.5
+    up, down = PathImpairment(delay=0.002, jitter=0.0005), PathImpairment(delay=0.008, jitter=0.0005)
+    ntp, auth, counters = _relay_run(up, down, true, n=200)
+    err = ntp.offset_s - true
+    print(f"\nrelay 2 ms up / 8 ms down: NTP-style error {err * 1e3:+.3f} ms (theory -3.000 ms); "
+          f"authors' error {(auth.offset_s - true) * 1e3:+.3f} ms (theory -8 ms); relay lateness "
+          f"mean {counters['mean_lateness_ms']:.3f} ms, max {counters['max_lateness_ms']:.3f} ms")
+    # offset = true + (d_up - d_down) / 2 = true - 3 ms: NTP cannot see the asymmetry
+    assert err == pytest.approx(-3e-3, abs=0.5e-3)
+    assert -12e-3 < auth.offset_s - true < -7e-3  # the authors' bias is the downlink delay
+
+
+def _wait(cond, timeout=3.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    raise AssertionError("condition not met in time")
