@@ -421,7 +421,8 @@ def test_no_false_alarm_on_noisy_proper_trajectories(seed, kind):
         if kind == "planar_pure_yaw":  # genuinely ambiguous: never decided
             assert mc.verdict == "inconclusive"
         align(est, ref, "sim3")
-        align(est, ref, "yaw", gravity_axis="y") if kind != "3d" else None
+        if kind != "3d":
+            align(est, ref, "yaw", gravity_axis="y")
 
 
 def test_mirror_check_is_decisive_on_clean_3d_data_both_ways():

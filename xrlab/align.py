@@ -16,6 +16,7 @@ Units: seconds, metres, radians; quaternions ``x y z w``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -440,7 +441,7 @@ def align(est, ref, method="se3", *, n_to_align=None, gravity_axis=None, check_h
     elif method == "scale":
         _, _, c = umeyama(x, y, with_scale=True)
     elif method == "origin":
-        T = ref.poses()[0] @ invert_poses(est.poses()[0])
+        T = ref[:1].poses()[0] @ invert_poses(est[:1].poses()[0])
         R, t, n_used = T[:3, :3], T[:3, 3], 1
     elif method == "yaw":
         R, t = umeyama_yaw(x, y, _gravity_axis(est, ref, gravity_axis))
@@ -449,11 +450,11 @@ def align(est, ref, method="se3", *, n_to_align=None, gravity_axis=None, check_h
         mc = check_mirror(est, ref)
         if mc.verdict == "mirrored":
             _refuse_mirror(est, ref, mc)
-    result = AlignmentResult(method, R, np.asarray(t, dtype=float), float(c), int(n_used), 0.0, mc)
+    result = AlignmentResult(method, R, np.asarray(t, dtype=float), float(c), int(n_used), np.nan, mc)
     aligned = result.apply(est)
     d = ref.positions[:m] - aligned.positions[:m]
     rmse = float(np.sqrt(np.einsum("ij,ij->", d, d) / m))
-    return aligned, AlignmentResult(method, R, result.translation, float(c), int(n_used), rmse, mc)
+    return aligned, dataclasses.replace(result, rmse=rmse)
 
 
 # ------------------------------------------------------------------------------------ piecewise
