@@ -10,6 +10,11 @@ import os
 
 def pytest_configure(config):
     os.environ.setdefault("MPLBACKEND", "Agg")
+    if config.getoption("--nbmake", default=False):
+        # notebooks run under nbmake save their figures and tables here, not into reports/
+        from xrlab.testing import project_root
+
+        os.environ.setdefault("XRLAB_REPORTS", str(project_root() / "build" / "test-reports"))
     if config.getoption("--nbmake", default=False) and not os.environ.get("XRLAB_DATA"):
         from xrlab.testing import ensure_test_dataset
 

@@ -1,0 +1,219 @@
+"""The Apple Vision Pro as ground truth (paper section 6): score a target device against motion
+capture and against a ground truth derived from the AVP's own tracking, and measure how well
+the two agree.
+
+The case-study rig holds the target (XR2U) rigidly on the AVP, both with markers
+(``AVPGT_<Motion>_Featurerich_50/data0/``). The AVP-derived truth of the target is
+``T_avpworld,target(t) = T_avpworld,avp(t) @ T_avp,target``, where the fixed AVP-to-target
+transform ``T_avp,target`` comes from a calibration on the rig:
+
+``method="mocap"`` (default)
+    from the two marker bodies and the dataset's extrinsics:
+    ``T_avp,target = X_avp^-1 (T_W,M_avp^-1 T_W,M_target) X_target``, averaged over the
+    calibration recordings' time (the rig is rigid, so the mean is the estimate; its spread is
+    reported);
+``method="devices"``
+    from the two device trajectories alone (:func:`xrlab.calib.calibrate_devices`, no motion
+    capture: what a lab without one would do), on the case-study recording named by
+    ``calibration_recording`` (default the rotate one).
+
+The paper reports R^2 = 0.830 (RPE) and 0.387 (APE) without saying at which granularity; we
+compute per timestamp, per 1-second window and per trajectory, and both R^2 definitions of
+:mod:`xrlab.stats` (regression line; identity line).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import io as _io
+from . import paper as _paper
+from .errors import XrlabError
+from .extrinsics import ensure_calibration
+from .rotations import invert_poses, pq_from_poses, quat_from_matrix
+from .study import AUTHORS, WAYS, score_trajectory
+from .trajectory import Trajectory
+
+__all__ = ["rig_transform_from_mocap", "avp_derived_truth", "case_study_errors", "agreement_table", "run_case_study"]
+
+
+def _mean_pose(T):
+    """Chordal mean of ``(N, 4, 4)`` rigid poses: mean translation, SVD-projected mean rotation."""
+    R = T[:, :3, :3].mean(axis=0)
+    U, _, Vt = np.linalg.svd(R)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    out = np.eye(4)
+    out[:3, :3] = U @ D @ Vt
+    out[:3, 3] = T[:, :3, 3].mean(axis=0)
+    return out
+
+
+def rig_transform_from_mocap(gt_avp, gt_target, X_avp, X_target, *, max_diff=0.005):
+    """The target device's pose in the AVP device frame, from both marker bodies.
+
+    Parameters
+    ----------
+    gt_avp, gt_target : Trajectory
+        Vicon poses of the two marker bodies (same clock).
+    X_avp, X_target : ndarray (4, 4)
+        Marker-to-device extrinsics (``T_marker,device``) of the AVP and of the target.
+
+    Returns
+    -------
+    T : ndarray (4, 4)
+        ``T_avp,target``.
+    spread : dict
+        ``translation_std_m`` (3) and ``rotation_std_deg`` over the samples used.
+    """
+    from .rotations import rotation_angle
+    from .sync.associate import associate
+
+    a, b = associate(gt_avp, gt_target, max_diff=max_diff)
+    rel = invert_poses(a.poses()) @ b.poses()              # T_Mavp,Mtarget per sample
+    T_all = invert_poses(X_avp)[None] @ rel @ X_target[None]
+    T = _mean_pose(T_all)
+    dev = invert_poses(T)[None] @ T_all
+    spread = {"translation_std_m": T_all[:, :3, 3].std(axis=0).tolist(),
+              "rotation_std_deg": float(np.degrees(np.sqrt(np.mean(rotation_angle(dev[:, :3, :3]) ** 2)))),
+              "n": int(len(T_all))}
+    return T, spread
+
+
+def avp_derived_truth(avp_est, T_avp_target, *, name="AVP-derived"):
+    """The target's ground truth from the AVP's own trajectory: ``T_avp(t) @ T_avp,target``."""
+    return avp_est.transform(T_avp_target, right=True).replace(name=name)
+
+
+def _load_case(rec, extrinsics, target):
+    avp_id = "AVP"
+    for dev in (avp_id, target):
+        if dev not in rec.device_files or dev not in rec.gt_files:
+            raise XrlabError(f"{rec.path}: the case study needs xr/ and gt/ files of AVP and {target}")
+    gt_avp = _io.read(rec.gt_files[avp_id], format="vicon")
+    gt_t = _io.read(rec.gt_files[target], format="vicon")
+    avp = _io.read(rec.device_files[avp_id], format=rec.device_format(avp_id))
+    tgt = _io.read(rec.device_files[target], format=rec.device_format(target))
+    avp = avp.in_frame("arkit") if avp.frame == "unity" else avp
+    tgt = tgt.in_frame("arkit") if tgt.frame == "unity" else tgt
+    return gt_avp, gt_t, avp, tgt
+
+
+def case_study_errors(root, *, target="XR2U", settings=AUTHORS, method="mocap", calibration_recording=None,
+                      progress=False):
+    """Per-timestamp errors of the target against mocap and against the AVP-derived truth.
+
+    Returns
+    -------
+    errors : pandas.DataFrame
+        ``recording motion metric source t value_m`` with ``source`` in ``{"mocap", "avp"}``.
+    rig : dict
+        The AVP-to-target transform used (4x4 list), the method and its spread.
+    """
+    root = Path(root)
+    recs = [r for r in _io.discover(root) if r.kind == "case_study"]
+    if not recs:
+        raise XrlabError(f"{root}: no AVPGT_<Motion>_... case-study recordings")
+    extrinsics, _ = ensure_calibration(root, progress=progress)
+    for dev in ("AVP", target):
+        if dev not in extrinsics:
+            raise XrlabError(f"{root}: calibration.json has no entry for {dev}")
+    X = {d: (extrinsics[d].extrinsic if settings.extrinsic == "full" else extrinsics[d].translation_only)
+         for d in ("AVP", target)}
+    loaded = {r.name: (r, _load_case(r, extrinsics, target)) for r in recs}
+    if method == "mocap":
+        Ts, spreads = [], []
+        for _name, (_r, (gt_avp, gt_t, _a, _t)) in loaded.items():
+            T, sp = rig_transform_from_mocap(gt_avp, gt_t, X["AVP"], X[target])
+            Ts.append(T)
+            spreads.append(sp)
+        T_rig = _mean_pose(np.stack(Ts))
+        rig = {"method": "mocap", "T_avp_target": T_rig.tolist(), "per_recording": spreads}
+    elif method == "devices":
+        from .calib import calibrate_devices
+
+        names = sorted(loaded)
+        pick = calibration_recording or next((n for n in names if "rot" in n.lower()), names[0])
+        _r, (_ga, _gt, avp, tgt) = loaded[pick]
+        cal = calibrate_devices(avp, tgt)
+        T_rig = np.asarray(cal.extrinsic)
+        rig = {"method": "devices", "recording": pick, "T_avp_target": T_rig.tolist(),
+               "residual_rmse_m": float(cal.residual_rmse_m)}
+    else:
+        raise XrlabError(f"method must be 'mocap' or 'devices', got {method!r}")
+    frames = []
+    for name, (rec, (gt_avp, gt_t, avp, tgt)) in sorted(loaded.items()):
+        truth_mocap = gt_t.transform(X[target], right=True)
+        truth_avp = avp_derived_truth(avp, T_rig)
+        motion = _paper.canonical_motion(rec.motion) if rec.motion else name
+        for source, ref in (("mocap", truth_mocap), ("avp", truth_avp)):
+            a, p, _info = score_trajectory(ref, tgt, settings, device=target)
+            for metric, res in (("APE", a), ("RPE", p)):
+                frames.append(pd.DataFrame({"recording": name, "motion": motion, "metric": metric, "source": source,
+                                            "t": np.asarray(res.timestamps_est, float),
+                                            "value_m": np.asarray(res.errors, float)}))
+    return pd.concat(frames, ignore_index=True), rig
+
+
+def _paired(errors, metric, granularity, window_s=1.0, tolerance_s=0.02):
+    """Pair mocap-based and AVP-based errors: per timestamp (target stamps matched within
+    ``tolerance_s``), per ``window_s`` window, or per trajectory (recording means)."""
+    rows = []
+    for rec, g in errors[errors["metric"] == metric].groupby("recording"):
+        m = g[g["source"] == "mocap"].sort_values("t")[["t", "value_m", "motion"]]
+        a = g[g["source"] == "avp"].sort_values("t")[["t", "value_m"]]
+        if granularity == "trajectory":
+            rows.append(pd.DataFrame({"recording": [rec], "motion": m["motion"].iloc[:1].to_numpy(),
+                                      "mocap_m": [m["value_m"].mean()], "avp_m": [a["value_m"].mean()]}))
+            continue
+        j = pd.merge_asof(m, a, on="t", direction="nearest", tolerance=tolerance_s, suffixes=("_mocap", "_avp"))
+        j = j.dropna(subset=["value_m_avp"])
+        j = j.rename(columns={"value_m_mocap": "mocap_m", "value_m_avp": "avp_m"}).assign(recording=rec)
+        if granularity == "window":
+            j["window"] = np.floor((j["t"] - j["t"].iloc[0]) / window_s).astype(int)
+            j = j.groupby(["recording", "motion", "window"], as_index=False)[["mocap_m", "avp_m"]].mean()
+        elif granularity != "timestamp":
+            raise XrlabError(f"granularity must be timestamp, window or trajectory, got {granularity!r}")
+        rows.append(j)
+    return pd.concat(rows, ignore_index=True)
+
+
+def agreement_table(errors, *, granularities=("timestamp", "window", "trajectory"), window_s=1.0):
+    """R^2 (regression and identity), Pearson r, Bland-Altman bias and limits, for APE and RPE at
+    each granularity, beside the paper's R^2.
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        ``metric granularity n r2_regression r2_identity r bias_cm loa_low_cm loa_high_cm paper_r2``.
+    paired : dict[(metric, granularity), DataFrame]
+        The paired values behind each row (for the agreement plots).
+    """
+    from .stats import bland_altman, r2_identity, r2_regression
+
+    out, paired = [], {}
+    for metric in ("RPE", "APE"):
+        for gran in granularities:
+            p = _paired(errors, metric, gran, window_s=window_s)
+            paired[(metric, gran)] = p
+            x, y = p["mocap_m"].to_numpy(), p["avp_m"].to_numpy()
+            ba = bland_altman(y, x)
+            out.append({"metric": metric, "granularity": gran, "n": len(p),
+                        "r2_regression": float(r2_regression(y, x)), "r2_identity": float(r2_identity(x, y)),
+                        "r": float(np.corrcoef(x, y)[0, 1]) if len(p) > 2 else np.nan,
+                        "bias_cm": 100 * float(ba["bias"]), "loa_low_cm": 100 * float(ba["loa_low"]),
+                        "loa_high_cm": 100 * float(ba["loa_high"]),
+                        "paper_r2": _paper.CASE_STUDY.get(f"r2_{metric.lower()}", np.nan)})
+    return pd.DataFrame(out), paired
+
+
+def run_case_study(root, *, target="XR2U", way="authors", method="mocap"):
+    """Everything the case-study notebook shows: errors, the agreement table, the rig transform,
+    and which granularity reproduces the paper's R^2 more closely (smallest total |delta R^2|)."""
+    errors, rig = case_study_errors(root, target=target, settings=WAYS[way], method=method)
+    table, paired = agreement_table(errors)
+    d = table.assign(delta=(table["r2_regression"] - table["paper_r2"]).abs()).groupby("granularity")["delta"].sum()
+    return {"errors": errors, "table": table, "paired": paired, "rig": rig,
+            "closest_granularity": str(d.idxmin())}

@@ -1,0 +1,205 @@
+"""The dataset's calibration file: per-device extrinsics used for scoring.
+
+A testbed dataset carries one ``calibration.json`` at its root::
+
+    {"source": "...", "devices": {"MQ3": {"extrinsic": [[4x4]], "lever_arm_m": [x, y, z],
+                                          "lever_arm_translation_only_m": [x, y, z],
+                                          "time_offset_s": 0.0, ...}, ...}}
+
+- ``extrinsic`` is ``T_MD``, the device frame's pose in the device's marker rigid-body frame
+  (the full 6-DoF calibration), so the device-centred ground truth is
+  ``T_W,marker(t) @ extrinsic``;
+- ``lever_arm_translation_only_m`` is the authors' model (rotation fixed to identity,
+  reference-testbed.md 3.6), used by the authors' way of scoring;
+- ``time_offset_s`` (``t_reference = t_device + offset``) is a constant clock correction if the
+  calibration found one that holds for the whole dataset (usually 0: every recording is
+  synchronised on its own).
+
+For the authors' dataset the file holds their published offsets (:data:`AUTHORS_LEVER_ARMS_M`,
+written by :func:`write_authors_calibration`). For a simulated dataset it holds the result of
+xrlab's own calibration on the simulator's ``Calib_<Device>`` recordings
+(:func:`calibrate_dataset`) -- never the simulator's truth.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FormatError, XrlabError
+
+__all__ = [
+    "CALIBRATION_FILE",
+    "AUTHORS_LEVER_ARMS_M",
+    "DeviceExtrinsics",
+    "read_calibration",
+    "write_calibration",
+    "write_authors_calibration",
+    "calibrate_dataset",
+    "ensure_calibration",
+]
+
+CALIBRATION_FILE = "calibration.json"
+
+#: The authors' hard-coded calibration results (metres, in the marker frame; rotation identity),
+#: ``software/calibration/utils.py:get_traj_from_gt`` (reference-testbed.md 3.6). ORB3 is the
+#: RealSense on the AVP's markers; ``AVP->XR2U`` is their AVP-as-ground-truth offset.
+AUTHORS_LEVER_ARMS_M = {
+    "MQ3": (0.024, 0.074, -0.130),
+    "AVP": (0.060, 0.070, -0.132),
+    "XR2U": (0.054, 0.020, -0.120),
+    "ML2": (0.065, 0.033, -0.084),
+    "HL2": (0.056, 0.048, -0.045),
+    "ORB3": (-0.064, 0.044, 0.056),
+}
+AUTHORS_AVP_TO_XR2U_M = (0.010, 0.094, -0.060)
+
+
+def _translation(t):
+    T = np.eye(4)
+    T[:3, 3] = t
+    return T
+
+
+@dataclass
+class DeviceExtrinsics:
+    """One device's entry of the calibration file (see the module docstring for conventions)."""
+
+    device: str
+    extrinsic: np.ndarray
+    lever_arm_translation_only_m: np.ndarray
+    time_offset_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def lever_arm_m(self):
+        """Translation of :attr:`extrinsic`: the device origin in the marker frame, metres."""
+        return self.extrinsic[:3, 3].copy()
+
+    @property
+    def translation_only(self):
+        """``[I | lever_arm_translation_only_m]``, the authors' model, as a 4x4."""
+        return _translation(self.lever_arm_translation_only_m)
+
+    def to_dict(self):
+        return {
+            "extrinsic": np.asarray(self.extrinsic).tolist(),
+            "lever_arm_m": self.lever_arm_m.tolist(),
+            "lever_arm_translation_only_m": np.asarray(self.lever_arm_translation_only_m).tolist(),
+            "time_offset_s": float(self.time_offset_s),
+            **self.info,
+        }
+
+
+def read_calibration(path_or_root):
+    """Read ``calibration.json`` (or the one at a dataset root) -> ``(dict[device, DeviceExtrinsics], source)``.
+
+    Raises
+    ------
+    FormatError
+        Missing file, bad JSON, or an entry without a 4x4 ``extrinsic``.
+    """
+    p = Path(path_or_root)
+    if p.is_dir():
+        p = p / CALIBRATION_FILE
+    if not p.exists():
+        raise FormatError(p, None, "no calibration file; run xrlab.extrinsics.calibrate_dataset(root) on a "
+                                   "simulated dataset, or write_authors_calibration(root) for the authors' one")
+    try:
+        doc = json.loads(p.read_text())
+    except json.JSONDecodeError as exc:
+        raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    out = {}
+    for dev, entry in (doc.get("devices") or {}).items():
+        try:
+            X = np.asarray(entry["extrinsic"], dtype=float)
+            assert X.shape == (4, 4)
+        except (KeyError, AssertionError, TypeError, ValueError):
+            raise FormatError(p, None, f"device {dev!r}: 'extrinsic' must be a 4x4 list of lists") from None
+        t_only = np.asarray(entry.get("lever_arm_translation_only_m", X[:3, 3]), dtype=float)
+        info = {k: v for k, v in entry.items()
+                if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s")}
+        out[dev] = DeviceExtrinsics(dev, X, t_only, float(entry.get("time_offset_s", 0.0)), info)
+    return out, doc.get("source", "")
+
+
+def write_calibration(root, extrinsics, source):
+    """Write ``calibration.json`` at ``root`` from ``{device: DeviceExtrinsics}``; returns its path."""
+    p = Path(root) / CALIBRATION_FILE
+    doc = {"source": source, "convention": "extrinsic = T_marker_device; t_reference = t_device + time_offset_s",
+           "devices": {d: e.to_dict() for d, e in sorted(extrinsics.items())}}
+    p.write_text(json.dumps(doc, indent=2) + "\n")
+    return p
+
+
+def write_authors_calibration(root):
+    """Write the authors' published lever arms (rotation identity) as the dataset's calibration file."""
+    ext = {d: DeviceExtrinsics(d, _translation(t), np.asarray(t, float), 0.0, {"method": "authors' grid search (published)"})
+           for d, t in AUTHORS_LEVER_ARMS_M.items()}
+    return write_calibration(root, ext, "authors' published offsets (reference-testbed.md 3.6)")
+
+
+def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
+    """Full and translation-only calibration of one Calib_<Device> recording (module level: picklable)."""
+    from . import io
+    from .calib import calibrate
+
+    ref = io.read(gt_path, format="vicon")
+    dev = io.read(dev_path, format=dev_format)
+    if dev.frame == "unity":
+        dev = dev.in_frame("arkit")
+    full = calibrate(ref, dev, rotation=True, time_offset="estimate")
+    t_only = calibrate(ref, dev, rotation=False, time_offset=full.time_offset_s)
+    info = {
+        "method": "xrlab.calib.calibrate (hand-eye + robust least squares) on " + Path(rec_path).parent.name,
+        "rotation_deg": float(full.rotation_deg) if hasattr(full, "rotation_deg") else None,
+        "residual_rmse_m": float(full.residual_rmse_m),
+        "n_pairs": int(full.n_pairs),
+        "recording_time_offset_s": float(full.time_offset_s),
+        "translation_only_residual_rmse_m": float(t_only.residual_rmse_m),
+    }
+    return DeviceExtrinsics(device, np.asarray(full.extrinsic), np.asarray(t_only.extrinsic)[:3, 3], 0.0, info)
+
+
+def calibrate_dataset(root, *, executor=None, progress=True):
+    """Calibrate every device that has a ``Calib_<Device>`` recording and write ``calibration.json``.
+
+    The time offset is estimated per calibration recording (and recorded in the entry as
+    ``recording_time_offset_s``) but not carried over: each recording is synchronised on its own,
+    so the file's ``time_offset_s`` is 0.
+
+    ORB3 has no calibration recording of its own; its ground truth is ``gt/gt_ORB.csv``, which
+    already carries the RealSense lever arm on the AVP's markers.
+
+    Returns
+    -------
+    dict[str, DeviceExtrinsics]
+    """
+    from .io import discover
+
+    recs = [r for r in discover(root) if r.kind == "calibration"]
+    if not recs:
+        raise XrlabError(f"{root}: no Calib_<Device> recordings to calibrate from")
+    jobs = []
+    for r in recs:
+        dev = r.device or (r.devices[0] if r.devices else None)
+        if dev is None or dev not in r.device_files or dev not in r.gt_files:
+            raise XrlabError(f"{r.path}: calibration recording lacks a device log or its Vicon file")
+        jobs.append((str(r.path), dev, str(r.gt_files[dev]), str(r.device_files[dev]), r.device_format(dev)))
+    from ._parallel import map_jobs
+
+    results = map_jobs(_calibrate_one, jobs, executor=executor, progress=progress, desc="calibrating")
+    ext = {e.device: e for e in results}
+    write_calibration(root, ext, "xrlab.calib on the dataset's Calib_<Device> recordings")
+    return ext
+
+
+def ensure_calibration(root, *, executor=None, progress=True):
+    """The dataset's calibration, computing it first (simulated datasets) when the file is missing."""
+    p = Path(root) / CALIBRATION_FILE
+    if not p.exists():
+        calibrate_dataset(root, executor=executor, progress=progress)
+    return read_calibration(p)

@@ -1,0 +1,442 @@
+"""Whole-dataset scoring: every scenario folder and device of a testbed dataset into one tidy
+DataFrame, and the paper's tables from it.
+
+Two ways of scoring, each labelled in every output:
+
+``authors``
+    The testbed's exact settings (reference-testbed.md 3.2-3.4): ground truth = the device's
+    Vicon rigid body right-multiplied by the translation-only lever arm; nearest-time
+    association within 0.05 s; one SE(3) Umeyama fit per device trajectory, piecewise Sim(3)
+    across tracking loss for ORB3 (whose stamps are first end-aligned to the ground truth);
+    APE = point distance per pose; RPE = evo's ``point_distance`` over 0.1 m of path with all
+    pairs; the statistic is the **mean** (the authors' "RMSE" columns are means); the overall
+    table is the unweighted mean of the 16 per-scenario means, AVP and ORB3 from group S2 only.
+``sound``
+    What the paper's text describes, done carefully: the full 6-DoF extrinsic, the ground truth
+    interpolated (lerp + slerp) at the device's stamps after a data-driven clock-offset
+    estimate, one SE(3) fit for every system (ORB3 included), RPE as the translation of the
+    relative-pose error over 0.1 m sub-trajectories (all pairs), both mean and RMSE, both
+    groups, and bootstrap confidence intervals over scenarios.
+
+Units: every ``value_m`` is metres; ``value_cm`` is the same number in centimetres for tables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import io as _io
+from . import paper as _paper
+from ._parallel import map_jobs
+from .align import align, align_piecewise
+from .errors import XrlabError
+from .extrinsics import ensure_calibration
+from .metrics import ape, rpe
+from .sync.associate import associate
+
+__all__ = [
+    "ScoringSettings",
+    "AUTHORS",
+    "SOUND",
+    "WAYS",
+    "StudyResult",
+    "score_trajectory",
+    "score_recording",
+    "score_dataset",
+    "overall_table",
+    "scenario_table",
+    "factor_changes",
+    "effect_counts",
+    "quoted_comparison",
+]
+
+STATISTICS = ("mean", "rmse", "median", "std", "max", "n")
+
+
+@dataclass(frozen=True)
+class ScoringSettings:
+    """How to score one device trajectory (see the module docstring for the two presets).
+
+    Attributes
+    ----------
+    name : str
+        Label written in every output row (``"authors"``, ``"sound"``).
+    extrinsic : {"translation_only", "full"}
+        Which calibration of the dataset's ``calibration.json`` moves the marker pose to the device.
+    association : {"nearest", "interpolate"}
+    max_diff_s : float
+        Association tolerance, seconds.
+    estimate_offset : bool
+        Estimate each recording's residual clock offset from the motion (``xrlab.sync.offset``)
+        and use it in the association.
+    rpe_relation : str
+        ``"point_distance"`` (authors) or ``"trans"`` (the relative-pose translation error).
+    rpe_delta_m : float
+        Sub-trajectory length, metres of path (0.1 m in the paper).
+    orb_alignment : {"piecewise_sim3", "se3"}
+    orb_end_align : bool
+        Shift ORB3's stamps by ``gt_last - orb_last`` (the authors' clock hack).
+    """
+
+    name: str
+    extrinsic: str = "translation_only"
+    association: str = "nearest"
+    max_diff_s: float = 0.05
+    estimate_offset: bool = False
+    rpe_relation: str = "point_distance"
+    rpe_delta_m: float = 0.1
+    orb_alignment: str = "piecewise_sim3"
+    orb_end_align: bool = True
+
+
+AUTHORS = ScoringSettings("authors")
+SOUND = ScoringSettings("sound", extrinsic="full", association="interpolate", estimate_offset=True,
+                        rpe_relation="trans", orb_alignment="se3", orb_end_align=False)
+WAYS = {"authors": AUTHORS, "sound": SOUND}
+
+
+@dataclass
+class StudyResult:
+    """The output of :func:`score_dataset`.
+
+    Attributes
+    ----------
+    scores : pandas.DataFrame
+        Tidy: one row per recording x device x way x metric x statistic, with columns
+        ``recording kind group motion environment pace_bpm scenario scenario_id device way metric
+        statistic value_m value_cm``. ``scenario`` is ``"R-FL-50"`` style, ``scenario_id`` ``"R-FL"``.
+    errors : pandas.DataFrame
+        Per-pose (APE) and per-pair (RPE, at the pair's end pose) errors of the ways listed in
+        ``keep_errors``: ``recording group scenario device way metric t value_m`` (``t`` on the
+        reference clock, seconds).
+    log : pandas.DataFrame
+        One row per recording x device x way: poses matched, offsets used, ORB segments, problems.
+    """
+
+    scores: pd.DataFrame
+    errors: pd.DataFrame
+    log: pd.DataFrame
+
+
+# --------------------------------------------------------------------------- one trajectory
+def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0, tracking=None):
+    """Score one device trajectory against its device-centred ground truth.
+
+    Parameters
+    ----------
+    ref : Trajectory
+        Ground truth of the device centre (marker pose times the extrinsic), right-handed.
+    est : Trajectory
+        The device's poses, right-handed (Unity logs converted with ``in_frame("arkit")``).
+    settings : ScoringSettings
+    device : str, optional
+        ``"ORB3"`` switches to the ORB alignment settings.
+    offset_s : float
+        Clock offset used for matching (``t_reference = t_device + offset_s``).
+    tracking : array_like, optional
+        Per-pose tracking states of ``est`` (ORB ``TrackMode``) for the piecewise alignment.
+
+    Returns
+    -------
+    ape_result, rpe_result : MetricResult
+    info : dict
+        ``n_ref n_est n_matched`` and, for piecewise alignment, ``segments`` (DataFrame).
+    """
+    method = "interpolate" if settings.association == "interpolate" else "nearest"
+    kw = {"max_gap": 0.1} if method == "interpolate" else {}
+    r, e = associate(ref, est, max_diff=settings.max_diff_s, offset=offset_s, method=method, **kw)
+    info = {"n_ref": len(ref), "n_est": len(est), "n_matched": len(r)}
+    if device == "ORB3" and settings.orb_alignment == "piecewise_sim3":
+        e_al, segments = align_piecewise(e, r, "sim3", check_handedness=False)
+        info["segments"] = segments
+        if len(e_al) < len(e):  # failed or lost segments are left out, never replaced by the truth
+            keep = np.isin(e.timestamps, e_al.timestamps)
+            r = r[keep]
+            e = e[keep]
+        e = e_al
+        info["n_segments"] = int(len(segments))
+        info["n_failed_segments"] = int((segments["status"] == "failed").sum())
+    else:
+        e, _ = align(e, r, "se3", check_handedness=False)
+    a = ape(r, e, relation="point_distance")
+    p = rpe(r, e, delta=settings.rpe_delta_m, delta_unit="m", all_pairs=True, relation=settings.rpe_relation)
+    return a, p, info
+
+
+def _stats_rows(result, metric):
+    s = result.stats
+    return [(metric, k, float(s[k]) if k != "n" else float(s["n"])) for k in STATISTICS]
+
+
+# --------------------------------------------------------------------------- one recording
+def _load_device(rec, dev, extrinsics, settings):
+    """(device-centred ground truth, right-handed estimate, tracking states or None)."""
+    if dev == "ORB3":
+        ref = _io.read(rec.gt_files["ORB3"], format="tum", frame="vicon")
+        # xr/ORB_traj.csv holds the TrackMode == 2 rows only; relocalisation jumps are found
+        # from the trajectory itself by the piecewise alignment (speed > 3 m/s)
+        est = _io.read(rec.device_files["ORB3"], format="tum")
+        if settings.orb_end_align:
+            est = est.shifted(ref.timestamps[-1] - est.timestamps[-1])
+        return ref, est, None
+    if dev not in extrinsics:
+        raise XrlabError(f"{rec.path}: no calibration for {dev} in the dataset's calibration.json "
+                         "(add a Calib_<Device> recording or the device's published offset)")
+    cal = extrinsics[dev]
+    X = cal.extrinsic if settings.extrinsic == "full" else cal.translation_only
+    ref = _io.read(rec.gt_files[dev], format="vicon").transform(X, right=True)
+    est = _io.read(rec.device_files[dev], format=rec.device_format(dev))
+    if est.frame == "unity":
+        est = est.in_frame("arkit")
+    if cal.time_offset_s:
+        est = est.shifted(cal.time_offset_s)
+    return ref, est, None
+
+
+def _estimate_offset(ref, est):
+    from .sync.offset import estimate_time_offset
+
+    try:
+        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, n_boot=0)
+    except XrlabError as exc:
+        return 0.0, f"offset not estimated ({exc}); 0 used"
+    except TypeError:  # n_boot not accepted
+        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True)
+    return float(off.offset_s), ""
+
+
+def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",)):
+    """Score every device of one scenario or case-study recording.
+
+    Returns
+    -------
+    rows : list of tuple
+        ``(device, way, metric, statistic, value_m)``.
+    errors : list of pandas.DataFrame
+        Per-pose/per-pair errors for the ways in ``keep_errors``.
+    log : list of dict
+    """
+    rows, errors, log = [], [], []
+    for dev in sorted(set(rec.device_files) & set(rec.gt_files)):
+        for st in ways:
+            entry = {"recording": rec.name, "device": dev, "way": st.name, "problem": ""}
+            try:
+                ref, est, tracking = _load_device(rec, dev, extrinsics, st)
+                offset = 0.0
+                if st.estimate_offset and dev != "ORB3":
+                    offset, note = _estimate_offset(ref, est)
+                    entry["problem"] = note
+                a, p, info = score_trajectory(ref, est, st, device=dev, offset_s=offset, tracking=tracking)
+            except XrlabError as exc:
+                entry["problem"] = str(exc)
+                log.append(entry)
+                continue
+            entry.update({k: v for k, v in info.items() if k != "segments"}, offset_s=offset)
+            log.append(entry)
+            rows += [(dev, st.name) + r for r in _stats_rows(a, "APE") + _stats_rows(p, "RPE")]
+            if st.name in keep_errors:
+                for metric, res in (("APE", a), ("RPE", p)):
+                    errors.append(pd.DataFrame({
+                        "device": dev, "way": st.name, "metric": metric,
+                        "t": np.asarray(res.timestamps_ref, dtype=float),
+                        "value_m": np.asarray(res.errors, dtype=float),
+                    }))
+    return rows, errors, log
+
+
+def _score_job(rec, extrinsics, way_names, keep_errors):
+    ways = [WAYS[w] for w in way_names]
+    return score_recording(rec, extrinsics, ways, keep_errors)
+
+
+def _meta(rec):
+    motion = _paper.canonical_motion(rec.motion) if rec.motion else None
+    env = _paper.canonical_environment(rec.environment) if rec.environment else None
+    scen = _paper.scenario_label(motion, env, rec.pace_bpm) if motion and env and rec.pace_bpm else None
+    return {"recording": rec.name, "kind": rec.kind, "group": rec.group, "motion": motion,
+            "environment": env, "pace_bpm": rec.pace_bpm, "scenario": scen,
+            "scenario_id": _paper.scenario_id(motion, env) if motion and env else None}
+
+
+def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
+                  executor=None, progress=True):
+    """Score every recording of a testbed dataset.
+
+    Parameters
+    ----------
+    root : path
+        Dataset root (``S1_Rotation_Featurerich_50/data0/...`` folders and ``calibration.json``;
+        the file is computed from the ``Calib_*`` recordings first when missing).
+    ways : sequence of str
+        Keys of :data:`WAYS`.
+    kinds : sequence of str
+        Recording kinds to score (``"scenario"``, ``"case_study"``).
+    keep_errors : sequence of str
+        Ways whose per-pose errors are returned (they are large).
+    executor : concurrent.futures.Executor, optional
+        Where to run the per-recording jobs (default: a local process pool; ``"inline"`` runs in
+        this process; a ``dask.distributed`` client's ``get_executor()`` runs them on a cluster).
+    progress : bool
+        tqdm progress bar.
+
+    Returns
+    -------
+    StudyResult
+    """
+    root = Path(root)
+    recs = [r for r in _io.discover(root) if r.kind in kinds]
+    if not recs:
+        raise XrlabError(f"{root}: no {'/'.join(kinds)} recordings found (expected folders like "
+                         "S1_Rotation_Featurerich_50/data0/); generate one with `xrlab simulate --out DIR`")
+    extrinsics, _source = ensure_calibration(root, executor=executor, progress=progress)
+    jobs = [(r, extrinsics, tuple(ways), tuple(keep_errors)) for r in recs]
+    results = map_jobs(_score_job, jobs, executor=executor, progress=progress, desc="scoring")
+    score_frames, error_frames, logs = [], [], []
+    for rec, (rows, errs, log) in zip(recs, results):
+        meta = _meta(rec)
+        if rows:
+            df = pd.DataFrame(rows, columns=["device", "way", "metric", "statistic", "value_m"])
+            score_frames.append(df.assign(**meta))
+        for e in errs:
+            error_frames.append(e.assign(recording=rec.name, group=rec.group, scenario=meta["scenario"]))
+        logs += [{**meta, **entry} for entry in log]
+    cols = ["recording", "kind", "group", "motion", "environment", "pace_bpm", "scenario", "scenario_id",
+            "device", "way", "metric", "statistic", "value_m"]
+    scores = pd.concat(score_frames, ignore_index=True)[cols] if score_frames else pd.DataFrame(columns=cols)
+    scores["value_cm"] = np.where(scores["statistic"] == "n", scores["value_m"], scores["value_m"] * 100.0)
+    errors = pd.concat(error_frames, ignore_index=True) if error_frames else pd.DataFrame(
+        columns=["device", "way", "metric", "t", "value_m", "recording", "group", "scenario"])
+    return StudyResult(scores, errors, pd.DataFrame(logs))
+
+
+# --------------------------------------------------------------------------- tables
+def _select(scores, way, statistic):
+    df = scores[(scores["way"] == way) & (scores["statistic"] == statistic) & (scores["kind"] == "scenario")]
+    if df.empty:
+        raise XrlabError(f"no scores for way={way!r}, statistic={statistic!r}")
+    return df
+
+
+def scenario_table(scores, *, way="authors", statistic="mean"):
+    """Per-scenario values (16 scenarios x device x metric), the authors' group rule for ``authors``.
+
+    ``authors``: S1 values written first, then S2 overwrites devices present in both (so AVP and
+    ORB3 come from S2, as in their notebook). ``sound``: the mean over both groups.
+
+    Returns a DataFrame ``device motion environment pace_bpm scenario_id scenario metric value_cm way statistic``.
+    """
+    df = _select(scores, way, statistic)
+    keys = ["device", "motion", "environment", "pace_bpm", "scenario_id", "scenario", "metric"]
+    if way == "authors":
+        df = df.sort_values("group").drop_duplicates(keys, keep="last")  # S2 overwrites S1
+        out = df[keys + ["value_cm"]]
+    else:
+        out = df.groupby(keys, as_index=False, observed=True)["value_cm"].mean()
+    return out.assign(way=way, statistic=statistic).reset_index(drop=True)
+
+
+def overall_table(scores, *, way="authors", statistic="mean", ci=False, n_boot=2000, seed=0):
+    """Mean over the 16 per-scenario values per device and metric, and % of AVP (the paper's table).
+
+    With ``ci=True`` adds a percentile bootstrap 95 % interval over scenarios (``ci_low_cm``,
+    ``ci_high_cm``).
+    """
+    sc = scenario_table(scores, way=way, statistic=statistic)
+    g = sc.groupby(["device", "metric"], observed=True)["value_cm"]
+    out = g.mean().rename("value_cm").reset_index()
+    out["n_scenarios"] = g.size().to_numpy()
+    if ci:
+        rng = np.random.default_rng(seed)
+        lo, hi = [], []
+        for (_d, _m), v in g:
+            v = v.to_numpy()
+            boot = rng.choice(v, size=(n_boot, len(v)), replace=True).mean(axis=1)
+            lo.append(np.percentile(boot, 2.5))
+            hi.append(np.percentile(boot, 97.5))
+        out["ci_low_cm"], out["ci_high_cm"] = lo, hi
+    avp = out[out["device"] == "AVP"].set_index("metric")["value_cm"]
+    out["pct_of_avp"] = 100.0 * out["value_cm"] / out["metric"].map(avp)
+    order = {d: i for i, d in enumerate(_paper.DEVICES)}
+    out = out.sort_values(["metric", "device"], key=lambda s: s.map(order) if s.name == "device" else s)
+    return out.assign(way=way, statistic=statistic).reset_index(drop=True)
+
+
+def factor_changes(scores, factor, *, way="authors", statistic="mean"):
+    """Per device x condition, the % change from one level of ``factor`` to the other.
+
+    ``factor="pace"``: 50 -> 75 BPM per (motion, environment); ``factor="environment"``:
+    feature-rich -> featureless per (motion, pace). Columns ``device metric <condition keys>
+    from_cm to_cm change_pct increased``.
+    """
+    sc = scenario_table(scores, way=way, statistic=statistic)
+    if factor == "pace":
+        keys, col, a, b = ["device", "metric", "motion", "environment"], "pace_bpm", 50, 75
+    elif factor == "environment":
+        keys, col, a, b = ["device", "metric", "motion", "pace_bpm"], "environment", "Feature-rich", "Featureless"
+    else:
+        raise XrlabError(f"factor must be 'pace' or 'environment', got {factor!r}")
+    w = sc.pivot_table(index=keys, columns=col, values="value_cm", observed=True)
+    out = pd.DataFrame({"from_cm": w[a], "to_cm": w[b]}).reset_index()
+    out["change_pct"] = 100.0 * (out["to_cm"] - out["from_cm"]) / out["from_cm"]
+    out["increased"] = out["to_cm"] > out["from_cm"]
+    return out.assign(factor=factor, way=way)
+
+
+def effect_counts(scores, *, way="authors"):
+    """How many device x condition cells rise with pace and with featurelessness, per metric
+    (the paper: 40/48 for pace, 28/48 RPE and 31/48 APE for environment)."""
+    rows = []
+    for factor in ("pace", "environment"):
+        ch = factor_changes(scores, factor, way=way)
+        for metric, g in ch.groupby("metric"):
+            rows.append({"factor": factor, "metric": metric, "cells_increased": int(g["increased"].sum()),
+                         "cells": int(g["increased"].notna().sum()), "way": way})
+    return pd.DataFrame(rows)
+
+
+def quoted_comparison(scores, *, way="authors"):
+    """Every per-scenario number quoted in the paper's text beside this run's value.
+
+    Returns the rows of :func:`xrlab.paper.quoted_changes` with ``run_from_cm``, ``run_to_cm``
+    and ``run_computed`` (the same % or ratio computed from this run). Device-level rows (the
+    overall table ratios) use :func:`overall_table`.
+    """
+    q = _paper.quoted_changes().copy()
+    sc = scenario_table(scores, way=way).set_index(["device", "metric", "scenario"])["value_cm"]
+    ov = overall_table(scores, way=way).set_index(["device", "metric"])["value_cm"]
+
+    def value(device, metric, scenario):
+        try:
+            return float(sc.loc[(device, metric, scenario)])
+        except KeyError:
+            return np.nan
+
+    run_from, run_to = [], []
+    for _, r in q.iterrows():
+        if r["varied"] == "device" and (not isinstance(r["scenario"], str)):
+            run_from.append(float(ov.get((r["from_label"], r["metric"]), np.nan)))
+            run_to.append(float(ov.get((r["device"], r["metric"]), np.nan)))
+            continue
+        scen = r["scenario"]
+        if r["varied"] == "device":
+            run_from.append(value(r["from_label"], r["metric"], scen))
+            run_to.append(value(r["device"], r["metric"], scen))
+        elif r["varied"] == "pace":
+            run_from.append(value(r["device"], r["metric"], scen.replace("*", "50")))
+            run_to.append(value(r["device"], r["metric"], scen.replace("*", "75")))
+        elif r["varied"] == "environment":
+            run_from.append(value(r["device"], r["metric"], scen.replace("*", "FR")))
+            run_to.append(value(r["device"], r["metric"], scen.replace("*", "FL")))
+        else:
+            run_from.append(np.nan)
+            run_to.append(np.nan)
+    q["run_from_cm"] = run_from
+    q["run_to_cm"] = run_to
+    pct = 100.0 * (q["run_to_cm"] - q["run_from_cm"]) / q["run_from_cm"]
+    ratio = q["run_to_cm"] / q["run_from_cm"]
+    q["run_computed"] = np.where(q["kind"] == "ratio", ratio, pct)
+    return q.assign(way=way)
