@@ -1,0 +1,178 @@
+"""The nearest-time association is identical to evo 1.38.1's (indices and returned stamps).
+
+Real pairs are read with evo's own file_interface and turned into xrlab Trajectories from the
+same arrays, so any difference is the association's.
+"""
+
+import glob
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+pytest.importorskip("evo")
+from evo.core import sync as evo_sync  # noqa: E402
+from evo.core.sync_method import SyncMethod  # noqa: E402
+from evo.core.trajectory import PoseTrajectory3D  # noqa: E402
+from evo.tools import file_interface  # noqa: E402
+
+from xrlab.sync.associate import associate, associate_with_report, matching_indices  # noqa: E402
+from xrlab.trajectory import Trajectory  # noqa: E402
+
+pytestmark = pytest.mark.evo
+
+QUEST = "quest_head_trajectory/data/experiments/linked_tum_paper_manual"
+
+
+def to_xrlab(tr, name):
+    return Trajectory(tr.timestamps, tr.positions_xyz, np.roll(tr.orientations_quat_wxyz, -1, axis=1),
+                      name=name)
+
+
+def to_evo(tr):
+    return PoseTrajectory3D(np.array(tr.positions), np.roll(tr.orientations, 1, axis=1),
+                            np.array(tr.timestamps))
+
+
+def real_pairs(real_dir):
+    """(label, gt path, est path) for the Quest and EuRoC pairs."""
+    out = []
+    for d in sorted(glob.glob(os.path.join(real_dir, QUEST, "traj*"))):
+        gt = glob.glob(os.path.join(d, "*tool1_gt_cut.txt"))[0]
+        for est in sorted(glob.glob(os.path.join(d, "*.txt"))):
+            if est != gt:
+                out.append((os.path.basename(est), gt, est))
+    eu = os.path.join(real_dir, "euroc_vio")
+    for seq in ("MH_01", "V2_01"):
+        gt = glob.glob(os.path.join(eu, "groundtruth", f"{seq}*.txt"))[0]
+        for est in sorted(glob.glob(os.path.join(eu, "results/euroc_mono_stereo/laptop/*", f"*{seq}",
+                                                 "stamped_traj_estimate.txt"))):
+            out.append((est.split(os.sep)[-2], gt, est))
+    rp = os.path.join(eu, "results/euroc_vislam_mono/laptop/vislam_rp/laptop_vislam_rp_MH_04")
+    for est in sorted(glob.glob(os.path.join(eu, "results/euroc_vislam_mono/laptop/vislam_*/*MH_04/stamped_*estimate*.txt"))):
+        out.append((est.split(os.sep)[-2] + "/" + os.path.basename(est), os.path.join(rp, "stamped_groundtruth.txt"), est))
+    return out
+
+
+def check_same(evo_ref, evo_est, ref, est, max_diff, offset, method="nearest"):
+    sync = SyncMethod.interpolation if method == "interpolate" else SyncMethod.nearest_time
+    a, b = evo_sync.associate_trajectories(evo_ref, evo_est, sync_method=sync, max_diff=max_diff,
+                                           offset_2=offset)
+    r, e, rep = associate_with_report(ref, est, max_diff, offset, method)
+    return a, b, r, e, rep
+
+
+@pytest.mark.timeout(120)
+def test_real_pairs_identical(real_dir):
+    pairs = real_pairs(real_dir)
+    assert len(pairs) >= 10
+    n_checked = 0
+    for label, gt_path, est_path in pairs:
+        ge = file_interface.read_tum_trajectory_file(gt_path)
+        ee = file_interface.read_tum_trajectory_file(est_path)
+        g, e = to_xrlab(ge, "gt"), to_xrlab(ee, label)
+        for max_diff in (0.01, 0.02, 0.05):
+            for offset in (0.0, 0.004, -0.0123):
+                try:
+                    a, b = evo_sync.associate_trajectories(ge, ee, max_diff=max_diff, offset_2=offset)
+                except evo_sync.SyncException:
+                    with pytest.raises(Exception):
+                        associate(g, e, max_diff, offset)
+                    continue
+                r, x = associate(g, e, max_diff, offset)
+                np.testing.assert_array_equal(r.timestamps, a.timestamps, err_msg=label)
+                np.testing.assert_array_equal(x.timestamps, b.timestamps, err_msg=label)
+                np.testing.assert_array_equal(r.positions, a.positions_xyz, err_msg=label)
+                np.testing.assert_array_equal(x.positions, b.positions_xyz, err_msg=label)
+                n_checked += 1
+        # the index-level function against evo's, with the sides chosen as evo chooses them
+        est_longer = len(ee.timestamps) > len(ge.timestamps)
+        short, long_ = (ge, ee) if est_longer else (ee, ge)
+        off = 0.004
+        si, li = evo_sync.matching_time_indices(short.timestamps, long_.timestamps, 0.01,
+                                                off if est_longer else -off)
+        ri, ei = matching_indices(ge.timestamps, ee.timestamps, 0.01, off)
+        np.testing.assert_array_equal(ri, si if est_longer else li)
+        np.testing.assert_array_equal(ei, li if est_longer else si)
+    assert n_checked > 50
+
+
+@pytest.mark.timeout(120)
+def test_real_pairs_interpolation_matches_evo_where_evo_does_not_extrapolate(real_dir):
+    for label, gt_path, est_path in real_pairs(real_dir)[:6]:
+        ge = file_interface.read_tum_trajectory_file(gt_path)
+        ee = file_interface.read_tum_trajectory_file(est_path)
+        g, e = to_xrlab(ge, "gt"), to_xrlab(ee, label)
+        a, b, r, x, rep = check_same(ge, ee, g, e, 0.02, 0.0, "interpolate")
+        # evo clamps matched times outside the long side's range; xrlab drops them and says so
+        assert rep.n_matched + rep.n_outside_range == a.num_poses
+        keep = np.isin(a.timestamps, r.timestamps) & np.isin(b.timestamps, x.timestamps)
+        assert keep.sum() == rep.n_matched
+        np.testing.assert_array_equal(r.timestamps, a.timestamps[keep])
+        np.testing.assert_array_equal(x.timestamps, b.timestamps[keep])
+        np.testing.assert_allclose(r.positions, a.positions_xyz[keep], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(x.positions, b.positions_xyz[keep], rtol=0, atol=1e-12)
+        qe = np.roll(b.orientations_quat_wxyz[keep], -1, axis=1)
+        d = np.abs(np.einsum("ij,ij->i", qe, x.orientations))
+        np.testing.assert_allclose(d, 1.0, atol=1e-12)
+
+
+def random_stamps(rng, n, rate, *, gaps, quantum):
+    dt = rng.uniform(0.5, 1.5, n) / rate
+    if gaps:
+        k = rng.integers(0, n, size=max(1, n // 20))
+        dt[k] += rng.uniform(0.02, 0.3, len(k))
+    t = np.cumsum(dt) + rng.uniform(0, 0.5)
+    if quantum:
+        t = np.round(t / quantum) * quantum      # exact ties and midpoints
+    return np.unique(t)
+
+
+STATS = {"repeated": 0, "matched": 0, "none": 0}
+
+
+@settings(derandomize=True, max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_ref=st.integers(2, 400), n_est=st.integers(2, 400),
+       rate_ref=st.sampled_from([30.0, 72.0, 100.0, 200.0]),
+       rate_est=st.sampled_from([20.0, 60.0, 96.0, 100.0]),
+       gaps=st.booleans(), quantum=st.sampled_from([0.0, 1 / 1024, 1 / 128]),
+       max_diff=st.sampled_from([0.005, 0.01, 0.02, 0.05]),
+       offset=st.sampled_from([0.0, 0.0078125, -0.013, 0.25]),
+       equal=st.booleans())
+def test_random_identical(seed, n_ref, n_est, rate_ref, rate_est, gaps, quantum, max_diff, offset, equal):
+    rng = np.random.default_rng(seed)
+    t_ref = random_stamps(rng, n_ref, rate_ref, gaps=gaps, quantum=quantum)
+    t_est = random_stamps(rng, n_est, rate_est, gaps=gaps, quantum=quantum)
+    if equal:  # the tie rule: equal lengths, the estimate drives
+        n = min(len(t_ref), len(t_est))
+        t_ref, t_est = t_ref[:n], t_est[:n]
+    if quantum and rng.random() < 0.5:
+        # stamps exactly midway between two reference stamps
+        mid = (t_ref[:-1] + t_ref[1:]) / 2
+        t_est = np.unique(np.concatenate([t_est, mid[rng.random(len(mid)) < 0.3]]))
+    ref = Trajectory(t_ref, rng.normal(size=(len(t_ref), 3)), np.tile([0, 0, 0, 1.0], (len(t_ref), 1)), name="r")
+    est = Trajectory(t_est, rng.normal(size=(len(t_est), 3)), np.tile([0, 0, 0, 1.0], (len(t_est), 1)), name="e")
+    er, ee = to_evo(ref), to_evo(est)
+    try:
+        a, b = evo_sync.associate_trajectories(er, ee, max_diff=max_diff, offset_2=offset)
+    except evo_sync.SyncException:
+        with pytest.raises(Exception):
+            associate(ref, est, max_diff, offset)
+        STATS["none"] += 1
+        return
+    r, e, rep = associate_with_report(ref, est, max_diff, offset)
+    STATS["repeated"] += rep.n_repeated > 0
+    STATS["matched"] += 1
+    np.testing.assert_array_equal(r.timestamps, a.timestamps)
+    np.testing.assert_array_equal(e.timestamps, b.timestamps)
+    np.testing.assert_array_equal(r.positions, a.positions_xyz)
+    np.testing.assert_array_equal(e.positions, b.positions_xyz)
+    assert rep.n_matched == a.num_poses
+
+
+def test_random_cases_covered_repeats_and_failures():
+    """The randomised cases above include repeated poses and no-match failures (run after it)."""
+    if STATS["matched"] == 0:
+        pytest.skip("run together with test_random_identical")
+    assert STATS["repeated"] > 0 and STATS["none"] > 0
