@@ -105,11 +105,9 @@ def load_lines(path, *, max_bytes=None):
         text = text.replace("\r", "\n")
         notes.append("old-Mac CR line ends")
     ends = text.endswith("\n")
-    lines = text.split("\n")
+    lines = text.split("\n") if text else []
     if ends:
         lines.pop()
-    if lines and lines == [""]:
-        lines = []
     if any(s.endswith("\r") for s in lines[:1000]):
         notes.append("CRLF line ends")
     lines = [s[:-1] if s.endswith("\r") else s for s in lines]
@@ -185,7 +183,7 @@ class Table:
 
 
 def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto", comma_decimal=False,
-                on_bad_lines="raise", fix_hint="", expect="", use_cols=None, text_cols=()):
+                on_bad_lines="raise", fix_hint="", expect="", use_cols=None, text_cols=(), allowed_ncols=()):
     """Classify and parse every line of ``src`` (a path or :class:`Lines`).
 
     Parameters
@@ -212,6 +210,8 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
         None = all columns not in ``text_cols``.
     text_cols : sequence of int
         Columns kept as text (``Table.text[c]``, one string per good row).
+    allowed_ncols : sequence of int
+        When inferring ``ncols`` from data lines (no header), only these counts are candidates.
     """
     if on_bad_lines not in BAD_LINE_POLICIES:
         from ..errors import XrlabError
@@ -274,8 +274,14 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
             ncols = len(header_fields)
         elif len(cand):
             counts = np.array([len(toks_all[i]) for i in cand[:200]])
-            vals, cnt = np.unique(counts, return_counts=True)
-            ncols = int(vals[np.argmax(cnt)])
+            if allowed_ncols:
+                counts = counts[np.isin(counts, allowed_ncols)]
+            if len(counts):
+                vals, cnt = np.unique(counts, return_counts=True)
+                top = set(vals[cnt == cnt.max()].tolist())
+                ncols = int(next(c for c in counts if c in top))  # most common; a tie goes to the earliest
+            else:
+                ncols = int(allowed_ncols[0])
         else:
             ncols = 0
 

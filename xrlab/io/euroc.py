@@ -39,6 +39,10 @@ _NS = 10 ** 9
 def read_euroc_gt(path, *, name=None, frame="unknown", on_bad_lines="raise"):
     """Read an EuRoC ground-truth CSV (w-first quaternion converted to x y z w).
 
+    The column count is the header's, or without a header 8 or 17 (the ASL
+    ``state_groundtruth_estimate0`` layout with velocity and biases), whichever is more common
+    (a tie goes to the earlier line). Columns after the eighth are ignored.
+
     Returns
     -------
     (Trajectory, LoadReport)
@@ -46,7 +50,7 @@ def read_euroc_gt(path, *, name=None, frame="unknown", on_bad_lines="raise"):
     """
     fmt = "euroc"
     tab = parse_table(path, fmt, ncols=None, sep=",", int_cols=(0,), on_bad_lines=on_bad_lines,
-                      use_cols=None, expect="ns, px, py, pz, qw, qx, qy, qz[, ...]")
+                      allowed_ncols=(8, 17), expect="ns, px, py, pz, qw, qx, qy, qz[, ...]")
     if tab.ncols < 8:
         if len(tab.line_no) or tab.report.refused_total:
             raise FormatError(tab.lines.path, None, f"{tab.ncols} columns, an EuRoC ground truth has at least 8 "
