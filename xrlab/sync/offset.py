@@ -238,12 +238,6 @@ def _rotvec(q):
     return v * f[:, None]
 
 
-def _relative_rotvecs(t, q, times, h):
-    qa = _quat_at(t, q, times)
-    qb = _quat_at(t, q, times + h)
-    return _rotvec(quat_multiply(quat_conjugate(qa), qb))
-
-
 def _kabsch(a, b):
     """Rotation ``X`` (det +1) minimising ``sum |a_k - X b_k|^2``."""
     M = a.T @ b
@@ -255,32 +249,49 @@ def _kabsch(a, b):
 
 
 class _RotationFit:
-    """Objective of the joint refinement: rotation-only fit residual as a function of offset."""
+    """Objective of the joint refinement: rotation-only fit residual as a function of offset.
 
-    def __init__(self, ref, dev, lo, hi, step, h, gap_r, gap_d, offset0, outlier_factor=25.0):
-        self.tr, self.qr = ref.timestamps, ref.orientations
+    Samples ``tau_k = lo + k step`` on the reference clock (``step >= grid_dt``, coarser for
+    long runs so that at most ``max_samples`` are used), windows ``h = m step``; the relative
+    rotations of both trajectories over ``[tau_k, tau_k + h]`` (device at ``tau - offset``)
+    are compared after the best rotation ``X`` between their rotation vectors (Kabsch).
+    """
+
+    def __init__(self, ref, dev, lo, hi, step, h, gap_r, gap_d, offset0, max_samples=100000,
+                 outlier_factor=25.0):
         self.td, self.qd = dev.timestamps, dev.orientations
         self.gap_d = gap_d
+        step = max(step, (hi - lo) / max_samples)
+        self.m = m = max(1, int(round(h / step)))
+        self.step = step = h / m
         self.h = h
-        tau = np.arange(lo, hi - h, step)
-        ok = _valid_at(self.tr, gap_r, tau) & _valid_at(self.tr, gap_r, tau + h)
-        self.tau = tau[ok]
-        if len(self.tau) < 20:
-            raise SyncError(f"only {len(self.tau)} usable samples in the overlap for the rotation fit")
-        self.rv_r = _relative_rotvecs(self.tr, self.qr, self.tau, h)
+        n = int(np.floor((hi - lo - h) / step))
+        if n < 20:
+            raise SyncError(f"only {max(n, 0)} samples in the overlap for the rotation fit")
+        self.n = n
+        self.grid = lo + np.arange(n + m) * step
+        v = _valid_at(ref.timestamps, gap_r, self.grid)
+        self.ok_r = v[:n] & v[m:]
+        q = _quat_at(ref.timestamps, ref.orientations, self.grid)
+        self.rv_r = _rotvec(quat_multiply(quat_conjugate(q[:n]), q[m:]))
+        self.tau = self.grid[:n]
+        if self.ok_r.sum() < 20:
+            raise SyncError(f"only {int(self.ok_r.sum())} usable samples in the overlap for the rotation fit")
         # samples far off the fit at the starting offset (tracking glitches) are left out once,
         # for every offset, so the objective stays smooth in the offset
-        self.keep = np.ones(len(self.tau), bool)
+        self.keep = np.ones(n, bool)
         e, ok, _ = self.residuals(offset0)
         med = np.median(e[ok]) if ok.any() else 0.0
         self.keep = ~(ok & (e > outlier_factor * max(med, 1e-12)))
         self.n_outliers = int((~self.keep).sum())
 
     def residuals(self, offset, X=None):
-        times = self.tau - offset  # device clock
-        ok = _valid_at(self.td, self.gap_d, times) & _valid_at(self.td, self.gap_d, times + self.h) & self.keep
-        tt = np.clip(times, self.td[0], self.td[-1] - self.h)
-        rv_d = _relative_rotvecs(self.td, self.qd, tt, self.h)
+        n, m = self.n, self.m
+        times = self.grid - offset  # device clock
+        v = _valid_at(self.td, self.gap_d, times)
+        ok = v[:n] & v[m:] & self.ok_r & self.keep
+        q = _quat_at(self.td, self.qd, np.clip(times, self.td[0], self.td[-1]))
+        rv_d = _rotvec(quat_multiply(quat_conjugate(q[:n]), q[m:]))
         if X is None:
             X = _kabsch(self.rv_r[ok], rv_d[ok])
         e = np.sum((self.rv_r - rv_d @ X.T) ** 2, axis=1)
@@ -554,14 +565,14 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     Jm = E.mean(axis=0)
     _, a = _parabola_min(xs, Jm)
     nsamp = len(tau)
-    n_eff = nsamp * grid_dt / h
+    n_eff = nsamp * obj.step / h
     curv = float(np.sqrt((Jm.min() / 3.0) / (a * n_eff))) if a > 0 else np.nan
     cands = [v for v in (sd, curv) if np.isfinite(v)]
     unc = max(cands) if cands else grid_dt
     details.update(
         refined_offset_s=off, refine_at_bracket_edge=bool(at_edge), bootstrap_std_s=sd, curvature_std_s=curv,
         n_blocks=len(ub), n_boot_ok=nb, extrinsic_rotation=X, residual_rms_rad=float(np.sqrt(e0[ok0].mean())),
-        refine_window_s=h, objective_evaluations=nfev, outliers_excluded=int(obj.n_outliers),
+        refine_window_s=h, refine_step_s=obj.step, objective_evaluations=nfev, outliers_excluded=int(obj.n_outliers),
     )
     if at_edge:
         # the rotation fit disagrees with the correlation by more than the bracket: keep the

@@ -352,6 +352,8 @@ class _Client:
 #: every datagram the server receives is counted under exactly one of these (see SyncServer.stats)
 DISPOSITIONS = ("ntp_requests", "reports", "registrations", "duplicate_registrations", "ip_mismatch",
                 "oversized", "malformed", "bad_size", "bad_magic", "bad_version", "bad_kind", "bad_value")
+_ACTIONS = ("ntp_replies", "stream_packets", "streams_completed", "evicted", "expired", "resyncs",
+            "peers_evicted", "send_errors", "recv_errors", "stream_slots_skipped")
 
 
 class SyncServer:
@@ -387,6 +389,8 @@ class SyncServer:
         Bounds of the NTP peer table and of the results log.
     max_packet : int
         Larger datagrams are counted as ``oversized`` and ignored.
+    log_rate : int
+        At most this many log messages per second (the rest are counted as ``log_suppressed``).
 
     Notes
     -----
@@ -401,7 +405,8 @@ class SyncServer:
                  device_port=DEFAULT_DEVICE_PORT, reply_to="message", allow_foreign_ip=False,
                  stream_duration=AUTHORS_STREAM_DURATION_S, stream_interval=AUTHORS_STREAM_INTERVAL_S,
                  stop_repeats=1, logger_address=("127.0.0.1", DEFAULT_LOGGER_PORT), max_clients=256,
-                 client_ttl=60.0, max_peers=1024, max_results=1024, max_packet=1024, recv_batch=256):
+                 client_ttl=60.0, max_peers=1024, max_results=1024, max_packet=1024, recv_batch=256,
+                 log_rate=20):
         if reply_to not in ("message", "source"):
             raise SyncError(f"reply_to must be 'message' or 'source', got {reply_to!r}")
         if not (stream_interval > 0 and stream_duration >= 0):
@@ -443,6 +448,8 @@ class SyncServer:
         self.results = collections.deque(maxlen=int(max_results))
         self.counters = collections.Counter()
         self._last_sweep = time.monotonic()
+        self.log_rate = int(log_rate)
+        self._log_window, self._log_count, self._log_suppressed = time.monotonic(), 0, 0
 
     # ------------------------------------------------------------ lifecycle
     @property
@@ -507,6 +514,20 @@ class SyncServer:
                 self._sweep(now)
         log.info("sync server stopped: %s", dict(self.counters))
 
+    def _log(self, level, msg, *args):
+        """Log at most ``log_rate`` messages per second (a flood must not flood the log too)."""
+        now = time.monotonic()
+        if now - self._log_window >= 1.0:
+            if self._log_suppressed:
+                log.warning("%d log messages suppressed in the last second", self._log_suppressed)
+            self._log_window, self._log_count, self._log_suppressed = now, 0, 0
+        if self._log_count < self.log_rate:
+            self._log_count += 1
+            log.log(level, msg, *args)
+        else:
+            self._log_suppressed += 1
+            self.counters["log_suppressed"] += 1
+
     # ------------------------------------------------------------ introspection
     def stats(self):
         """Counters and table sizes (a snapshot).
@@ -516,7 +537,8 @@ class SyncServer:
         count what the server did.
         """
         with self._lock:
-            s = dict(self.counters)
+            s = dict.fromkeys(("received",) + DISPOSITIONS + _ACTIONS, 0)
+            s.update(self.counters)
             s.update(clients=len(self._clients), peers=len(self._peers), heap=len(self._heap),
                      results=len(self.results))
         return s
@@ -581,7 +603,7 @@ class SyncServer:
                 res = dict(name=pkt.name, address=addr, method="ntp", session=pkt.session, offset_s=pkt.t1,
                            uncertainty_s=pkt.t2, rtt_s=pkt.t3, reference_time=t_recv)
                 self.results.append(res)
-                log.info("device %s at %s:%d: offset %+.6f s +- %.6f s (rtt %.6f s, NTP-style)",
+                self._log(logging.INFO, "device %s at %s:%d: offset %+.6f s +- %.6f s (rtt %.6f s, NTP-style)",
                          pkt.name, addr[0], addr[1], pkt.t1, pkt.t2, pkt.t3)
             else:
                 c["bad_kind"] += 1  # a reply sent to the server
@@ -630,7 +652,7 @@ class SyncServer:
             if len(self._clients) >= self.max_clients:
                 old_key, old = self._clients.popitem(last=False)  # least recently seen
                 c["evicted"] += 1
-                log.warning("client table full (%d): evicted %s", self.max_clients, old_key)
+                self._log(logging.WARNING, "client table full (%d): evicted %s", self.max_clients, old_key)
         c["registrations"] += 1
         self._gen += 1
         n_total = max(0, int(np.ceil(self.stream_duration / self.stream_interval - 1e-9)))
@@ -638,7 +660,7 @@ class SyncServer:
         self._clients[key] = entry
         self._clients.move_to_end(key)
         self._push(now, key, entry.gen)
-        log.info("registered %s at %s:%d; streaming %.1f s every %.3f s", name, dest[0], dest[1],
+        self._log(logging.INFO, "registered %s at %s:%d; streaming %.1f s every %.3f s", name, dest[0], dest[1],
                  self.stream_duration, self.stream_interval)
 
     def _push(self, due, key, gen):
@@ -665,7 +687,7 @@ class SyncServer:
                     res = dict(name=entry.name, address=entry.dest, method="authors-stream", packets=entry.sent,
                                status="synced", duration_s=now - entry.registered)
                     self.results.append(res)
-                    log.info("device %s at %s:%d synced (%d timestamps sent; not acknowledged by the device)",
+                    self._log(logging.INFO, "device %s at %s:%d synced (%d timestamps sent; not acknowledged by the device)",
                              entry.name, entry.dest[0], entry.dest[1], entry.sent)
                     continue
                 if self._send(timestamp_message(self.clock()), entry.dest):
@@ -808,6 +830,7 @@ class SyncClient:
             if seq >= n and not outstanding:
                 break
             if seq < n and now >= next_send:
+                self._drain_replies(outstanding, samples, counts, session)  # keep the socket buffer empty
                 t1 = self.clock()
                 pkt = SyncPacket(KIND_REQUEST, seq, session, self.name, t1).pack()
                 try:
@@ -820,21 +843,8 @@ class SyncClient:
                 continue
             wait = (next_send - now) if seq < n else min(ts for _, ts in outstanding.values()) + timeout - now
             data, _, t4 = self._recv(wait)
-            if data is None:
-                continue
-            try:
-                p = SyncPacket.unpack(data)
-            except PacketError:
-                counts["malformed"] += 1
-                continue
-            if p.kind != KIND_REPLY or p.session != session:
-                counts["foreign"] += 1
-                continue
-            rec = outstanding.pop(p.sequence, None)
-            if rec is None or rec[0] != p.t1:
-                counts["late_or_duplicate"] += 1
-                continue
-            samples.append((p.t1, p.t2, p.t3, t4))
+            if data is not None:
+                self._accept_reply(data, t4, outstanding, samples, counts, session)
         if not samples:
             raise SyncError(f"no reply from the sync server at {self.server[0]}:{self.server[1]} to {n} requests "
                             f"({dict(counts)}); is it running, and is the port reachable?")
@@ -851,6 +861,33 @@ class SyncClient:
             except OSError:
                 pass
         return est
+
+    def _accept_reply(self, data, t4, outstanding, samples, counts, session):
+        try:
+            p = SyncPacket.unpack(data)
+        except PacketError:
+            counts["malformed"] += 1
+            return
+        if p.kind != KIND_REPLY or p.session != session:
+            counts["foreign"] += 1
+            return
+        rec = outstanding.get(p.sequence)
+        if rec is None or rec[0] != p.t1:
+            counts["late_or_duplicate"] += 1
+            return
+        del outstanding[p.sequence]
+        samples.append((p.t1, p.t2, p.t3, t4))
+
+    def _drain_replies(self, outstanding, samples, counts, session):
+        while True:
+            try:
+                data, _ = self._sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable surfaced on the socket, or closed
+                counts["recv_errors"] += 1
+                return
+            self._accept_reply(data, self.clock(), outstanding, samples, counts, session)
 
     # ------------------------------------------------------------ the authors' protocol
     def authors_sync(self, *, ip=None, averaging="last_half", beacon_interval=AUTHORS_BEACON_INTERVAL_S,
