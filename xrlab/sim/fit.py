@@ -1,0 +1,367 @@
+"""Score the virtual testbed the authors' way, compare with the paper, and fit the device profiles.
+
+The authors' scoring (reference-testbed §3.2-3.4), built from xrlab's own pieces
+(:func:`xrlab.sync.associate.associate`, :func:`xrlab.align.align`,
+:func:`xrlab.align.align_piecewise`, :func:`xrlab.metrics.ape`, :func:`xrlab.metrics.rpe`):
+
+1. ground truth = the Vicon marker poses right-multiplied by ``[I | t]`` with the authors'
+   calibrated lever arm ``t`` (:data:`xrlab.sim.rig.LEVER_ARMS`; ORB3: the AVP markers and
+   (-0.064, 0.044, 0.056));
+2. the device log made right-handed (Unity: ``(x, y, z) -> (x, y, -z)``,
+   ``(qx, qy, qz, qw) -> (-qx, -qy, qz, qw)``; the AVP's ARKit log already is);
+3. nearest-timestamp association within 0.05 s;
+4. one SE(3) Umeyama fit per device trajectory; ORB3: piecewise Sim(3) over its tracking
+   segments (lost runs and > 3 m/s relocalisation jumps);
+5. APE = point distance per pose; RPE = evo ``point_distance`` over 0.1 m of the estimate's
+   path, all pairs, tolerance 0.01 m;
+6. per scenario the mean of each; overall = unweighted mean of the 16 per-scenario means, AVP
+   and ORB3 from group S2 only.
+
+Reusable entry points (for ``xrlab.study`` and the notebooks): :func:`authors_ground_truth`,
+:func:`authors_right_handed`, :func:`score_pair`, :func:`score_orb`, :func:`score_recording`,
+:func:`score_dataset`, :func:`overall_from_scores`, :func:`scenario_table`,
+:func:`compare_with_paper`, :func:`quoted_comparison`, :func:`qualitative_checks`.
+The paper's numbers come from :mod:`xrlab.paper`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ..align import align, align_piecewise
+from ..metrics import ape, rpe
+from ..sync.associate import associate
+from .rig import LEVER_ARMS, ORB_LEVER_ARM
+
+__all__ = [
+    "MAX_DIFF_S", "RPE_DELTA_M", "authors_ground_truth", "authors_right_handed", "score_pair", "score_orb",
+    "score_recording", "score_dataset", "scenario_table", "overall_from_scores", "compare_with_paper",
+    "quoted_comparison", "qualitative_checks", "fit_profiles", "quick_scores",
+]
+
+MAX_DIFF_S = 0.05
+RPE_DELTA_M = 0.1
+_MOTION = {"rotate": "Rotate", "shift": "Shift", "inspect": "Inspect", "patrol": "Patrol"}
+_ENV = {"featurerich": "Feature-rich", "featureless": "Featureless"}
+_CODE = {"rotate": "R", "shift": "S", "inspect": "I", "patrol": "P", "featurerich": "FR", "featureless": "FL"}
+
+
+def authors_ground_truth(marker, device):
+    """The authors' ground truth of ``device``: marker poses right-multiplied by ``[I | lever arm]``.
+
+    ``device`` is a device id (``"AVP"``, ``"MQ3"``...) or ``"ORB3"`` (the AVP markers with the
+    RealSense lever arm). Translation only, as ``utils.get_traj_from_gt``.
+    """
+    t = ORB_LEVER_ARM if device == "ORB3" else LEVER_ARMS[device]
+    T = np.eye(4)
+    T[:3, 3] = t
+    return marker.transform(T, right=True)
+
+
+def authors_right_handed(traj):
+    """A device log in a right-handed convention: Unity logs mirrored ``z -> -z`` (the standard
+    conversion, :mod:`xrlab.frames` ``unity -> arkit``); others unchanged."""
+    return traj.in_frame("arkit") if traj.frame == "unity" else traj
+
+
+def _metrics(ref_m, est_a):
+    e_ape = ape(ref_m, est_a, relation="point_distance")
+    e_rpe = rpe(ref_m, est_a, delta=RPE_DELTA_M, delta_unit="m", all_pairs=True, relation="point_distance",
+                rel_delta_tol=0.1)
+    return e_ape, e_rpe
+
+
+def score_pair(marker, log, device, *, return_results=False):
+    """Score one XR device log against its marker trajectory, the authors' way.
+
+    Parameters
+    ----------
+    marker : Trajectory
+        The device's Vicon rigid body (frame ``"vicon"``).
+    log : Trajectory
+        The device's own log as read (ARKit or Unity convention).
+    device : str
+        Device id, selects the lever arm.
+
+    Returns
+    -------
+    dict
+        ``ape_mean_m``, ``rpe_mean_m``, ``ape_rmse_m``, ``n_matched``, ``n_pairs`` (and the two
+        :class:`~xrlab.metrics.MetricResult` as ``ape``/``rpe`` with ``return_results``).
+    """
+    ref = authors_ground_truth(marker, device)
+    est = authors_right_handed(log)
+    ref_m, est_m = associate(ref, est, max_diff=MAX_DIFF_S)
+    est_a, _ = align(est_m, ref_m, "se3", check_handedness=False)
+    e_ape, e_rpe = _metrics(ref_m, est_a)
+    out = {"ape_mean_m": float(e_ape.stats["mean"]), "rpe_mean_m": float(e_rpe.stats["mean"]),
+           "ape_rmse_m": float(e_ape.stats["rmse"]), "n_matched": len(ref_m), "n_pairs": len(e_rpe.errors)}
+    if return_results:
+        out.update(ape=e_ape, rpe=e_rpe)
+    return out
+
+
+def score_orb(avp_marker, orb_traj, *, return_results=False):
+    """Score the ORB-SLAM3 trajectory (``xr/ORB_traj.csv``) against ``gt_ORB`` the authors' way:
+    association within 0.05 s, piecewise Sim(3) over tracking segments (speed == 0 runs, > 3 m/s
+    jumps), APE and RPE on the merged aligned trajectory. ``avp_marker`` is the AVP's Vicon
+    trajectory (or pass ``gt_ORB`` itself with ``orb_gt=True`` through :func:`score_recording`)."""
+    ref = authors_ground_truth(avp_marker, "ORB3") if avp_marker.meta.get("is_gt_orb") is not True else avp_marker
+    return _score_orb_ref(ref, orb_traj, return_results=return_results)
+
+
+def _score_orb_ref(ref, orb_traj, *, return_results=False):
+    ref_m, est_m = associate(ref, orb_traj.replace(frame="unknown"), max_diff=MAX_DIFF_S)
+    ref_m = ref_m.replace(frame="unknown")
+    est_a, seg = align_piecewise(est_m, ref_m, "sim3", check_handedness=False, jump_speed=3.0)
+    idx = est_a.meta["aligned_index"]
+    ref_a = ref_m[idx]
+    e_ape, e_rpe = _metrics(ref_a, est_a)
+    out = {"ape_mean_m": float(e_ape.stats["mean"]), "rpe_mean_m": float(e_rpe.stats["mean"]),
+           "ape_rmse_m": float(e_ape.stats["rmse"]), "n_matched": len(ref_a), "n_pairs": len(e_rpe.errors),
+           "n_segments": int((seg["status"] == "aligned").sum())}
+    if return_results:
+        out.update(ape=e_ape, rpe=e_rpe, segments=seg)
+    return out
+
+
+def score_recording(rec):
+    """Score every device of one scenario recording.
+
+    ``rec`` is an in-memory :class:`xrlab.sim.testbed.Recording` or an
+    :class:`xrlab.io.dataset.Recording` found on disk (files read with :func:`xrlab.io.read`).
+    Returns a list of dicts with ``group, motion, environment, pace_bpm, device`` and the scores.
+    """
+    rows = []
+    if hasattr(rec, "spec"):  # in memory
+        base = dict(group=rec.spec.group, motion=rec.spec.motion, environment=rec.spec.env, pace_bpm=rec.spec.bpm,
+                    recording=rec.spec.name)
+        for dev in rec.xr:
+            rows.append({**base, "device": dev, **score_pair(rec.gt[dev], rec.xr[dev], dev)})
+        if rec.sensors is not None and rec.sensors.orb_traj is not None:
+            rows.append({**base, "device": "ORB3", **score_orb(rec.gt["AVP"], rec.sensors.orb_traj)})
+        return rows
+    from .. import io
+
+    base = dict(group=rec.group, motion=rec.motion, environment=rec.environment, pace_bpm=rec.pace_bpm,
+                recording=rec.name)
+    for dev, path in rec.device_files.items():
+        if dev == "ORB3":
+            continue
+        if dev not in rec.gt_files:
+            continue
+        rows.append({**base, "device": dev, **score_pair(io.read(rec.gt_files[dev]), io.read(path), dev)})
+    if "ORB3" in rec.device_files and "ORB3" in rec.gt_files:
+        ref = io.read(rec.gt_files["ORB3"])
+        rows.append({**base, "device": "ORB3", **_score_orb_ref(ref, io.read(rec.device_files["ORB3"]))})
+    return rows
+
+
+def score_dataset(root, *, progress=False):
+    """Score every scenario recording under ``root`` (via :func:`xrlab.io.discover`) -> tidy DataFrame."""
+    from ..io import discover
+
+    recs = [r for r in discover(root) if r.kind == "scenario"]
+    if progress:
+        from tqdm.auto import tqdm
+
+        recs = tqdm(recs, desc="scoring", unit="rec")
+    rows = []
+    for r in recs:
+        rows += score_recording(r)
+    return pd.DataFrame(rows)
+
+
+def scenario_table(scores):
+    """Per-scenario means in cm, tidy (``device, motion, environment, pace_bpm, scenario_id,
+    scenario, metric, value_cm``), with the authors' group rule: AVP and ORB3 from S2 only."""
+    df = pd.DataFrame(scores)
+    keep = ~df["device"].isin(["AVP", "ORB3"]) | (df["group"] == "S2")
+    df = df[keep]
+    rows = []
+    for r in df.itertuples(index=False):
+        sid = f"{_CODE[r.motion]}-{_CODE[r.environment]}"
+        for metric, col in (("RPE", "rpe_mean_m"), ("APE", "ape_mean_m")):
+            rows.append(dict(device=r.device, motion=_MOTION[r.motion], environment=_ENV[r.environment],
+                             pace_bpm=int(r.pace_bpm), scenario_id=sid, scenario=f"{sid}-{int(r.pace_bpm)}",
+                             metric=metric, value_cm=100.0 * getattr(r, col)))
+    out = pd.DataFrame(rows)
+    return out.groupby(["device", "motion", "environment", "pace_bpm", "scenario_id", "scenario", "metric"],
+                       as_index=False, sort=False)["value_cm"].mean()
+
+
+def overall_from_scores(scores):
+    """The overall table (cm): unweighted mean over scenarios of the per-scenario means."""
+    st = scenario_table(scores)
+    return st.groupby(["device", "metric"], as_index=False, sort=False)["value_cm"].mean()
+
+
+def compare_with_paper(root_or_scores, *, progress=False):
+    """Paper versus simulation, overall table: ``device, metric, paper_cm, sim_cm, ratio, within_15pct``.
+
+    ``root_or_scores``: a dataset folder (scored with :func:`score_dataset`) or a scores table.
+    """
+    from .. import paper
+
+    scores = root_or_scores if isinstance(root_or_scores, pd.DataFrame) else score_dataset(root_or_scores,
+                                                                                          progress=progress)
+    ov = overall_from_scores(scores)
+    cmp = paper.compare_with_paper(ov, paper.overall_table()[["device", "metric", "value_cm"]], on=["device", "metric"])
+    cmp = cmp.rename(columns={"run_cm": "sim_cm"}).drop(columns=["diff_cm"])
+    cmp["within_15pct"] = (cmp["ratio"] - 1).abs() <= 0.15
+    order = {d: i for i, d in enumerate(("AVP", "MQ3", "ML2", "XR2U", "HL2", "ORB3"))}
+    cmp = cmp.sort_values(["metric", "device"], key=lambda s: s.map(order) if s.name == "device" else s,
+                          ascending=[False, True])
+    return cmp.reset_index(drop=True)
+
+
+def quoted_comparison(scores):
+    """The per-scenario numbers quoted in the paper's text, paper beside simulation.
+
+    Columns: ``device, metric, scenario, from_label, to_label, paper_from_cm, paper_to_cm,
+    paper_change, sim_from_cm, sim_to_cm, sim_change`` (change in % or as a ratio, per ``kind``).
+    """
+    from .. import paper
+
+    st = scenario_table(scores)
+    rev = {v: k for k, v in _ENV.items()}
+
+    def val(device, metric, motion, env, pace):
+        m = st[(st.device == device) & (st.metric == metric) & (st.motion == motion)
+               & (st.environment == env) & (st.pace_bpm == pace)]
+        return float(m.value_cm.iloc[0]) if len(m) else np.nan
+
+    rows = []
+    for q in paper.QUOTED_CHANGES:
+        if q.motion is None:
+            continue
+        if q.varied == "pace":
+            a = val(q.device, q.metric, q.motion, q.environment, 50)
+            b = val(q.device, q.metric, q.motion, q.environment, 75)
+        elif q.varied == "environment":
+            a = val(q.device, q.metric, q.motion, "Feature-rich", q.pace_bpm)
+            b = val(q.device, q.metric, q.motion, "Featureless", q.pace_bpm)
+        else:  # device comparison in one scenario
+            a = val(q.from_label, q.metric, q.motion, q.environment, q.pace_bpm)
+            b = val(q.to_label, q.metric, q.motion, q.environment, q.pace_bpm)
+        chg = (lambda x, y: 100 * (y / x - 1)) if q.kind == "percent" else (lambda x, y: y / x)
+        env = q.environment or "*"
+        rows.append(dict(device=q.device, metric=q.metric, motion=q.motion,
+                         scenario=f"{_CODE[{v: k for k, v in _MOTION.items()}[q.motion]]}-"
+                                  f"{_CODE.get(rev.get(env, ''), '*')}-{q.pace_bpm or '*'}",
+                         from_label=q.from_label, to_label=q.to_label, paper_from_cm=q.from_cm, paper_to_cm=q.to_cm,
+                         paper_change=chg(q.from_cm, q.to_cm), sim_from_cm=a, sim_to_cm=b, sim_change=chg(a, b),
+                         kind=q.kind))
+    return pd.DataFrame(rows)
+
+
+def qualitative_checks(scores):
+    """The paper's qualitative findings on a run: a DataFrame ``check, value, target, ok``.
+
+    - pace: 75 BPM > 50 BPM in >= 3/4 of the 48 device x condition cells (RPE and APE);
+    - environment: the two-camera devices (XR2U, ORB3) have the largest featureless/feature-rich
+      ratio of mean error (RPE + APE averaged);
+    - rotation has the lowest APE of the four motions for every device;
+    - ranking of the overall RPE and APE equals the paper's.
+    """
+    from .. import paper
+
+    st = scenario_table(scores)
+    rows = []
+    for metric in ("RPE", "APE"):
+        g = st[st.metric == metric].pivot_table(index=["device", "motion", "environment"], columns="pace_bpm",
+                                                 values="value_cm")
+        n = int((g[75] > g[50]).sum())
+        rows.append(dict(check=f"pace 75>50 cells ({metric})", value=f"{n}/{len(g)}", target=">= 36/48",
+                         ok=n >= 0.75 * len(g)))
+    ratio = {}
+    for dev, g in st.groupby("device"):
+        r = []
+        for metric in ("RPE", "APE"):
+            m = g[g.metric == metric]
+            r.append(m[m.environment == "Featureless"].value_cm.mean() / m[m.environment == "Feature-rich"].value_cm.mean())
+        ratio[dev] = float(np.mean(r))
+    top2 = sorted(ratio, key=ratio.get, reverse=True)[:2]
+    rows.append(dict(check="featureless/feature-rich ratio, top two", value=", ".join(
+        f"{d} {ratio[d]:.2f}" for d in sorted(ratio, key=ratio.get, reverse=True)), target="XR2U and ORB3 top two",
+        ok=set(top2) == {"XR2U", "ORB3"}))
+    ape_ = st[st.metric == "APE"].groupby(["device", "motion"]).value_cm.mean().unstack()
+    lowest = (ape_.idxmin(axis=1) == "Rotate")
+    rot = st[(st.metric == "APE") & (st.motion == "Rotate")].value_cm
+    trans = st[(st.metric == "APE") & (st.motion != "Rotate") & (st.device != "ORB3")].value_cm
+    rows.append(dict(check="rotation lowest APE (devices)", value=f"{int(lowest.sum())}/{len(lowest)}; rotate "
+                     f"{rot.min():.2f}-{rot.max():.2f} cm, others {trans.min():.2f}-{trans.max():.2f} cm",
+                     target="all; 0.4-3.8 vs 3.7-18 cm", ok=bool(lowest.all())))
+    ov = overall_from_scores(scores)
+    pov = paper.overall_table()
+    for metric in ("RPE", "APE"):
+        sim_rank = ov[ov.metric == metric].sort_values("value_cm").device.tolist()
+        pap_rank = pov[pov.metric == metric].sort_values("value_cm").device.tolist()
+        sim_rank = [d for d in sim_rank if d in pap_rank]
+        rows.append(dict(check=f"ranking {metric}", value=" < ".join(sim_rank), target=" < ".join(pap_rank),
+                         ok=sim_rank == pap_rank))
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------------------------- fitting
+def quick_scores(*, seeds=(0,), duration_s=None, profiles=None, devices_only=False, workers=1, progress=False,
+                 specs=None):
+    """Simulate (in memory, no files, no rendering unless ORB3 is needed) and score all 32
+    scenario recordings for each seed -> scores DataFrame (column ``seed`` added)."""
+    from .specs import select_specs
+
+    specs = specs or select_specs(include_case_study=False, include_calibration=False)
+    jobs = [(s, seed, duration_s, profiles, not devices_only) for seed in seeds for s in specs]
+    if workers and workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as ex:
+            parts = list(ex.map(_score_job, jobs, chunksize=1))
+    else:
+        parts = [_score_job(j) for j in jobs]
+    rows = [r for p in parts for r in p]
+    return pd.DataFrame(rows)
+
+
+def _score_job(job):
+    from .testbed import simulate_recording
+
+    spec, seed, duration_s, profiles, sensors = job
+    rec = simulate_recording(spec, seed=seed, duration_s=duration_s, profiles=profiles, sensors=sensors, frames="none")
+    return [{**r, "seed": seed} for r in score_recording(rec)]
+
+
+def fit_profiles(*, seeds=(0, 1), duration_s=None, iterations=4, devices=None, workers=2, gain=1.0,
+                 profiles=None, progress=True):
+    """Fit each device's ``jitter`` (RPE) and ``drift`` (APE) scale so that the overall table matches
+    the paper: multiplicative fixed-point updates ``x <- x (target / sim)^gain`` averaged over seeds.
+
+    Returns ``(profiles, history)``; write them with :func:`xrlab.sim.profiles.save_profiles`.
+    """
+    from .. import paper
+    from .profiles import load_profiles
+
+    profiles = profiles or load_profiles()
+    target = paper.overall_table().set_index(["device", "metric"])["value_cm"]
+    devices = devices or ["AVP", "MQ3", "ML2", "XR2U", "HL2", "ORB3"]
+    history = []
+    for it in range(iterations):
+        frames = []
+        for seed in seeds:
+            sc = quick_scores(seeds=(seed,), duration_s=duration_s, profiles=profiles, workers=workers,
+                              devices_only="ORB3" not in devices)
+            frames.append(overall_from_scores(sc).assign(seed=seed))
+        ov = pd.concat(frames).groupby(["device", "metric"]).value_cm.mean()
+        history.append(ov.rename(f"iter{it}"))
+        if progress:
+            print(f"iteration {it}:", " ".join(f"{d} {ov.get((d, 'RPE'), np.nan):.2f}/{ov.get((d, 'APE'), np.nan):.2f}"
+                                               for d in devices), flush=True)
+        for d in devices:
+            if (d, "RPE") not in ov:
+                continue
+            fr = target[(d, "RPE")] / ov[(d, "RPE")]
+            fa = target[(d, "APE")] / ov[(d, "APE")]
+            profiles[d]["jitter"] *= fr ** gain
+            profiles[d]["drift"] *= fa ** gain
+    return profiles, pd.concat(history, axis=1)

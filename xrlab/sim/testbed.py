@@ -1,0 +1,145 @@
+"""Simulate one recording of the virtual testbed in memory (no files; see :mod:`xrlab.sim.writer`).
+
+A recording is: the head motion; the rig; per device on the rig its Vicon marker body
+(:mod:`xrlab.sim.mocap`) and its own log (:mod:`xrlab.sim.devices`, with the clock residual of
+:mod:`xrlab.sim.clocks`); for scenario recordings the RealSense on the AVP (IMU, stereo frames
+and the ORB-SLAM3 baseline, :mod:`xrlab.sim.sensors`); and the truth that produced it all.
+
+Timeline (trial clock, s): the Vicon logger runs from 0 to ``duration``; the Unity apps start
+logging when the "Start Collection" message arrives (50-300 ms after 0); the AVP app logs from
+before the start (it is not gated by the start message: it starts 2 s early here) until the
+stop. The sync stream ran 60 s before the start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .clocks import simulate_sync
+from .devices import simulate_device
+from .mocap import mocap_times, sample_body
+from .motion import make_motion
+from .profiles import load_profiles
+from .rig import FILE_NAMES, make_rig
+from .specs import RecordingSpec, rng_for
+from .tracking import smooth_walk
+
+__all__ = ["Recording", "simulate_recording", "DEFAULT_DURATION_S"]
+
+#: default trial length, s (see xrlab.sim.__doc__ for why)
+DEFAULT_DURATION_S = 60.0
+
+
+@dataclass
+class Recording:
+    """Everything one recording consists of, in memory.
+
+    ``gt``: device id -> marker Trajectory (Vicon world, epoch s); ``xr``: device id -> device log
+    Trajectory (as written: ARKit or Unity convention); ``sensors``: :class:`xrlab.sim.sensors.SensorData`
+    or None; ``truth``: JSON-serialisable dict (truth.json).
+    """
+
+    spec: RecordingSpec
+    gt: dict
+    xr: dict
+    sensors: object = None
+    truth: dict = field(default_factory=dict)
+    motion: object = None
+    rig: object = None
+
+
+def _shared_error(spec, seed, prof_xr2u, weight, t0, t1):
+    """Error shared by the AVP and the XR2U on the case-study rig (same view, same motion)."""
+    if weight <= 0:
+        return None
+    rng = rng_for(seed, spec.name, "shared")
+    dt = 0.01
+    t = np.arange(t0 - 1.0, t1 + 1.0, dt)
+    e = smooth_walk(np.full(len(t), weight * prof_xr2u["drift"] * 1.6), dt, prof_xr2u["tau_drift"], rng)
+    e[:, 2] *= prof_xr2u["vertical"]
+
+    def shared(tq):
+        return np.column_stack([np.interp(tq, t, e[:, k]) for k in range(3)])
+
+    return shared
+
+
+def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=True, frames="none",
+                       sample_every_s=5.0):
+    """Simulate one recording.
+
+    Parameters
+    ----------
+    spec : RecordingSpec
+    seed : int
+        Master seed (streams are derived per recording and component).
+    duration_s : float, optional
+        Trial length (default :data:`DEFAULT_DURATION_S`).
+    profiles : dict, optional
+        Device profiles (default: ``profiles.json``).
+    sensors : bool
+        Simulate the RealSense and ORB3 when the recording has them (False: devices only, fast).
+    frames : {"none", "sample", "full"}
+        Which full-resolution stereo frames to render (see :mod:`xrlab.sim.sensors`).
+    sample_every_s : float
+        Spacing of the rendered frames for ``frames="sample"``, s.
+    """
+    duration = float(duration_s or DEFAULT_DURATION_S)
+    profiles = profiles or load_profiles()
+    epoch = spec.epoch
+    motion = make_motion(spec.motion, spec.bpm, rng_for(seed, spec.name, "motion"))
+    rig = make_rig(spec.rig_kind, rng_for(seed, spec.name, "rig"))
+    truth = {
+        "recording": spec.name, "kind": spec.kind, "group": spec.group, "motion": spec.motion,
+        "environment": spec.env, "bpm": spec.bpm, "duration_s": duration, "seed": int(seed),
+        "epoch_s": epoch, "conventions": {
+            "time_offset": "t_mocap = t_file + time_offset_s (what a data-driven estimator should find)",
+            "sync_residual": "t_file - t_true_capture (what the UDP sync left)",
+            "latency": "the pose in a frame is the true pose latency_s before its capture",
+            "lever_arm": "device centre in the marker body frame, m (Vicon marker axes: x fwd, y left, z up)",
+        },
+        "devices": {},
+    }
+    t_mocap = mocap_times(0.0, duration)
+    gt, xr = {}, {}
+    case_weight = 0.0
+    if spec.kind == "avpgt":
+        case_weight = float(profiles.get("_case_study", {}).get("shared_weight", {}).get(spec.motion, 0.0))
+    shared = _shared_error(spec, seed, profiles["XR2U"], case_weight, -3.0, duration + 1.0)
+    for dev in spec.devices:
+        prof = profiles[dev]
+        name = FILE_NAMES[dev]
+        gt[dev], n_missing = sample_body(motion, rig.markers[dev], t_mocap, rng_for(seed, spec.name, f"mocap:{dev}"),
+                                         epoch=epoch, name=name)
+        crng = rng_for(seed, spec.name, f"clock:{dev}")
+        period = 1.0 / prof["rate_hz"]
+        clock = simulate_sync(crng, api=prof["api"], t_sync=epoch - 60.0, frame_period=period)
+        if prof["api"] == "arkit":
+            t_start = -2.0
+        else:
+            t_start = float(crng.uniform(0.05, 0.3))
+        run = simulate_device(dev, name, motion, rig.devices[dev], spec.env, prof, clock,
+                              rng_for(seed, spec.name, f"track:{dev}"), t_start=t_start,
+                              t_end=duration + float(crng.uniform(0.0, 0.1)), epoch=epoch,
+                              shared=shared if dev in ("AVP", "XR2U") else None)
+        xr[dev] = run.traj
+        T_MD = rig.marker_to_device[dev]
+        truth["devices"][dev] = {
+            "name": name, "profile": dev, "mocap_missing_rows": n_missing,
+            "lever_arm_m": T_MD[:3, 3].tolist(), "T_marker_device": T_MD.tolist(),
+            "T_head_marker": rig.markers[dev].tolist(), "T_head_device": rig.devices[dev].tolist(),
+            **run.truth,
+        }
+    if spec.kind == "avpgt":
+        T = np.linalg.inv(rig.devices["AVP"]) @ rig.devices["XR2U"]
+        truth["case_study"] = {"shared_weight": case_weight, "T_avpdevice_xr2udevice_internal": T.tolist()}
+    sens = None
+    if sensors and spec.sensors:
+        from .sensors import simulate_sensors
+
+        sens = simulate_sensors(spec, motion, rig, gt["AVP"], profiles, seed=seed, duration=duration,
+                                frames=frames, sample_every_s=sample_every_s)
+        truth["realsense"] = sens.truth
+    return Recording(spec, gt, xr, sens, truth, motion, rig)
