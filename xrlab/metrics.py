@@ -150,16 +150,20 @@ class MetricResult:
 
     def table(self, digits=6):
         """The statistics as a small aligned text table."""
-        unit = f" [{self.unit}]" if self.unit else ""
-        lines = [f"{self.title()}"]
+        lines = [self.title()]
         for k in STAT_KEYS:
             v = self.stats[k]
-            lines.append(f"  {k:<7}{v:>{digits + 10}d}" if k == "n" else f"  {k:<7}{v:>{digits + 10}.{digits}g}{unit}")
+            if k == "n":
+                lines.append(f"  {k:<7}{v:>{digits + 10}d}")
+                continue
+            unit = (f"{self.unit}^2" if k == "sse" else self.unit) if self.unit else ""
+            lines.append(f"  {k:<7}{v:>{digits + 10}.{digits}g} {unit}".rstrip())
         return "\n".join(lines)
 
     def title(self):
+        """One line naming the metric, e.g. ``RPE w.r.t. trans (m), delta 0.1 m (all pairs)``."""
         inf = self.info
-        s = f"{self.kind.upper()} w.r.t. {inf.get('relation')}"
+        s = f"{self.kind.upper()} w.r.t. {inf.get('relation')}" + (f" ({self.unit})" if self.unit else "")
         if self.kind == "rpe":
             s += (f", delta {inf.get('delta')} {inf.get('delta_unit')}"
                   f" ({'all pairs' if inf.get('all_pairs') else 'consecutive pairs'})")

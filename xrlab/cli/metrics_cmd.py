@@ -1,0 +1,146 @@
+"""``xrlab ape`` and ``xrlab rpe``: score an estimate against a reference from two files.
+
+The order of operations is evo's (``evo_ape``/``evo_rpe``): read both files, associate by
+nearest timestamp (by index for KITTI files), align if asked, compute the metric. Defaults are
+evo's too: no alignment, ``--max-diff 0.01`` s, offset 0, relation ``trans``, RPE delta 1 frame
+with consecutive pairs taken from the estimate.
+
+Examples
+--------
+    xrlab ape gt.txt est.txt --align se3
+    xrlab rpe gt.txt est.txt --align se3 --delta 0.1 --delta-unit m --all-pairs --relation point_distance --json
+
+``--json`` prints exactly one JSON object ``{"n", "rmse", "mean", "median", "std", "min", "max",
+"sse"}`` on stdout; everything else (detected formats, association and alignment summaries) goes
+to stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from ..errors import XrlabError
+
+#: the trajectory formats the two commands accept (``auto`` detects from the content)
+FORMAT_CHOICES = ("auto", "tum", "kitti", "euroc", "vicon", "arkit", "unity", "unity-ticks", "csv", "bag")
+ALIGN_CHOICES = ("none", "se3", "sim3", "scale", "yaw", "origin")
+RELATION_CHOICES = ("trans", "angle_deg", "angle_rad", "full", "point_distance")
+DELTA_UNIT_CHOICES = ("f", "m", "s", "deg", "rad")
+
+
+def _common(p):
+    p.add_argument("ref", metavar="REF", help="reference trajectory file (e.g. motion capture)")
+    p.add_argument("est", metavar="EST", help="estimated trajectory file (e.g. the headset)")
+    p.add_argument("--ref-format", default="auto", choices=FORMAT_CHOICES, metavar="F",
+                   help=f"format of REF: {', '.join(FORMAT_CHOICES)} (default: auto, detected and said on stderr)")
+    p.add_argument("--est-format", default="auto", choices=FORMAT_CHOICES, metavar="F",
+                   help="format of EST (same choices; default: auto)")
+    p.add_argument("--align", default="none", choices=ALIGN_CHOICES,
+                   help="align EST onto REF before scoring: Umeyama se3/sim3, scale only, yaw only "
+                        "(4-DoF), or origin (default: none, as evo)")
+    p.add_argument("--gravity-axis", choices=("x", "y", "z"), default=None,
+                   help="up axis for --align yaw when the files' frame convention does not say it")
+    p.add_argument("--max-diff", type=float, default=0.01, metavar="S",
+                   help="largest time difference of an associated pair, seconds (default: 0.01)")
+    p.add_argument("--offset", type=float, default=0.0, metavar="S",
+                   help="seconds added to EST's timestamps for matching, t_ref = t_est + offset (default: 0)")
+    p.add_argument("--relation", default="trans", choices=RELATION_CHOICES,
+                   help="pose relation (default: trans)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object with n, rmse, mean, median, std, min, max, sse")
+
+
+def register(subparsers):
+    pa = subparsers.add_parser("ape", help="absolute pose error of EST against REF",
+                               description="Absolute pose error (evo_ape semantics).")
+    _common(pa)
+    pa.set_defaults(func=run_ape)
+    pr = subparsers.add_parser("rpe", help="relative pose error of EST against REF",
+                               description="Relative pose error (evo_rpe semantics).")
+    _common(pr)
+    pr.add_argument("--delta", type=float, default=1.0, metavar="D",
+                    help="pair spacing in --delta-unit (default: 1)")
+    pr.add_argument("--delta-unit", default="f", choices=DELTA_UNIT_CHOICES,
+                    help="f frames, m metres of path, s seconds, deg/rad rotation (default: f)")
+    pr.add_argument("--all-pairs", action="store_true",
+                    help="use all pairs instead of consecutive ones (see xrlab.metrics.rpe_pairs)")
+    pr.add_argument("--pairs-from-reference", action="store_true",
+                    help="choose the pairs on REF instead of EST")
+    pr.add_argument("--rel-delta-tol", type=float, default=0.1, metavar="X",
+                    help="all-pairs tolerance as a fraction of delta (default: 0.1)")
+    pr.set_defaults(func=run_rpe)
+
+
+def _say(msg):
+    print(msg, file=sys.stderr)
+
+
+def _read(path, fmt, label):
+    from .. import io
+
+    if not os.path.exists(path):
+        raise XrlabError(f"{label} file not found: {path}")
+    traj, rep = io.read_with_report(path, fmt)
+    how = traj.meta.get("format_reason", "")
+    _say(f"{label}: {path}: format {traj.meta.get('format', fmt)} ({how}); {len(traj)} poses")
+    if getattr(rep, "refused_total", 0) or getattr(rep, "repaired", None):
+        _say(f"  {rep}")
+    return traj
+
+
+def _prepare(args):
+    """Read, associate and align; returns (ref_matched, est_aligned)."""
+    from ..align import align
+    from ..sync.associate import associate_by_index, associate_with_report
+
+    ref = _read(args.ref, args.ref_format, "reference")
+    est = _read(args.est, args.est_format, "estimate")
+    if not ref.name:
+        ref = ref.replace(name=os.path.basename(args.ref))
+    if not est.name:
+        est = est.replace(name=os.path.basename(args.est))
+    kitti = "kitti" in (ref.meta.get("format"), est.meta.get("format"))
+    if kitti:
+        r, e = associate_by_index(ref, est)
+        _say(f"association: by index (KITTI files have no timestamps): {len(r)} pairs")
+    else:
+        r, e, report = associate_with_report(ref, est, args.max_diff, args.offset)
+        _say(f"association: {report.summary()}")
+    if args.align != "none":
+        e, res = align(e, r, args.align, gravity_axis=args.gravity_axis)
+        _say(f"alignment: {args.align} from {res.n_used} poses, scale {res.scale:.9g}, "
+             f"fit rmse {res.rmse:.6g} m")
+    return r, e
+
+
+def _emit(result, args):
+    if args.json:
+        print(json.dumps({k: result.stats[k] for k in ("n", "rmse", "mean", "median", "std", "min", "max", "sse")}))
+    else:
+        print(result.table())
+    return 0
+
+
+def run_ape(args):
+    from ..metrics import ape
+
+    r, e = _prepare(args)
+    return _emit(ape(r, e, args.relation), args)
+
+
+def run_rpe(args):
+    from ..metrics import rpe
+
+    r, e = _prepare(args)
+    delta = args.delta
+    if args.delta_unit == "f":
+        if delta != int(delta):
+            raise XrlabError(f"--delta {delta}: a delta in frames must be an integer")
+        delta = int(delta)
+    res = rpe(r, e, delta, args.delta_unit, all_pairs=args.all_pairs, relation=args.relation,
+              pairs_from_reference=args.pairs_from_reference, rel_delta_tol=args.rel_delta_tol)
+    _say(f"pairs: {len(res)} ({'all' if args.all_pairs else 'consecutive'}, delta {delta} "
+         f"{args.delta_unit}, chosen on the {'reference' if args.pairs_from_reference else 'estimate'})")
+    return _emit(res, args)
