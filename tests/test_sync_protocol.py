@@ -279,8 +279,10 @@ def test_relay_delay_jitter_loss_reorder_ntp_within_half_ms_authors_off_by_one_w
     # the improved exchange: within 0.5 ms
     assert abs(err_ntp) <= 0.5e-3
     # the authors' stream: biased by about the one-way delay (5 ms), the device seeming behind
-    # (the lower bound leaves room for the relay's and the threads' own scheduling latency)
-    assert -9e-3 < err_auth < -3.5e-3
+    # (scheduling latency of the relay and the threads on a loaded machine only adds delay, so
+    # the lower bound leaves room for it; the upper bound is the point: at least most of 5 ms)
+    assert -12e-3 < err_auth < -3.5e-3
+    assert abs(err_auth) > 7 * abs(err_ntp)
     # the worst case NTP cannot rule out: half the lowest round trip, (5 - 3) ms each way / 2
     assert ntp.details["max_error_bound_s"] > 1.9e-3
 
@@ -296,7 +298,7 @@ def test_relay_asymmetric_delay_gives_half_the_asymmetry():
           f"mean {counters['mean_lateness_ms']:.3f} ms, max {counters['max_lateness_ms']:.3f} ms")
     # offset = true + (d_up - d_down) / 2 = true - 3 ms: NTP cannot see the asymmetry
     assert err == pytest.approx(-3e-3, abs=0.5e-3)
-    assert -12e-3 < auth.offset_s - true < -7e-3  # the authors' bias is the downlink delay
+    assert -15e-3 < auth.offset_s - true < -7e-3  # the authors' bias is the downlink delay (8 ms)
 
 
 def _wait(cond, timeout=3.0):

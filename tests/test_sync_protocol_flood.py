@@ -201,3 +201,17 @@ def test_cli_refuses_a_busy_port():
         from xrlab.cli import main
 
         assert main(["sync-server", "--port", str(srv.address[1])]) == 2
+
+
+@pytest.mark.timeout(30)
+def test_cli_sync_client_prints_json(capsys):
+    from xrlab.cli import main
+
+    with SyncServer(port=0, reply_to="source", stream_duration=0.2, stream_interval=0.05, logger_address=None) as srv:
+        server = f"127.0.0.1:{srv.address[1]}"
+        assert main(["sync-client", "--server", server, "-n", "8", "--interval", "0.005"]) == 0
+        out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert out["method"] == "lowest_delay_median" and out["received"] == 8 and abs(out["offset_s"]) < 1e-3
+        assert main(["sync-client", "--server", server, "--method", "authors", "--averaging", "all"]) == 0
+        out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert out["method"] == "mean" and out["stop_received"] is True

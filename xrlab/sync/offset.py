@@ -5,8 +5,10 @@ world) are known, from quantities that do not depend on either:
 
 1. **Angular speed** ``|omega|`` of each trajectory (rad/s). A rotation rate is the same in any
    body frame, any world frame and either handedness, so a mocap rigid body and a headset
-   mounted on it see the same ``|omega|(t)``, only on different clocks.
-2. Both signals are put on a uniform grid (``grid_dt`` seconds) **on each series' own relative
+   mounted on it see the same ``|omega|(t)``, only on different clocks. It is taken across a
+   short window (``rate_window``, 0.1 s) of the slerp-resampled orientations, which keeps a
+   headset's per-frame orientation jitter from dominating it (see :func:`angular_speed_signal`).
+2. Both signals are on a uniform grid (``grid_dt`` seconds) **of each series' own relative
    time** (seconds since its first sample). The normalised cross-correlation over every lag
    is computed with FFTs (``O(N log N)``, fine for hour-long runs), so any offset is found,
    including clocks on different epochs or time zones whose time ranges do not overlap at all;
@@ -61,7 +63,8 @@ class TimeOffset:
     offset_s : float
         Seconds, with ``t_reference = t_device + offset_s``.
     uncertainty_s : float
-        One standard deviation, seconds (block bootstrap; see :func:`estimate_time_offset`).
+        One standard deviation, seconds: the larger of the block-bootstrap and the curvature
+        estimates (see the module docstring).
     method : str
         ``"angular-speed-xcorr"`` or ``"angular-speed-xcorr+rotation-fit"``.
     correlation_peak : float
@@ -352,8 +355,8 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     grid_dt : float
         Resampling step of the angular-speed signals, seconds (default 5 ms).
     refine : bool
-        Refine the parabolic peak by the rotation-only fit (recommended; costs ~1 s for a
-        10-minute run).
+        Refine the parabolic peak by the rotation-only fit (recommended; about 1 s for a
+        10-minute run, at most ``1e5`` samples are used however long the run).
     min_overlap : float
         Minimum overlap as a fraction of the shorter series' duration (default 0.3).
     min_correlation : float
@@ -384,7 +387,8 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     -------
     TimeOffset
         ``offset_s`` with ``t_reference = t_device + offset_s``; ``uncertainty_s`` one
-        standard deviation (block bootstrap).
+        standard deviation (without refinement: block bootstrap of the correlation peak combined
+        with the grid resolution ``grid_dt / sqrt(12)``).
 
     Raises
     ------
@@ -401,10 +405,9 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     Examples
     --------
     >>> import numpy as np
-    >>> from xrlab.rotations import quat_from_matrix
     >>> from scipy.spatial.transform import Rotation
     >>> t = np.arange(0, 60, 0.01)
-    >>> rv = np.column_stack([np.sin(0.7 * t) + 0.5 * np.sin(2.3 * t), np.cos(1.1 * t), 0.3 * np.sin(1.9 * t)])
+    >>> rv = np.column_stack([np.sin(0.02 * t**2), 0.5 * np.cos(1.3 * t), 0.3 * np.sin(0.01 * t**2 + 2.0)])
     >>> q = Rotation.from_rotvec(rv).as_quat()
     >>> ref = Trajectory(t + 1000.0, np.zeros((len(t), 3)), q)
     >>> dev = Trajectory(t - 3.25, np.zeros((len(t), 3)), q)   # t_ref = t_dev + 1003.25
