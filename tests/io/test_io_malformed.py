@@ -200,6 +200,13 @@ def test_malformed_files(fmt, data):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / ("cam0.csv" if fmt == "camera-list" else "f.csv")
         path.write_bytes(raw)
+        try:  # auto-detection on the same bytes: whatever it decides, only XrlabErrors
+            tr, r2 = (io.read_imu if fmt in ("euroc-imu", "realsense-imu") else io.read_with_report)(
+                path, on_bad_lines="skip")
+            r2.check()
+            assert r2.lines_total == n_lines
+        except XrlabError:
+            pass
         try:
             obj, rep = reader(path, on_bad_lines=mode)
         except FormatError as e:
