@@ -277,3 +277,22 @@ def test_frame_features_from_list(tmp_path):
     df2 = frame_features_from_list(fl, cache_dir=None, progress=False)
     assert df2.attrs["cache"] is None
     np.testing.assert_array_equal(df2["Brightness"], df["Brightness"])
+
+
+def test_frame_features_from_camera_list_file(tmp_path):
+    """Through xrlab.io's reader: the collector's stale ./data/cam0/ paths resolve to <dir>/cam0/."""
+    from xrlab.io import write_camera_list
+
+    imgs = frames_stack(4)
+    t = 1700000000.0 + np.arange(4) / 30.0
+    names = write_camera_list(tmp_path / "cam0.csv", t, "cam0")
+    (tmp_path / "cam0").mkdir()
+    for name, im in zip(names, imgs):
+        cv2.imwrite(str(tmp_path / "cam0" / name), im)
+    df = frame_features_from_list(tmp_path / "cam0.csv", progress=False)
+    np.testing.assert_allclose(df["t"], t, atol=1e-6)
+    np.testing.assert_array_equal(df.drop(columns=["t", "path"]).to_numpy(),
+                                  image_features(imgs, progress=False).to_numpy())
+    assert df.attrs["cache"]["path"].startswith(str(tmp_path / "cam0.csv.xrlab-cache"))
+    again = frame_features_from_list(tmp_path / "cam0.csv", progress=False)
+    assert again.attrs["cache"]["hits"] == 4

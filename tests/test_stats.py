@@ -121,6 +121,16 @@ def test_bootstrap_replicates_match_direct_correlation():
     np.testing.assert_allclose(fast, slow, atol=1e-12)
 
 
+def test_spearman_bootstrap_reranks_each_resample_exactly():
+    rng = np.random.default_rng(11)
+    x = np.round(rng.normal(size=200), 1)  # many ties
+    y = np.round(x + rng.normal(size=200), 1)
+    bounds = [(0, 200)]
+    idx = xs._boot_indices(bounds, 6, xs._draw_starts(bounds, 6, 40, rng))
+    want = np.array([st.spearmanr(x[i], y[i]).statistic for i in idx])
+    np.testing.assert_allclose(xs._spearman_boot(x, y, idx), want, atol=1e-12)
+
+
 def test_degenerate_and_nan_inputs():
     res = correlate(np.ones(50), np.arange(50.0))
     assert np.isnan(res.r) and res.n == 50
@@ -136,6 +146,8 @@ def test_degenerate_and_nan_inputs():
     with pytest.raises(StatsError, match="method"):
         correlate(x, x, "kendall")
     assert np.isnan(correlate([1.0, 2.0, 3.0], [1.0, 2.0, 4.0]).ci_low)
+    assert np.isnan(correlate(x, y, nan_policy="propagate").r)  # as np.corrcoef
+    assert np.isnan(np.corrcoef(x, y)[0, 1])
 
 
 def synthetic_frames():

@@ -17,11 +17,21 @@ autocorrelated, so an i.i.d. p-value or interval would be far too optimistic
   never cross a group boundary. ``block_bootstrap=False`` gives the Fisher-z interval with
   ``n_eff`` instead.
 
-Measured coverage (tests/test_stats_coverage.py, 200 draws of n = 300 bivariate AR(1) pairs,
-φ = 0.6, true ρ = 0.5): block bootstrap ≈ 0.9, the n_eff Fisher interval ≈ 0.94, the naive
-i.i.d. Fisher interval ≈ 0.8. The block bootstrap undercovers somewhat at this n and
-autocorrelation (a known finite-sample bias of block resampling); use ``block_bootstrap=False``
-when the series are close to AR(1).
+Measured coverage of the 95 % intervals (tests/test_stats_coverage.py: 200 draws of n = 300
+bivariate AR(1) pairs, φ = 0.6 for both, true ρ = 0.5; Monte-Carlo s.e. ≈ 1.5 points): block
+bootstrap 0.905 (0.905–0.925 over three other seeds), Fisher with ``n_eff`` 0.95, the naive
+i.i.d. Fisher interval 0.785–0.82. The block bootstrap undercovers a little at this n and
+autocorrelation (resampling blocks underestimates the long-run variance, a known
+finite-sample bias); ``block_bootstrap=False`` is closer to nominal when the series are close
+to AR(1), the bootstrap makes no such model assumption. Spearman resamples are re-ranked
+(exactly ``spearmanr`` of each resample, in O(n_boot·n)).
+
+The authors' recipe, reproduced and then made honest::
+
+    merged, report = features.merge_on_time(errors, frame_features, nan_policy="fill_short")
+    table = correlation_table(long_df, "RPE", features.AUTHORS_FEATURES, smooth_window=5)
+    figure_values = average_authors_way(table)      # r_mean = their np.mean over 16 scenarios
+    per_device = pooled(long_df, "RPE", features.AUTHORS_FEATURES, smooth_window=5)  # + p_bh, p_holm
 
 Everything takes ``nan_policy``: ``"omit"`` (default) drops incomplete pairs and counts them in
 ``n_omitted``; ``"raise"`` refuses them.
@@ -285,12 +295,49 @@ def _r_from_moments(m):
     return np.clip(r, -1.0, 1.0)
 
 
-def _rowwise_pearson(a, b):
-    da = a - a.mean(axis=1, keepdims=True)
-    db = b - b.mean(axis=1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = (da * db).sum(1) / np.sqrt((da * da).sum(1) * (db * db).sum(1))
-    return np.clip(r, -1.0, 1.0)
+def _tie_groups(v):
+    """(group of each sample, start of each group in sorted order, sort order) for ranking."""
+    order = np.argsort(v, kind="stable")
+    sv = v[order]
+    new = np.concatenate([[True], sv[1:] != sv[:-1]])
+    gid_sorted = np.cumsum(new) - 1
+    gid = np.empty(len(v), dtype=np.intp)
+    gid[order] = gid_sorted
+    return gid, np.flatnonzero(new), order
+
+
+def _resample_ranks(w, gid, starts, order):
+    """Average ranks (1-based, ties averaged) of every original sample within resamples given
+    by multiplicities ``w`` (B, n): what ``rankdata`` of the resampled values would assign."""
+    c = np.add.reduceat(w[:, order], starts, axis=1)  # (B, G) draws per tie group
+    below = np.cumsum(c, axis=1) - c
+    avg = below + (c + 1.0) / 2.0
+    return avg[:, gid]
+
+
+def _spearman_boot(x, y, idx, chunk=64):
+    """Spearman ρ of each resample ``idx`` (B, n), re-ranked within the resample (exactly
+    ``pearson(rankdata(x[i]), rankdata(y[i]))``), in O(B·n) without sorting each resample."""
+    n = len(x)
+    gx, sx_, ox = _tie_groups(x)
+    gy, sy_, oy = _tie_groups(y)
+    out = np.empty(len(idx))
+    for a in range(0, len(idx), chunk):
+        ii = idx[a:a + chunk]
+        b = len(ii)
+        flat = (ii + (np.arange(b) * n)[:, None]).ravel()
+        w = np.bincount(flat, minlength=b * n).reshape(b, n).astype(np.float64)
+        rx = _resample_ranks(w, gx, sx_, ox)
+        ry = _resample_ranks(w, gy, sy_, oy)
+        tot = w.sum(1)
+        mx = (w * rx).sum(1) / tot
+        my = (w * ry).sum(1) / tot
+        dx = rx - mx[:, None]
+        dy = ry - my[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = (w * dx * dy).sum(1) / np.sqrt((w * dx * dx).sum(1) * (w * dy * dy).sum(1))
+        out[a:a + b] = r
+    return np.clip(out, -1.0, 1.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -371,7 +418,8 @@ def correlate(x, y, method="pearson", *, block_bootstrap=True, n_boot=2000, bloc
     groups : array_like (n,), optional
         Labels of contiguous segments (e.g. scenarios of a pooled series): blocks are drawn
         within each segment, never across a boundary, each segment keeping its length.
-    nan_policy : {"omit", "raise"}
+    nan_policy : {"omit", "raise", "propagate"}
+        ``propagate``: any NaN makes the whole result NaN, as ``np.corrcoef`` (the authors').
 
     Returns
     -------
@@ -389,14 +437,20 @@ def correlate(x, y, method="pearson", *, block_bootstrap=True, n_boot=2000, bloc
     """
     if method not in ("pearson", "spearman"):
         raise StatsError(f"method must be 'pearson' or 'spearman', got {method!r}")
+    nan = float("nan")
+    if nan_policy == "propagate":  # np.corrcoef's behaviour, for reproducing the authors exactly
+        xv, yv = _vec(x, "x"), _vec(y, "y")
+        if len(xv) == len(yv) and not (np.isfinite(xv).all() and np.isfinite(yv).all()):
+            return CorrelationResult(nan, nan, nan, nan, len(xv), nan, method, "none", None, 0, 0)
+        nan_policy = "omit"
     x, y, n_bad, groups = _pairs(x, y, nan_policy, groups)
     n = len(x)
     spearman = method == "spearman"
+    x_raw, y_raw = x, y
     if spearman:
         x = _st.rankdata(x)
         y = _st.rankdata(y)
     r = _pearson(x, y) if n >= 2 else float("nan")
-    nan = float("nan")
     if n < 4 or not np.isfinite(r):
         return CorrelationResult(r, nan, nan, nan, n, nan, method, "none", None, 0, n_bad)
     n_eff = effective_sample_size(x, y)
@@ -418,13 +472,8 @@ def correlate(x, y, method="pearson", *, block_bootstrap=True, n_boot=2000, bloc
     rng = np.random.default_rng(seed)
     bounds = _group_bounds(groups, n)
     starts = _draw_starts(bounds, L, int(n_boot), rng)
-    if spearman:
-        reps = []
-        idx_all = _boot_indices(bounds, L, starts)
-        for i in range(0, len(idx_all), 200):
-            idx = idx_all[i:i + 200]
-            reps.append(_rowwise_pearson(_st.rankdata(x[idx], axis=1), _st.rankdata(y[idx], axis=1)))
-        rb = np.concatenate(reps)
+    if spearman:  # re-rank every resample (ranks of the full sample would be an approximation)
+        rb = _spearman_boot(x_raw, y_raw, _boot_indices(bounds, L, starts))
     else:
         z = np.column_stack([sx, sy, sx * sx, sy * sy, sx * sy])
         rb = _r_from_moments(_boot_means(z, bounds, L, starts))

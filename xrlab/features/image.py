@@ -57,7 +57,6 @@ import math
 import os
 import threading
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -399,7 +398,3 @@ def _describe(item):
 
 def _is_path(item):
     return isinstance(item, (str, os.PathLike))
-
-
-def _as_path_str(item):
-    return str(Path(item)) if _is_path(item) else None
