@@ -112,7 +112,9 @@ class Trajectory:
         # renormalise, but leave quaternions that are unit to a few ulp untouched, so that
         # replace() and slicing never perturb orientations that are already normalised
         if n:
-            q = np.where((off > 4 * np.finfo(float).eps)[:, None], q / norms[:, None], q)
+            renorm = off > 4 * np.finfo(float).eps
+            if renorm.any():  # (skipping the no-op saves two (N, 4) temporaries)
+                q = np.where(renorm[:, None], q / norms[:, None], q)
         _frames.handedness(self.frame)  # validates the name
         object.__setattr__(self, "timestamps", _readonly(t))
         object.__setattr__(self, "positions", _readonly(p))
