@@ -234,3 +234,24 @@ def test_chain_near_rounding_boundaries():
     P[:, 0] = np.cumsum(rng.choice([0.1, 0.2, 0.3, 0.7], 3000))
     for delta in (0.3, 0.6, 0.9, 1.0):
         np.testing.assert_array_equal(pairs_by_path(P, delta), bf_path_consecutive(P, delta))
+
+
+def test_blocked_computation_equals_unblocked(monkeypatch):
+    """Pair search and errors are computed in blocks of start indices / pairs: block edges
+    must not change anything."""
+    ref = make(400, seed=11)
+    est = make(400, seed=12, noise=0.001).replace(timestamps=ref.timestamps)
+    cases = [dict(delta=0.05, delta_unit="m", all_pairs=True, relation=rel)
+             for rel in ("point_distance", "trans", "angle_deg", "full")]
+    cases += [dict(delta=3, delta_unit="f", all_pairs=True), dict(delta=0.05, delta_unit="s", all_pairs=True)]
+    full = [rpe(ref, est, **kw) for kw in cases]
+    full_ape = [ape(ref, est, rel) for rel in ("angle_rad", "full")]
+    monkeypatch.setattr(xm, "_CHUNK", 7)
+    for kw, r in zip(cases, full):
+        b = rpe(ref, est, **kw)
+        np.testing.assert_array_equal(b.pairs, r.pairs)
+        np.testing.assert_array_equal(b.errors, r.errors)
+    P = ref.positions
+    np.testing.assert_array_equal(pairs_by_path(P, 0.05, 0.005, True), bf_path_all(P, 0.05, 0.005))
+    for rel, r in zip(("angle_rad", "full"), full_ape):
+        np.testing.assert_array_equal(ape(ref, est, rel).errors, r.errors)

@@ -341,7 +341,13 @@ def _all_pairs_nearest(D, delta, tol):
     N = len(D)
     if N < 2:
         return np.zeros((0, 2), np.int64)
-    i = np.arange(N - 1, dtype=np.int64)
+    # blocks of start indices bound the temporaries (about 20 arrays of the block size)
+    return np.concatenate([_all_pairs_block(D, np.arange(s, min(s + _CHUNK, N - 1), dtype=np.int64), delta, tol)
+                           for s in range(0, N - 1, _CHUNK)])
+
+
+def _all_pairs_block(D, i, delta, tol):
+    N = len(D)
     Di = D[i]
     js = _first_reaching(D, i, delta)                       # high-side candidate (or N)
     has_hi = js < N
@@ -353,7 +359,7 @@ def _all_pairs_nearest(D, delta, tol):
     jl = jl_last.copy()
     if has_lo.any():
         k = np.flatnonzero(has_lo)
-        lo = k + 1
+        lo = i[k] + 1
         hi = jl_last[k].copy()
         Dk = Di[k]
         ak = a[k]
@@ -592,7 +598,11 @@ def _rpe_errors(ref, est, pairs, relation):
     err = np.empty(K)
     Pq, Pp = ref.positions, est.positions
     if relation == "point_distance":
-        return np.abs(np.linalg.norm(Pq[i] - Pq[j], axis=1) - np.linalg.norm(Pp[i] - Pp[j], axis=1))
+        for s in range(0, K, _CHUNK):
+            ii, jj = i[s:s + _CHUNK], j[s:s + _CHUNK]
+            err[s:s + _CHUNK] = np.abs(np.linalg.norm(Pq[ii] - Pq[jj], axis=1)
+                                       - np.linalg.norm(Pp[ii] - Pp[jj], axis=1))
+        return err
     Qq, Qp = ref.orientations, est.orientations
     for s in range(0, K, _CHUNK):
         ii, jj = i[s:s + _CHUNK], j[s:s + _CHUNK]
