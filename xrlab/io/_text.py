@@ -45,6 +45,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -228,16 +229,17 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
 
     # ---------------------------------------------------------------- pass 1: kinds
     n_lines = len(lines)
-    kind = np.zeros(n_lines, dtype=np.int8)  # 0 data candidate, 1 blank, 2 comment, 3 header
+    kind = bytearray(n_lines)  # 0 data candidate, 1 blank, 2 comment, 3 header
     toks_all = [None] * n_lines
     header_fields = None
     seen_data = False
+    sep_blank = sep is not None and sep != " "
     for i, s in enumerate(lines):
-        if is_blank(s, sep):
+        st = s.lstrip()
+        if not st or (sep_blank and not st.replace(sep, "").strip()):
             kind[i] = 1
             continue
-        st = s.lstrip()
-        if st.startswith("#"):
+        if st[0] == "#":
             if not seen_data and header_fields is None and header != "none":
                 body = st.lstrip("#")
                 toks = split_fields(body, sep)
@@ -256,6 +258,7 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
             continue
         seen_data = True
         toks_all[i] = toks
+    kind = np.frombuffer(bytes(kind), dtype=np.uint8).copy()
     rep.blank = int((kind == 1).sum())
     rep.comment = int((kind == 2).sum())
     rep.header = int((kind == 3).sum())
@@ -290,7 +293,9 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
     good_idx = []
     good_toks = []
     n_comma = []
-    for i in cand:
+    cand_list = cand.tolist()
+    simple = not (sep == ";" and comma_decimal) and all(len(toks_all[i]) == ncols for i in cand_list)
+    for i in ([] if simple else cand_list):
         toks = toks_all[i]
         n = len(toks)
         if sep == ";" and comma_decimal and any("," in x for x in toks):
@@ -308,6 +313,9 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
                 continue
         good_idx.append(i)
         good_toks.append(toks)
+    if simple:
+        good_idx = cand_list
+        good_toks = [toks_all[i] for i in cand_list]
     if n_comma:
         rep.repair("comma_decimal", np.asarray(n_comma) + 1)
         rep.notes.append("decimal commas read as points (culture-dependent writer)")
@@ -390,16 +398,19 @@ def _to_numbers(toks, ncols, int_cols, rep, idx, use_cols):
     status = {}
     if n == 0 or ncols == 0:
         return values, ints, ok if n else np.zeros(0, bool), status
-    arr = np.array(toks, dtype=str)
     fast = True
-    try:
+    try:  # Python's float()/int() on the tokens: exact (round-trip) and faster than numpy's str casts
         fcols = [c for c in use_cols if c not in int_cols]
-        if fcols:
-            values[:, fcols] = arr[:, fcols].astype(np.float64)
+        if fcols and len(fcols) == ncols:
+            values[:] = np.fromiter(map(float, chain.from_iterable(toks)), np.float64, n * ncols).reshape(n, ncols)
+        else:
+            for c in fcols:
+                values[:, c] = np.fromiter(map(float, (r[c] for r in toks)), np.float64, n)
         for c in int_cols:
-            ints[c] = arr[:, c].astype(np.int64)
+            iv = list(map(int, (r[c] for r in toks)))
+            ints[c] = np.array(iv, dtype=np.int64)
             values[:, c] = ints[c].astype(np.float64)
-    except (ValueError, OverflowError):
+    except (ValueError, OverflowError, TypeError):
         fast = False
     if fast:
         bad = ~np.isfinite(values[:, list(use_cols)]).all(axis=1)
