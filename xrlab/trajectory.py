@@ -231,18 +231,25 @@ class Trajectory:
         ``R_i' = R R_i`` -- a change of the world frame. ``right=True``: ``T_i' = T_i @ T``, a change
         of the body frame (e.g. from the marker rigid body to the device centre).
         """
+        from .rotations import quat_multiply
+
         T = np.asarray(T, dtype=np.float64)
         R, t = T[:3, :3], T[:3, 3]
-        Ri = self.rotation_matrices()
+        if not len(self):
+            return self.replace()
+        # orientations are composed as quaternions (R R_i <-> q_T q_i): the same rotations as the
+        # matrix product to rounding, ~10x faster than converting N matrices back to quaternions
+        qT = quat_from_matrix(R)
         if right:
-            p = self.positions + np.einsum("nij,j->ni", Ri, t)
-            Rn = Ri @ R
             if scale != 1.0:
                 raise XrlabError("scale applies to world (left) transforms only")
+            p = self.positions + np.einsum("nij,j->ni", self.rotation_matrices(), t)
+            qn = quat_multiply(self.orientations, qT)
         else:
             p = scale * self.positions @ R.T + t
-            Rn = np.einsum("ij,njk->nik", R, Ri)
-        return self.replace(positions=p, orientations=quat_from_matrix(Rn) if len(self) else self.orientations)
+            qn = quat_multiply(qT, self.orientations)
+        qn = np.where(qn[:, 3:4] < 0, -qn, qn)  # w >= 0, as quat_from_matrix returns
+        return self.replace(positions=p, orientations=qn)
 
     def shifted(self, dt):
         """A copy with ``dt`` seconds added to every timestamp."""
