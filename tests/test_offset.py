@@ -101,6 +101,13 @@ def test_without_refinement_close_and_refinement_helps():
     assert coarse.uncertainty_s > 0
 
 
+def test_without_bootstrap():
+    ref, dev = make_pair(0.3, seed=8)
+    r = estimate_time_offset(ref, dev, n_boot=0, max_offset=0.5)
+    assert abs(r.offset_s - 0.3) < 2e-3 and np.isnan(r.details["bootstrap_std_s"])
+    assert 0 < r.uncertainty_s == r.details["curvature_std_s"]
+
+
 def test_partial_overlap_device_starts_late():
     # the device covers only the last 40 of the reference's 90 s
     offset = -100.0

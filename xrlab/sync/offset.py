@@ -260,7 +260,7 @@ class _RotationFit:
     are compared after the best rotation ``X`` between their rotation vectors (Kabsch).
     """
 
-    def __init__(self, ref, dev, lo, hi, step, h, gap_r, gap_d, offset0, max_samples=100000,
+    def __init__(self, ref, dev, lo, hi, step, h, gap_r, gap_d, offset0, max_samples=40000,
                  outlier_factor=25.0):
         self.td, self.qd = dev.timestamps, dev.orientations
         self.gap_d = gap_d
@@ -315,7 +315,7 @@ def _parabola_min(x, y):
 def _block_bootstrap(S, cnt, xs, n_boot, rng, maximise=False):
     """Std of the parabola vertex over block resamples of ``S`` (blocks x offsets)."""
     nb = len(S)
-    if nb < 3:
+    if nb < 3 or n_boot <= 0:
         return np.nan, 0
     sel = rng.integers(0, nb, size=(n_boot, nb))
     tot = S[sel].sum(axis=1)  # (n_boot, n_offsets)
@@ -356,7 +356,7 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
         Resampling step of the angular-speed signals, seconds (default 5 ms).
     refine : bool
         Refine the parabolic peak by the rotation-only fit (recommended; about 1 s for a
-        10-minute run, at most ``1e5`` samples are used however long the run).
+        10-minute run: at most 40,000 samples are used however long the run).
     min_overlap : float
         Minimum overlap as a fraction of the shorter series' duration (default 0.3).
     min_correlation : float
@@ -379,7 +379,8 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     block_s : float
         Block length of the bootstrap, seconds.
     n_boot : int
-        Bootstrap resamples.
+        Bootstrap resamples; 0 skips the bootstrap (then the uncertainty is the curvature
+        estimate, or ``grid_dt`` without refinement).
     seed : int
         Seed of the bootstrap.
 
