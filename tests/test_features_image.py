@@ -247,11 +247,12 @@ def test_default_process_pool(monkeypatch):
 
 
 @pytest.mark.timeout(120)
-def test_dask_client_executor():
+@pytest.mark.parametrize("processes", [False, True])
+def test_dask_client_executor(processes):
     distributed = pytest.importorskip("distributed")
     imgs = frames_stack(8)
     serial = image_features(imgs, executor="serial", progress=False)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=processes,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         got = image_features(imgs, executor=client.get_executor(), chunk_size=3, progress=False)
     pd.testing.assert_frame_equal(got, serial)

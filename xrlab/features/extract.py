@@ -21,7 +21,7 @@ from .image import FeatureError, ImageFeatureSettings, _compute_chunk, _is_path
 __all__ = ["image_features", "frame_features_from_list", "PARALLEL_MIN_FRAMES"]
 
 #: with ``executor=None``, a local process pool is used from this many frames to compute on
-PARALLEL_MIN_FRAMES = 400
+PARALLEL_MIN_FRAMES = 1000
 
 
 def _init_worker():
@@ -114,8 +114,11 @@ def image_features(images_or_paths, *, timestamps=None, orb=True, stereo_pairs=N
     executor : concurrent.futures.Executor, "serial" or None
         Where to run the chunks: any Executor (Thread/ProcessPoolExecutor, a
         ``dask.distributed.Client(...).get_executor()``...). ``None``: in-process for fewer than
-        :data:`PARALLEL_MIN_FRAMES` frames to compute, else a local spawn-based process pool
-        (≤ 4 workers, one OpenCV thread each). Results are identical and in order whatever
+        :data:`PARALLEL_MIN_FRAMES` frames to compute, else a local process pool (≤ 4 workers,
+        one OpenCV thread each, ~1–2 s to start). The pool uses the ``spawn`` start method
+        (forking a process that holds OpenCV/BLAS threads can deadlock), so a *script* calling
+        this must guard its entry point with ``if __name__ == "__main__":`` (notebooks need
+        nothing), or pass ``executor="serial"``. Results are identical and in order whatever
         the executor.
     cache_dir : path-like, optional
         Cache directory (frames must be files); see :mod:`xrlab.features._cache` for the key.
