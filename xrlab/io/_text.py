@@ -96,7 +96,8 @@ def load_lines(path, *, max_bytes=None):
         try:
             text = raw.decode("utf-16")
         except UnicodeDecodeError:
-            raise FormatError(p, None, "starts with a UTF-16 byte-order mark but is not valid UTF-16; re-save as UTF-8") from None
+            raise FormatError(p, None, "starts with a UTF-16 byte-order mark but is not valid UTF-16; "
+                              "re-save as UTF-8") from None
         notes.append("UTF-16 file (byte-order mark)")
     else:
         text = _decode(raw, notes)
@@ -341,7 +342,8 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
         tail_reasons = {status[i][0] for i in tail}
         if tail_reasons == {"nan"}:
             pass
-        elif len(tail) == 1 and tail[0] == _last_nonblank(kind) and _looks_truncated(toks_all[tail[0]], ncols, status[tail[0]]):
+        elif len(tail) == 1 and tail[0] == _last_nonblank(kind) \
+                and _looks_truncated(toks_all[tail[0]], ncols, status[tail[0]]):
             i = tail[0]
             status[i] = ("truncated_last_line", status[i][1])
             if not L.ends_with_newline:

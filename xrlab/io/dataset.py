@@ -61,7 +61,8 @@ _MOTION_LETTER = {"rotate": "R", "shift": "S", "inspect": "I", "patrol": "P"}
 _ENV_CODE = {"featurerich": "FR", "featureless": "FL"}
 _TRIAL_RE = re.compile(r"^(data|trial|run)\d*$", re.I)
 _DERIVED_RE = re.compile(r"(_updated\.csv|_error\.csv)$|^merge_result.*\.csv$|^orb_combined\.csv$", re.I)
-_SCENARIO_PATTERN = "S1|S2|AVPGT _ Rotate|Shift|Inspect|Patrol _ FeatureRich|FeatureLess _ 50|75 (e.g. S1_Patrol_FeatureRich_50)"
+_SCENARIO_PATTERN = ("S1|S2|AVPGT _ Rotate|Shift|Inspect|Patrol _ FeatureRich|FeatureLess _ 50|75 "
+                     "(e.g. S1_Patrol_FeatureRich_50)")
 _CALIB_PATTERN = "Calib_<DeviceName> (e.g. Calib_MetaQuest3)"
 
 
@@ -134,6 +135,16 @@ class Recording:
     def devices(self):
         """Device ids with a log in ``xr/`` (sorted)."""
         return sorted(self.device_files)
+
+    @property
+    def orb_traj(self):
+        """``xr/ORB_traj.csv`` (TUM) or None."""
+        return self.device_files.get("ORB3")
+
+    @property
+    def orb_gt(self):
+        """``gt/gt_ORB.csv`` (TUM, Vicon world) or None."""
+        return self.gt_files.get("ORB3")
 
     def device_format(self, dev):
         """Reader format of a device log: ``"arkit"`` for AVP, ``"tum"`` for ORB3, else ``"unity"``."""

@@ -34,7 +34,8 @@ TRAJECTORY_FORMATS = ("tum", "vicon", "kitti", "euroc", "euroc-leica", "arkit", 
                       "bag", "orb-log")
 
 _APP_HEADER = ["timestamp", "pos_x", "pos_y", "pos_z", "qua_1", "qua_2", "qua_3", "qua_4"]
-_MAGIC = {b"#ROSBAG V2.0": "ROS 1 bag", b"\x89MCAP": "MCAP (ROS 2) bag", b"SQLite format 3\x00": "SQLite (ROS 2 db3) bag"}
+_MAGIC = {b"#ROSBAG V2.0": "ROS 1 bag", b"\x89MCAP": "MCAP (ROS 2) bag",
+          b"SQLite format 3\x00": "SQLite (ROS 2 db3) bag"}
 
 
 def in_testbed_gt(path):

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import FormatError
-from ._common import make_imu, make_trajectory, no_data
+from ._common import make_imu, make_trajectory
 from ._text import parse_table, seconds_from_int
 from ._write import fmt_repr, write_lines
 

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import re
 
-import numpy as np
-
 from ..errors import FormatError, XrlabError
 from ._common import make_trajectory
 from ._text import is_blank, load_lines, parse_table, seconds_from_int, sniff_sep, split_fields

@@ -126,7 +126,8 @@ def read_bag(path, *, topic=None, name=None, frame="unknown", stamp="header", on
     finally:
         r.close()
     rep = LoadReport(path=str(p), format=fmt, lines_total=len(rows))
-    rep.notes.append(f"topic {topic} ({mtype}), time from {'header.stamp' if stamp == 'header' else 'bag receive time'}; "
+    src = "header.stamp" if stamp == "header" else "bag receive time"
+    rep.notes.append(f"topic {topic} ({mtype}), time from {src}; "
                      "a 'line' is a message")
     a = np.array(rows, dtype=np.float64).reshape(-1, 8)
     msg_no = np.arange(1, len(a) + 1)

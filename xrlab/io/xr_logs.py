@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import FormatError, XrlabError
+from ..errors import XrlabError
 from ._common import make_trajectory
 from ._text import parse_table, seconds_from_int
 from ._write import check_frame, fmt_float32, fmt_g, fmt_repr, write_lines
