@@ -196,6 +196,7 @@ def test_cli_run_for_and_console():
     assert json.loads(out.strip().splitlines()[-1])["stats"]["received"] == 0
 
 
+@pytest.mark.timeout(30)
 def test_cli_refuses_a_busy_port():
     with SyncServer(port=0, logger_address=None) as srv:
         from xrlab.cli import main

@@ -341,7 +341,6 @@ class _Client:
     dest: tuple
     registered: float  # monotonic
     last_seen: float
-    end: float
     gen: int
     n_total: int
     status: str = "streaming"
@@ -656,7 +655,7 @@ class SyncServer:
         c["registrations"] += 1
         self._gen += 1
         n_total = max(0, int(np.ceil(self.stream_duration / self.stream_interval - 1e-9)))
-        entry = _Client(name, ip, dest, now, now, now + self.stream_duration, self._gen, n_total)
+        entry = _Client(name, ip, dest, now, now, self._gen, n_total)
         self._clients[key] = entry
         self._clients.move_to_end(key)
         self._push(now, key, entry.gen)
