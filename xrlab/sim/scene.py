@@ -209,8 +209,9 @@ def texture(kind, w_m, h_m, seed=0):
         img = base * (1 + 0.15 * np.sin(xx / 3.0 + 4 * _value_noise(rng, Hh, W, 20)))
         # a book and a few objects
         cv2.rectangle(img, (int(0.1 * W), int(0.2 * Hh)), (int(0.4 * W), int(0.6 * Hh)), 0.15, -1)
-        cv2.putText(img, "XR", (int(0.15 * W), int(0.45 * Hh)), cv2.FONT_HERSHEY_SIMPLEX, 0.8, 0.9, 2)
-        img = img.astype(np.float32)
+        txt = np.zeros((Hh, W), np.uint8)
+        cv2.putText(txt, "XR", (int(0.15 * W), int(0.45 * Hh)), cv2.FONT_HERSHEY_SIMPLEX, 0.8, 255, 2)
+        img = np.where(txt > 0, 0.9, img).astype(np.float32)
     elif kind == "machine":
         img *= 1 + 0.3 * (_value_noise(rng, Hh, W, 4) > 0.3)
         cv2.circle(img, (W // 2, Hh // 3), max(2, W // 6), 0.8, 2)

@@ -67,7 +67,7 @@ def _shared_error(spec, seed, prof_xr2u, weight, t0, t1):
 
 
 def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=True, frames="none",
-                       sample_every_s=5.0):
+                       sample_every_s=5.0, image_dir=None):
     """Simulate one recording.
 
     Parameters
@@ -85,6 +85,8 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         Which full-resolution stereo frames to render (see :mod:`xrlab.sim.sensors`).
     sample_every_s : float
         Spacing of the rendered frames for ``frames="sample"``, s.
+    image_dir : path, optional
+        The recording's ``sensor/`` folder; rendered PNGs are written there as they are made.
     """
     duration = float(duration_s or DEFAULT_DURATION_S)
     profiles = profiles or load_profiles()
@@ -140,6 +142,6 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         from .sensors import simulate_sensors
 
         sens = simulate_sensors(spec, motion, rig, gt["AVP"], profiles, seed=seed, duration=duration,
-                                frames=frames, sample_every_s=sample_every_s)
+                                frames=frames, sample_every_s=sample_every_s, image_dir=image_dir)
         truth["realsense"] = sens.truth
     return Recording(spec, gt, xr, sens, truth, motion, rig)

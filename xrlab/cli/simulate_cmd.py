@@ -1,0 +1,81 @@
+"""``xrlab simulate --out DIR``: generate the virtual testbed dataset (see :mod:`xrlab.sim`).
+
+Writes the authors' folder layout (32 scenario recordings, 4 case-study recordings, 5
+calibration runs, each ``<name>/data0/`` with ``gt/``, ``xr/``, ``sensor/`` and ``truth.json``)
+with a progress bar; ``--compare`` then scores it the authors' way and prints the paper's
+overall table beside the simulated one.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..errors import XrlabError
+
+
+def _positive(value):
+    try:
+        v = float(value)
+    except ValueError:
+        raise XrlabError(f"--duration must be a number of seconds, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise XrlabError(f"--duration must be a positive number of seconds, got {value!r}")
+    return v
+
+
+def run(args):
+    from ..sim import REDUCED, generate_dataset
+
+    kw = dict(REDUCED) if args.reduced else {}
+    if args.duration is not None:
+        kw["duration_s"] = _positive(args.duration)
+    if args.frames is not None:
+        kw["frames"] = args.frames
+    if args.scenario:
+        kw["scenarios"] = args.scenario
+    if args.group:
+        kw["groups"] = args.group
+    if args.no_case_study:
+        kw["include_case_study"] = False
+    if args.no_calibration:
+        kw["include_calibration"] = False
+    try:
+        out = generate_dataset(args.out, seed=args.seed, workers=args.workers, progress=not args.quiet, **kw)
+    except ValueError as exc:
+        raise XrlabError(str(exc)) from None
+    print(f"wrote {out}")
+    if args.compare:
+        import pandas as pd
+
+        from ..sim.fit import compare_with_paper
+
+        with pd.option_context("display.width", 120, "display.max_columns", 20):
+            print(compare_with_paper(out, progress=not args.quiet).round(3).to_string(index=False))
+    return 0
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "simulate",
+        help="generate the virtual testbed dataset (the paper's testbed, simulated, with known truth)",
+        description=("Simulate the paper's testbed (motions, helmet rig, Vicon, five headsets with their own "
+                     "clocks and tracking errors, RealSense IMU and stereo frames, ORB-SLAM3 baseline) and "
+                     "write it in the authors' dataset layout, with truth.json per recording."),
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write (created)")
+    p.add_argument("--seed", type=int, default=0, help="master seed (default 0); the dataset is a function of it")
+    p.add_argument("--duration", default=None, metavar="S", help="trial length in seconds (default 60)")
+    p.add_argument("--frames", choices=("none", "sample", "full"), default=None,
+                   help="stereo PNGs: none, a pair every 5 s (default), or all at 30 FPS")
+    p.add_argument("--scenario", action="append", metavar="NAME",
+                   help="only this scenario, e.g. Rotation_Featurerich_50 (repeatable; default all 16)")
+    p.add_argument("--group", action="append", choices=("S1", "S2"), help="only this group (repeatable)")
+    p.add_argument("--no-case-study", action="store_true", help="skip the AVPGT_* recordings")
+    p.add_argument("--no-calibration", action="store_true", help="skip the Calib_* recordings")
+    p.add_argument("--reduced", action="store_true",
+                   help="the small dataset the notebook tests use (xrlab.sim.REDUCED); other options override it")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all CPUs)")
+    p.add_argument("--compare", action="store_true", help="score the result and print paper vs simulation")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p

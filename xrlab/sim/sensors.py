@@ -1,0 +1,230 @@
+"""The sensor module on the AVP: RealSense D435i IMU and stereo IR frames, and the ORB3 baseline.
+
+Clocks. The RealSense stamps (librealsense global time = the SBC's clock, NTP-synced to the
+mocap host) carry a residual ``ntp_residual_s`` (about 1 ms). The collector starts on "Start
+Collection" (50-250 ms after trial time 0) and stops on its first 100 ms poll after "End
+Collection". ORB3's log and trajectory are then processed as the authors'
+``process_raw_SLAM_data`` does: every TimeStamp is shifted by ``gt_last - orb_last`` (the last
+AVP mocap stamp minus the last frame stamp, i.e. end alignment, which overrides the NTP sync by
+up to ~0.1 s; recorded in truth.json as ``orb_time_shift_s``) and rows before the first mocap
+stamp are dropped. ``xr/ORB_log.csv`` keeps every frame (all tracking states, so lost periods are
+visible); ``xr/ORB_traj.csv`` only the ``TrackMode == 2`` rows.
+
+Frames and image features. Stereo frames are 640 x 480 at 30 FPS (:mod:`xrlab.sim.render`).
+The ``Brightness, Contrast, Entropy, Laplacian, NumberKeyPoints`` columns of the ORB log use
+:func:`xrlab.features.image.intensity_features` and
+:func:`xrlab.features.image.orb_keypoint_count` on the full-resolution left frame for every
+frame that is rendered at full resolution (all of them with ``frames="full"``, every
+``sample_every_s`` with ``"sample"``). All other frames use the *cheap model*: the view is
+rendered at 160 x 120 at 6 Hz, its intensity statistics and FAST corners are mapped to
+full-resolution equivalents by fits made on paired renders (brightness and entropy 1:1,
+contrast ``0.978 x + 2.0``, Laplacian ``8.6 x^0.607``, keypoints ``min(1250, 5.05 (n + 1)^0.847 - 1)``),
+and interpolated to 30 Hz with small frame-to-frame noise. ORB3's tracking quality (and so its
+trajectory) always comes from the cheap model, so ``--frames`` changes which PNGs exist (and
+the feature values of the rendered frames, slightly) but never the trajectories.
+``MatchedInlier`` is modelled as ``0.45 N exp(-(blur / 12 px)^2)`` while tracking, 0 otherwise.
+
+Auto-exposure runs on the cheap-model frames; full-resolution frames use that exposure timeline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from ..io.imu import ImuSeries
+from ..trajectory import Trajectory
+from .imu import simulate_imu
+from .orb import TRACK_OK, simulate_orb
+from .render import CameraState, Renderer
+from .rig import ORB_LEVER_ARM, REALSENSE
+from .specs import rng_for
+
+__all__ = ["SensorData", "simulate_sensors", "FEATURE_RATE_HZ", "keypoints_from_fast", "FRAMES_MODES"]
+
+FEATURE_RATE_HZ = 6.0
+FRAMES_MODES = ("none", "sample", "full")
+_FAST_THRESHOLD = 12
+
+
+@dataclass
+class SensorData:
+    """Everything the sensor module and ORB3 produce for one recording (epoch seconds)."""
+
+    imu: ImuSeries
+    cam_times: np.ndarray          # frame stamps as the collector writes them (s)
+    image_names: list              # PNG file names written (subset of all frames), per camera
+    orb_log: pd.DataFrame          # xr/ORB_log.csv rows
+    orb_traj: Trajectory           # xr/ORB_traj.csv (TrackMode == 2 rows)
+    gt_orb: Trajectory             # gt/gt_ORB.csv (AVP mocap + ORB lever arm)
+    truth: dict
+
+
+def keypoints_from_fast(n_fast):
+    """Full-resolution ORB keypoint count equivalent to a FAST count at 160 x 120 (see module doc)."""
+    n = np.asarray(n_fast, float)
+    return np.minimum(1250.0, np.maximum(0.0, 5.05 * (n + 1.0) ** 0.847 - 1.0))
+
+
+def _pose(R, p):
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def _cheap_features(renderer, kin_c, idx, rng):
+    """Render the low-resolution views at frame indices ``idx``; features mapped to full resolution."""
+    from ..features.image import intensity_features
+
+    st = CameraState(2500.0)
+    fast = cv2.FastFeatureDetector_create(threshold=_FAST_THRESHOLD)
+    out = np.zeros((len(idx), 8))
+    rate = 1.0 - (1.0 - 0.35) ** (30.0 / FEATURE_RATE_HZ)  # the AE lag of 30 Hz frames, per model step
+    for j, k in enumerate(idx):
+        L = renderer.radiance(_pose(kin_c.R[k], kin_c.p[k]))
+        exp_before, gain_before = st.exposure_us, st.gain
+        img, info = renderer.expose(L, st, kin_c.omega[k], rng)
+        # expose() updated the state with its own rate; redo it with the model-step rate
+        st.exposure_us, st.gain = exp_before, gain_before
+        st.update(float(img.mean()) / 255.0, rate=rate)
+        b, c, e, lap = intensity_features(img)
+        nf = len(fast.detect(img))
+        out[j] = (b, 0.978 * c + 2.03, e, 8.6 * max(lap, 0.0) ** 0.607, float(keypoints_from_fast(nf)),
+                  exp_before, gain_before, info["blur_px"])
+    return out
+
+
+def simulate_sensors(spec, motion, rig, avp_gt, profiles, *, seed, duration, frames="none", sample_every_s=5.0,
+                     image_dir=None):
+    """Simulate the RealSense and ORB3 of a scenario recording.
+
+    Parameters
+    ----------
+    image_dir : path, optional
+        The recording's ``sensor/`` folder: PNGs are written to ``cam0/`` and ``cam1/`` under it
+        as they are rendered (``frames`` "sample" or "full"). Without it no PNG is written.
+    """
+    if frames not in FRAMES_MODES:
+        raise ValueError(f"frames must be one of {FRAMES_MODES}, got {frames!r}")
+    rs = REALSENSE
+    epoch = spec.epoch
+    trng = rng_for(seed, spec.name, "realsense:clock")
+    ntp = float(trng.normal(0.0, 0.001))
+    t_start = float(trng.uniform(0.05, 0.25))
+    t_end = duration + float(trng.uniform(0.0, 0.1))
+    T_body, T_c0, T_c1 = rig.realsense["body"], rig.realsense["cam0"], rig.realsense["cam1"]
+
+    # ---- IMU
+    t_imu, gyro, accel, imu_truth = simulate_imu(lambda t: motion.kinematics(t, T_body), t_start, t_end,
+                                                 rng_for(seed, spec.name, "realsense:imu"))
+    imu = ImuSeries(epoch + t_imu + ntp, gyro, accel, name="realsense", frame="realsense",
+                    meta={"source": "xrlab.sim"})
+
+    # ---- frames
+    n_fr = int(np.floor((t_end - t_start) * rs["fps"]))
+    t_fr = t_start + np.arange(n_fr) / rs["fps"] + trng.normal(0, 1e-5, n_fr)
+    t_fr = np.round(epoch + t_fr + ntp, 6) - epoch - ntp  # the stamps are written to the microsecond
+    kin_c0 = motion.kinematics(t_fr, T_c0)
+    kin_b = motion.kinematics(t_fr, T_body)
+    body = motion.kinematics(t_fr)
+    frng = rng_for(seed, spec.name, "realsense:render")
+    step = int(round(rs["fps"] / FEATURE_RATE_HZ))
+    idx = np.arange(0, n_fr, step)
+    if idx[-1] != n_fr - 1:
+        idx = np.append(idx, n_fr - 1)
+    low = Renderer(spec.env, 0.25)
+    cf = _cheap_features(low, kin_c0, idx, frng)
+    k_all = np.arange(n_fr)
+    feat = np.column_stack([np.interp(k_all, idx, cf[:, j]) for j in range(cf.shape[1])])
+    jit = rng_for(seed, spec.name, "realsense:featnoise")
+    between = ~np.isin(k_all, idx)
+    feat[between, 0] += jit.normal(0, 0.4, between.sum())
+    feat[between, 1] += jit.normal(0, 0.3, between.sum())
+    feat[between, 2] += jit.normal(0, 0.01, between.sum())
+    feat[between, 3] *= np.exp(jit.normal(0, 0.03, between.sum()))
+    feat[between, 4] = np.minimum(1250, np.round(feat[between, 4] * np.exp(jit.normal(0, 0.04, between.sum()))))
+    feat[:, 4] = np.round(feat[:, 4])
+    n_kp_model = feat[:, 4].copy()  # what drives ORB3 (independent of the frames mode)
+    exposure, gain, blur = feat[:, 5], feat[:, 6], feat[:, 7]
+
+    # ---- full-resolution frames (PNGs) and their features
+    if frames == "full":
+        render_idx = k_all
+    elif frames == "sample":
+        every = max(1, int(round(sample_every_s * rs["fps"])))
+        render_idx = k_all[::every]
+    else:
+        render_idx = np.zeros(0, int)
+    stamps = epoch + t_fr + ntp
+    from ..io.realsense import camera_file_names
+
+    names_all = camera_file_names(stamps)
+    names = [names_all[k] for k in render_idx]
+    if len(render_idx):
+        from ..features.image import intensity_features, orb_keypoint_count
+
+        full = Renderer(spec.env, 1.0)
+        kin_c1 = motion.kinematics(t_fr[render_idx], T_c1)
+        prng = rng_for(seed, spec.name, "realsense:pixels")
+        if image_dir is not None:
+            for cam in ("cam0", "cam1"):
+                (Path(image_dir) / cam).mkdir(parents=True, exist_ok=True)
+        for j, k in enumerate(render_idx):
+            imgs = []
+            for kin, kk in ((kin_c0, k), (kin_c1, j)):
+                st = CameraState(exposure[k], gain[k])
+                L = full.radiance(_pose(kin.R[kk], kin.p[kk]))
+                img, _ = full.expose(L, st, kin.omega[kk], prng)
+                imgs.append(img)
+            b, c, e, lap = intensity_features(imgs[0])
+            feat[k, :5] = (b, c, e, lap, orb_keypoint_count(imgs[0]))
+            if image_dir is not None:
+                for cam, img in zip(("cam0", "cam1"), imgs):
+                    cv2.imwrite(str(Path(image_dir) / cam / names_all[k]), img)
+
+    # ---- ORB3
+    orb = simulate_orb(kin_b, n_kp_model, profiles["ORB3"], rng_for(seed, spec.name, "track:ORB3"), body=body)
+    ok = orb["state"] == TRACK_OK
+    inl = np.where(ok, 0.45 * feat[:, 4] * np.exp(-(blur / 12.0) ** 2), 0.0).round()
+    # IMU sample attached to each frame: the last row at or before the frame stamp
+    j_imu = np.clip(np.searchsorted(t_imu, t_fr, side="right") - 1, 0, len(t_imu) - 1)
+    gt_last = float(avp_gt.timestamps[-1])
+    gt_first = float(avp_gt.timestamps[0])
+    orb_raw = stamps
+    shift = gt_last - float(orb_raw[-1])
+    t_orb = orb_raw + shift
+    log = pd.DataFrame({
+        "TimeStamp": t_orb, "TrackMode": orb["state"].astype(int),
+        "PX": orb["p"][:, 0], "PY": orb["p"][:, 1], "PZ": orb["p"][:, 2],
+        "QX": orb["quat"][:, 0], "QY": orb["quat"][:, 1], "QZ": orb["quat"][:, 2], "QW": orb["quat"][:, 3],
+        "Brightness": feat[:, 0], "Contrast": feat[:, 1], "Entropy": feat[:, 2], "Laplacian": feat[:, 3],
+        "MatchedInlier": inl.astype(int), "NumberKeyPoints": feat[:, 4].astype(int),
+        "ACCx": accel[j_imu, 0], "ACCy": accel[j_imu, 1], "ACCz": accel[j_imu, 2],
+        "AngVelx": gyro[j_imu, 0], "AngVely": gyro[j_imu, 1], "AngVelz": gyro[j_imu, 2],
+    })
+    keep = t_orb >= gt_first
+    log = log[keep].reset_index(drop=True)
+    okk = ok[keep]
+    orb_traj = Trajectory(log["TimeStamp"].to_numpy()[okk], log[["PX", "PY", "PZ"]].to_numpy()[okk],
+                          log[["QX", "QY", "QZ", "QW"]].to_numpy()[okk], name="ORB3", frame="unknown",
+                          meta={"source": "xrlab.sim"})
+    T = np.eye(4)
+    T[:3, 3] = ORB_LEVER_ARM
+    gt_orb = avp_gt.transform(T, right=True).replace(name="gt_ORB", frame="vicon")
+    truth = {
+        "ntp_residual_s": ntp, "collector_start_s": t_start, "collector_end_s": t_end,
+        "orb_time_shift_s": shift,
+        "orb_time_offset_s": float(-(shift + ntp)),
+        "orb_time_offset_note": "t_mocap = t_orb_file + orb_time_offset_s (end alignment error)",
+        "T_marker_body": rig.realsense["T_M_B"].tolist(), "T_body_cam0": rig.realsense["T_B_C0"].tolist(),
+        "baseline_m": rs["baseline"], "imu": imu_truth, "orb": orb["truth"],
+        "frames_mode": frames, "frames_rendered": int(len(render_idx)), "n_frames": int(n_fr),
+        "feature_model": f"cheap 160x120 model at {FEATURE_RATE_HZ:g} Hz; full-resolution features on rendered frames",
+        "mean_exposure_us": float(exposure.mean()), "mean_blur_px": float(blur.mean()),
+    }
+    return SensorData(imu, stamps, names, log, orb_traj, gt_orb, truth)
