@@ -47,6 +47,8 @@ __all__ = [
     "score_trajectory",
     "score_recording",
     "score_dataset",
+    "load_or_score",
+    "CACHE_DIR",
     "overall_table",
     "scenario_table",
     "factor_changes",
@@ -311,6 +313,103 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     errors = pd.concat(error_frames, ignore_index=True) if error_frames else pd.DataFrame(
         columns=["device", "way", "metric", "t", "value_m", "recording", "group", "scenario"])
     return StudyResult(scores, errors, pd.DataFrame(logs))
+
+
+# --------------------------------------------------------------------------- cached scoring
+#: folder (under the dataset root) where :func:`load_or_score` keeps its results
+CACHE_DIR = ".xrlab-cache"
+
+
+def _dataset_fingerprint(root):
+    """SHA-256 over (relative path, size, mtime_ns) of every file of the dataset.
+
+    Hidden entries (``.xrlab-cache``, ``.complete``) and xrlab's feature caches
+    (``*.xrlab-cache``) are left out: they are derived, not data.
+    """
+    import hashlib
+    import os
+
+    h = hashlib.sha256()
+    root = Path(root)
+    entries = []
+    stack = [root]
+    while stack:
+        d = stack.pop()
+        with os.scandir(d) as it:
+            for e in it:
+                if e.name.startswith(".") or e.name.endswith(".xrlab-cache"):
+                    continue
+                if e.is_dir(follow_symlinks=False):
+                    stack.append(Path(e.path))
+                elif e.is_file():
+                    st = e.stat()
+                    entries.append((os.path.relpath(e.path, root), st.st_size, st.st_mtime_ns))
+    for rel, size, mtime in sorted(entries):
+        h.update(f"{rel}\0{size}\0{mtime}\n".encode("utf-8", "surrogateescape"))
+    return h.hexdigest(), len(entries)
+
+
+def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
+                  executor=None, progress=True, refresh=False):
+    """:func:`score_dataset`, cached under ``<root>/.xrlab-cache/`` so that several notebooks share it.
+
+    The cache entry is keyed on the arguments (``ways``, ``kinds``, ``keep_errors``) and is valid
+    while the dataset's files (paths, sizes and modification times, ``calibration.json``
+    included) and the xrlab version are unchanged; otherwise the dataset is scored again and
+    the entry replaced. The file is written atomically, so concurrent notebooks never read a
+    half-written one; an unreadable entry is recomputed.
+
+    Parameters
+    ----------
+    root : path
+        Dataset root.
+    ways, kinds, keep_errors, executor, progress
+        As for :func:`score_dataset`.
+    refresh : bool
+        Score again even when a valid entry exists.
+
+    Returns
+    -------
+    StudyResult
+        ``result.log.attrs["cache"]`` says whether it came from the cache (``"hit"``) or was
+        computed (``"miss"``), and the cache file.
+    """
+    import hashlib
+    import os
+    import pickle
+
+    from . import __version__
+
+    root = Path(root)
+    if not root.is_dir():
+        raise XrlabError(f"{root}: dataset root is not a folder; set XRLAB_DATA or generate one with "
+                         "`xrlab simulate --out DIR`")
+    # the calibration file is part of the input: make sure it exists before fingerprinting
+    ensure_calibration(root, executor=executor, progress=progress)
+    args = repr((tuple(ways), tuple(kinds), tuple(keep_errors)))
+    key = hashlib.sha256(args.encode()).hexdigest()[:16]
+    path = root / CACHE_DIR / f"study-{key}.pkl"
+    fingerprint, n_files = _dataset_fingerprint(root)
+    stamp = {"fingerprint": fingerprint, "xrlab": __version__, "args": args}
+    if path.is_file() and not refresh:
+        try:
+            with open(path, "rb") as fh:
+                entry = pickle.load(fh)
+            if entry.get("stamp") == stamp:
+                result = entry["result"]
+                result.log.attrs["cache"] = {"status": "hit", "path": str(path), "files": n_files}
+                return result
+        except Exception:  # noqa: BLE001 - any unreadable entry (old pandas, truncated) is recomputed
+            pass
+    result = score_dataset(root, ways=ways, kinds=kinds, keep_errors=keep_errors, executor=executor,
+                           progress=progress)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
+        pickle.dump({"stamp": stamp, "result": result}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+    result.log.attrs["cache"] = {"status": "miss", "path": str(path), "files": n_files}
+    return result
 
 
 # --------------------------------------------------------------------------- tables
