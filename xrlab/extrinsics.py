@@ -151,10 +151,20 @@ def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
     dev = io.read(dev_path, format=dev_format)
     if dev.frame == "unity":
         dev = dev.in_frame("arkit")
-    full = calibrate(ref, dev, rotation=True, time_offset="estimate")
+    from .errors import SyncError
+
+    offset_start = "data-driven estimate (xrlab.sync.offset), refined"
+    try:
+        full = calibrate(ref, dev, rotation=True, time_offset="estimate")
+    except SyncError as exc:
+        # too little rotation for the angular-speed correlation (a short or gentle run): the
+        # recording is UDP-synchronised, so start from 0 and let the least squares refine it
+        full = calibrate(ref, dev, rotation=True, time_offset=0.0, refine_time_offset=True)
+        offset_start = f"0 (UDP-synchronised recording), refined; the data-driven start failed: {exc}"
     t_only = calibrate(ref, dev, rotation=False, time_offset=full.time_offset_s)
     info = {
         "method": "xrlab.calib.calibrate (hand-eye + robust least squares) on " + Path(rec_path).parent.name,
+        "time_offset_start": offset_start,
         "rotation_deg": float(full.rotation_deg) if hasattr(full, "rotation_deg") else None,
         "residual_rmse_m": float(full.residual_rmse_m),
         "n_pairs": int(full.n_pairs),
