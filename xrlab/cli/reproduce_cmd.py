@@ -1,7 +1,7 @@
 """``xrlab reproduce``: generate the default dataset if needed, run the notebooks, write the report.
 
 Steps: (1) if the data root holds no dataset, generate the default simulated one with
-:func:`xrlab.sim.testbed.generate_dataset` (skip with ``--skip-generate``); (2) execute every
+:func:`xrlab.sim.generate_dataset` (skip with ``--skip-generate``); (2) execute every
 numbered notebook with :func:`xrlab.report.run_notebooks`; (3) print one timing line per
 notebook and where ``summary.md`` is. Exit status 0 when every notebook ran, 1 when one failed
 (the summary names the failing cell), 2 on bad input.
@@ -33,9 +33,9 @@ def has_dataset(root) -> bool:
 def generate(root, seed=None):
     """Generate the default simulated dataset into ``root`` (imports the simulator lazily)."""
     try:
-        from ..sim.testbed import generate_dataset
+        from ..sim import generate_dataset
     except ImportError as exc:
-        raise XrlabError(f"cannot generate the default dataset: xrlab.sim.testbed is not available ({exc}); "
+        raise XrlabError(f"cannot generate the default dataset: xrlab.sim is not available ({exc}); "
                          f"put a dataset in {root} or pass --data DIR / --skip-generate") from None
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)

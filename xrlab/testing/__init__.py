@@ -28,7 +28,7 @@ def ensure_test_dataset() -> Path:
     out = project_root() / "build" / "test-data"
     marker = out / ".complete"
     if not marker.exists():
-        from ..sim.testbed import generate_dataset, REDUCED
+        from ..sim import REDUCED, generate_dataset
 
         generate_dataset(out, **REDUCED)
         marker.write_text("ok\n")
