@@ -42,6 +42,10 @@ class FormatError(XrlabError, ValueError):
         where = f"{self.path}:{line}" if line is not None else self.path
         super().__init__(f"{where}: {message}")
 
+    def __reduce__(self):
+        # picklable, so an error raised in a process-pool worker reaches the caller intact
+        return (type(self), (self.path, self.line, self.message), self.__dict__)
+
 
 class AlignmentError(XrlabError, ValueError):
     """An alignment is impossible or ill-posed (static, collinear, mirrored input...)."""
