@@ -18,7 +18,8 @@ from the previous step's output of the same tool):
    script first times evo on two prefixes, and if the predicted full run exceeds
    ``--evo-limit`` seconds it extrapolates with the measured exponent and says so;
 5. RPE, 1 frame, translation;
-6. (extra) RPE, 10 deg, all pairs, on a prefix small enough for evo's O(N^2) angle search.
+6. (extra) RPE, 10 deg, all pairs, on a 2,000-pose prefix small enough for evo's O(N^2)
+   angle search, and by xrlab on 20,000 poses (evo's time there extrapolated, and said so).
 
 Time: best of up to 3 runs (1 run for steps slower than 2 s). Memory: the peak of
 ``tracemalloc`` (numpy's allocations included) above the level at the start of the step, in
@@ -256,15 +257,41 @@ def run_tool(tool, ref, est, measure_memory, evo_limit, log):
     return out, s
 
 
-def angle_row(s_xr, s_evo, n, measure_memory):
-    """RPE 10 deg all pairs on the first n associated, aligned poses (both tools)."""
-    r, e = s_xr["r"][:n], s_xr["ea"][:n]
-    pre = evo_prefix(s_evo, n)
+def angle_rows(s_xr, s_evo, n_small, n_large, measure_memory, log):
+    """RPE 10 deg all pairs (translation) on prefixes of the associated, aligned poses.
+
+    Returns rows ``(n, xrlab value, evo value or None, n_pairs, note)``: on ``n_small`` poses
+    both tools run (evo also on ``n_small // 2`` to measure its exponent); on ``n_large`` only
+    xrlab runs and evo's time is extrapolated with that exponent.
+    """
     measure = peak_mb if measure_memory else timed
-    vx, res = measure(lambda: xm.rpe(r, e, 10.0, "deg", all_pairs=True))
-    ve, m = measure(lambda: evo_rpe(pre["r"], pre["ea"], PoseRelation.translation_part, 10.0, Unit.degrees, True))
-    same = len(m.error) == len(res.errors)
-    return vx, ve, len(res.errors), same
+
+    def xr(n):
+        return measure(lambda: xm.rpe(s_xr["r"][:n], s_xr["ea"][:n], 10.0, "deg", all_pairs=True))
+
+    def ev(n):
+        pre = evo_prefix(s_evo, n)
+        return measure(lambda: evo_rpe(pre["r"], pre["ea"], PoseRelation.translation_part, 10.0, Unit.degrees, True))
+
+    rows = []
+    vx, res = xr(n_small)
+    ve, m = ev(n_small)
+    if len(m.error) != len(res.errors):
+        raise SystemExit(f"10 deg all pairs: evo found {len(m.error)} pairs, xrlab {len(res.errors)}")
+    rows.append((n_small, vx, ve, len(res.errors), ""))
+    log(f"  10 deg all pairs, {n_small} poses: xrlab {vx:.4f}, evo {ve:.4f} ({len(res.errors)} pairs, same count)")
+    vx, res = xr(n_large)
+    if measure_memory:
+        rows.append((n_large, vx, None, len(res.errors), ""))
+    else:
+        t_half = ev(n_small // 2)[0]
+        expo = max(1.0, min(2.0, math.log(ve / t_half) / math.log(2.0)))
+        pred = ve * (n_large / n_small) ** expo
+        note = (f"evo not run on {n_large} poses: time extrapolated from its {n_small // 2}- and "
+                f"{n_small}-pose runs ({t_half:.2f} s, {ve:.2f} s; exponent {expo:.2f})")
+        rows.append((n_large, vx, pred, len(res.errors), note))
+        log(f"  10 deg all pairs, {n_large} poses: xrlab {vx:.4f}; {note}: {pred:.0f} s")
+    return rows
 
 
 # ------------------------------------------------------------------------------------ main
@@ -283,13 +310,15 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="1/10 of the poses (smoke run)")
     ap.add_argument("--evo-limit", type=float, default=600.0,
                     help="seconds: extrapolate evo's O(N^2) all-pairs search beyond this (default 600)")
-    ap.add_argument("--angle-prefix", type=int, default=None, help="poses for the 10 deg all-pairs row")
+    ap.add_argument("--angle-prefix", type=int, default=None,
+                    help="poses for the 10 deg all-pairs row run by both tools (default 2000; xrlab also on 10x)")
     ap.add_argument("--no-memory", action="store_true", help="skip the tracemalloc pass")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_vs_evo.md"))
     args = ap.parse_args(argv)
 
     n_ref, n_est = (19_200, 17_280) if args.quick else (192_000, 172_800)
     n_angle = args.angle_prefix or (600 if args.quick else 2000)
+    n_angle_large = 10 * n_angle
     log = lambda m: print(m, flush=True)  # noqa: E731
     cmd = "python benchmarks/bench_vs_evo.py" + (" --quick" if args.quick else "")
     log(f"# {cmd}: reference {n_ref} poses at 100 Hz, estimate {n_est} at 96 Hz")
@@ -304,14 +333,13 @@ def main(argv=None):
     log("timing:")
     t_xr, s_xr = run_tool("xrlab", ref, est, False, args.evo_limit, log)
     t_evo, s_evo = run_tool("evo", ref, est, False, args.evo_limit, log)
-    ang_t = angle_row(s_xr, s_evo, n_angle, False)
-    log(f"  10 deg all pairs on {n_angle} poses: xrlab {ang_t[0]:.4f} s, evo {ang_t[1]:.4f} s, {ang_t[2]} pairs, same count {ang_t[3]}")
+    ang_t = angle_rows(s_xr, s_evo, n_angle, n_angle_large, False, log)
     m_xr = m_evo = ang_m = None
     if not args.no_memory:
         log("memory (tracemalloc):")
         m_xr, _ = run_tool("xrlab", ref, est, True, args.evo_limit, log)
         m_evo, _ = run_tool("evo", ref, est, True, args.evo_limit, log)
-        ang_m = angle_row(s_xr, s_evo, n_angle, True)
+        ang_m = angle_rows(s_xr, s_evo, n_angle, n_angle_large, True, log)
 
     # ------------------------------------------------------------------ table
     n_pairs = len(s_xr["r"])
@@ -342,10 +370,15 @@ def main(argv=None):
         f = lambda v, d: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
         ratio = f"{te / tx:.1f}x" if (tx and te) else "-"
         lines.append(f"| {label} | {f(tx, 4)} | {f(te, 3)}{star} | {ratio} | {f(mx, 1)} | {f(me, 1)} |")
-    vx, ve, npairs, same = ang_t
-    lines.append(f"| RPE 10 deg all pairs, first {n_angle} poses ({npairs} pairs) | {vx:.4f} | {ve:.3f} | "
-                 f"{ve / vx:.1f}x | {ang_m[0]:.1f} | {ang_m[1]:.1f} |" if ang_m else
-                 f"| RPE 10 deg all pairs, first {n_angle} poses ({npairs} pairs) | {vx:.4f} | {ve:.3f} | {ve / vx:.1f}x | - | - |")
+    for k, (n, vx, ve, npairs, note) in enumerate(ang_t):
+        star = ""
+        if note:
+            notes.append(f"RPE 10 deg all pairs, {n} poses: {note}")
+            star = f" [{len(notes)}]"
+        mx = f"{ang_m[k][1]:.1f}" if ang_m else "-"
+        me = f"{ang_m[k][2]:.1f}" if ang_m and ang_m[k][2] is not None else "-"
+        lines.append(f"| RPE 10 deg all pairs, first {n} poses ({npairs} pairs) | {vx:.4f} | {ve:.3f}{star} | "
+                     f"{ve / vx:.1f}x | {mx} | {me} |")
     lines.append("")
     for k, n in enumerate(notes, 1):
         lines.append(f"[{k}] {n}  ")

@@ -483,7 +483,7 @@ def _relative_angles(rot, i, j):
     return np.linalg.norm((rot[i].inv() * rot[j]).as_rotvec(), axis=1)
 
 
-def pairs_by_angle(rotations, delta, tol=0.0, all_pairs=False, *, chunk=4096):
+def pairs_by_angle(rotations, delta, tol=0.0, all_pairs=False, *, chunk=1024):
     """Index pairs separated by a rotation of ``delta`` radians (evo ``filter_pairs_by_angle``).
 
     Consecutive: sum the angles between consecutive poses from the start (0); when the sum
@@ -512,9 +512,11 @@ def pairs_by_angle(rotations, delta, tol=0.0, all_pairs=False, *, chunk=4096):
     is the chordal distance on the double cover, which is monotone in the angle. So every pair
     with angle ``<= delta + tol`` is a fixed-radius neighbour of ``q_i`` among
     ``{q_j} U {-q_j}`` within ``c_max = 2 sin((delta + tol + margin) / 4)``; a k-d tree
-    (scipy ``cKDTree``) returns exactly those candidates (the ``1e-9`` rad margin absorbs
-    rounding), and each candidate's angle is then computed the way evo computes it (scipy
-    ``Rotation``: ``|rotvec(r_i^-1 r_j)|``) and tested against ``[delta - tol, delta + tol]``.
+    (scipy ``cKDTree``) returns exactly those candidates (a ``1e-9`` rad margin absorbs
+    rounding). Each candidate's angle follows from its chord to ~1e-15 rad; candidates within
+    the margin of a window edge are re-evaluated the way evo computes the angle (scipy
+    ``Rotation``: ``|rotvec(r_i^-1 r_j)|``) and tested against ``[delta - tol, delta + tol]``,
+    both ends inclusive.
     Cost: ``O(N log N + K_ball)`` where ``K_ball`` is the number of pairs with angle
     ``<= delta + tol`` -- output-sensitive. It is not sub-quadratic in the worst case: when the
     output itself has ``~N^2`` pairs (a trajectory that keeps returning to the same
@@ -551,14 +553,22 @@ def pairs_by_angle(rotations, delta, tol=0.0, all_pairs=False, *, chunk=4096):
         gi = res["i"].astype(np.int64) + s
         gj = res["j"].astype(np.int64) % N
         m = gj > gi
-        gi, gj = gi[m], gj[m]
+        gi, gj, chord = gi[m], gj[m], res["v"][m]
+        del res, m
         if len(gi) == 0:
             continue
-        key = np.unique(gi * N + gj)  # sorted; removes the +q/-q duplicates
-        gi, gj = key // N, key % N
-        ang = _relative_angles(rot, gi, gj)
-        ok = (lower <= ang) & (ang <= upper)
-        out.append(_as_pairs(gi[ok], gj[ok]))
+        # the angle from the chord, accurate to ~1e-15 rad: decides every candidate except those
+        # within the margin of a window edge, which get evo's own (scipy) evaluation
+        approx = 4.0 * np.arcsin(np.minimum(chord * 0.5, 1.0))
+        keep = (approx >= lower + margin) & (approx <= upper - margin)
+        edge = np.flatnonzero(~keep & (approx >= lower - margin) & (approx <= upper + margin))
+        if len(edge):
+            ang = _relative_angles(rot, gi[edge], gj[edge])
+            keep[edge] = (lower <= ang) & (ang <= upper)
+        key = gi[keep] * N + gj[keep]
+        # sorted by (i, j); for a window reaching pi both q_j and -q_j can be neighbours: dedupe
+        key = np.unique(key) if theta >= math.pi else np.sort(key)
+        out.append(_as_pairs(key // N, key % N))
     if not out:
         return np.zeros((0, 2), np.int64)
     return np.concatenate(out)
