@@ -21,7 +21,7 @@ def map_jobs(fn, jobs, *, executor=None, progress=True, desc="working"):
 
     ``fn`` must be a module-level function (picklable) for process pools and clusters.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # text bar: tqdm.auto warns (TqdmWarning) in kernels without ipywidgets
 
     jobs = list(jobs)
     own = False
