@@ -469,7 +469,8 @@ def factor_changes(scores, factor, *, way="authors", statistic="mean"):
 
     ``factor="pace"``: 50 -> 75 BPM per (motion, environment); ``factor="environment"``:
     feature-rich -> featureless per (motion, pace). Columns ``device metric <condition keys>
-    from_cm to_cm change_pct increased``.
+    from_cm to_cm change_pct increased``; ``increased`` is NA (nullable boolean) where one of the
+    two levels was not recorded.
     """
     sc = scenario_table(scores, way=way, statistic=statistic)
     if factor == "pace":
@@ -478,10 +479,12 @@ def factor_changes(scores, factor, *, way="authors", statistic="mean"):
         keys, col, a, b = ["device", "metric", "motion", "pace_bpm"], "environment", "Feature-rich", "Featureless"
     else:
         raise XrlabError(f"factor must be 'pace' or 'environment', got {factor!r}")
-    w = sc.pivot_table(index=keys, columns=col, values="value_cm", observed=True)
+    w = sc.pivot_table(index=keys, columns=col, values="value_cm", observed=True).reindex(columns=[a, b])
     out = pd.DataFrame({"from_cm": w[a], "to_cm": w[b]}).reset_index()
     out["change_pct"] = 100.0 * (out["to_cm"] - out["from_cm"]) / out["from_cm"]
-    out["increased"] = out["to_cm"] > out["from_cm"]
+    # NA where one side is missing, so effect_counts counts only cells with both levels
+    both = out["from_cm"].notna() & out["to_cm"].notna()
+    out["increased"] = (out["to_cm"] > out["from_cm"]).astype("boolean").mask(~both)
     return out.assign(factor=factor, way=way)
 
 
