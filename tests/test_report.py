@@ -2,7 +2,6 @@
 
 import json
 import sys
-import types
 from pathlib import Path
 
 import matplotlib
@@ -188,14 +187,13 @@ def fake_run(monkeypatch):
 @pytest.fixture
 def fake_sim(monkeypatch):
     made = []
-    mod = types.ModuleType("xrlab.sim.testbed")
+    import xrlab.sim
 
     def generate_dataset(path, seed=0):
         made.append((Path(path), seed))
         (Path(path) / "S1_scenario").mkdir(parents=True)
 
-    mod.generate_dataset = generate_dataset
-    monkeypatch.setitem(sys.modules, "xrlab.sim.testbed", mod)
+    monkeypatch.setattr(xrlab.sim, "generate_dataset", generate_dataset)
     return made
 
 
@@ -227,10 +225,10 @@ def test_cli_skip_generate_and_failure_exit_code(tmp_path, fake_run, fake_sim, c
 
 
 def test_cli_reports_a_missing_simulator(tmp_path, fake_run, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "xrlab.sim.testbed", None)   # import fails
+    monkeypatch.setitem(sys.modules, "xrlab.sim", None)   # import fails
     code = main(["reproduce", "--data", str(tmp_path / "empty"), "--notebooks", str(tmp_path)])
     assert code == 2
-    assert "xrlab.sim.testbed is not available" in capsys.readouterr().err
+    assert "xrlab.sim is not available" in capsys.readouterr().err
 
 
 def test_has_dataset(tmp_path):
