@@ -79,6 +79,9 @@ class GridSearchResult:
 def _as_runs(ref, dev):
     if isinstance(ref, Trajectory) and isinstance(dev, Trajectory):
         return [ref], [dev]
+    if isinstance(ref, Trajectory) or isinstance(dev, Trajectory):
+        raise XrlabError("grid_search_lever_arm takes two Trajectory objects or two equal-length lists of them, "
+                         "not one of each")
     refs, devs = list(ref), list(dev)
     if len(refs) != len(devs) or not refs or not all(isinstance(x, Trajectory) for x in refs + devs):
         raise XrlabError("grid_search_lever_arm takes two Trajectory objects or two equal-length lists of them")
