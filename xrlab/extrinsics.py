@@ -40,6 +40,7 @@ __all__ = [
     "write_authors_calibration",
     "calibrate_dataset",
     "ensure_calibration",
+    "orb_body_rotation",
 ]
 
 CALIBRATION_FILE = "calibration.json"
@@ -138,7 +139,11 @@ def write_calibration(root, extrinsics, source):
 def write_authors_calibration(root):
     """Write the authors' published lever arms (rotation identity) as the dataset's calibration file."""
     ext = {d: DeviceExtrinsics(d, _translation(t), np.asarray(t, float), 0.0, {"method": "authors' grid search (published)"})
-           for d, t in AUTHORS_LEVER_ARMS_M.items()}
+           for d, t in AUTHORS_LEVER_ARMS_M.items() if d != "ORB3"}
+    # their gt/gt_ORB.csv already carries the RealSense lever arm: the ORB3 entry is relative to it
+    ext["ORB3"] = DeviceExtrinsics("ORB3", np.eye(4), np.zeros(3), 0.0,
+                                   {"method": "identity relative to gt_ORB.csv",
+                                    "published_lever_arm_m": list(AUTHORS_LEVER_ARMS_M["ORB3"])})
     return write_calibration(root, ext, "authors' published offsets (reference-testbed.md 3.6)")
 
 
@@ -182,7 +187,12 @@ def calibrate_dataset(root, *, executor=None, progress=True):
     so the file's ``time_offset_s`` is 0.
 
     ORB3 has no calibration recording of its own; its ground truth is ``gt/gt_ORB.csv``, which
-    already carries the RealSense lever arm on the AVP's markers.
+    already carries the RealSense lever arm on the AVP's markers (translation only). The rotation
+    between that frame and ORB-SLAM3's body frame matters for the relative-pose RPE of the
+    ``sound`` way, so it is solved here from the scenario recordings pooled (the RealSense is
+    rigid on the AVP, and the pooled motions turn about every axis): a hand-eye rotation
+    (:func:`orb_body_rotation`), stored as the ORB3 entry's ``extrinsic`` = ``[R | 0]`` relative
+    to ``gt_ORB.csv``.
 
     Returns
     -------
@@ -203,8 +213,54 @@ def calibrate_dataset(root, *, executor=None, progress=True):
 
     results = map_jobs(_calibrate_one, jobs, executor=executor, progress=progress, desc="calibrating")
     ext = {e.device: e for e in results}
+    scen = [r for r in discover(root) if r.kind == "scenario" and "ORB3" in r.device_files and "ORB3" in r.gt_files]
+    if scen:
+        R, info = orb_body_rotation([(r.gt_files["ORB3"], r.device_files["ORB3"]) for r in scen])
+        X = np.eye(4)
+        X[:3, :3] = R
+        ext["ORB3"] = DeviceExtrinsics("ORB3", X, np.zeros(3), 0.0, info)
     write_calibration(root, ext, "xrlab.calib on the dataset's Calib_<Device> recordings")
     return ext
+
+
+def orb_body_rotation(pairs, *, max_diff=0.02, per_recording=120):
+    """Hand-eye rotation of ORB-SLAM3's body frame in the ``gt_ORB.csv`` frame, pooled over recordings.
+
+    Parameters
+    ----------
+    pairs : list of (gt_path, orb_traj_path)
+    max_diff : float
+        Nearest-time association tolerance, seconds.
+    per_recording : int
+        Key frames per recording for the relative rotations.
+
+    Returns
+    -------
+    R : ndarray (3, 3)
+    info : dict
+        ``method``, ``n_relative_rotations``, ``rms_deg`` (fit residual), ``recordings``.
+    """
+    from . import io
+    from .calib.closed_form import hand_eye_rotation, relative_rotation_vectors
+    from .sync.associate import associate
+
+    alphas, betas = [], []
+    for gt_path, orb_path in pairs:
+        ref = io.read(gt_path, format="tum")
+        est = io.read(orb_path, format="tum")
+        try:
+            r, e = associate(ref, est, max_diff=max_diff)
+        except XrlabError:
+            continue
+        a, b = relative_rotation_vectors(r.rotation_matrices(), e.rotation_matrices(), n_keyframes=per_recording)
+        alphas.append(a)
+        betas.append(b)
+    if not alphas or sum(len(a) for a in alphas) < 3:
+        raise XrlabError("too few ORB3 relative rotations to solve its body rotation")
+    R, rms = hand_eye_rotation(np.concatenate(alphas), np.concatenate(betas))
+    return R, {"method": "hand-eye rotation (Park) pooled over the scenario recordings; translation is in gt_ORB.csv",
+               "n_relative_rotations": int(sum(len(a) for a in alphas)), "rms_deg": float(np.degrees(rms)),
+               "recordings": len(alphas)}
 
 
 def ensure_calibration(root, *, executor=None, progress=True):

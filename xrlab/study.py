@@ -179,6 +179,9 @@ def _load_device(rec, dev, extrinsics, settings):
     """(device-centred ground truth, right-handed estimate, tracking states or None)."""
     if dev == "ORB3":
         ref = _io.read(rec.gt_files["ORB3"], format="tum", frame="vicon")
+        if settings.extrinsic == "full" and "ORB3" in extrinsics:
+            # gt_ORB.csv carries the lever arm; the body rotation comes from the calibration file
+            ref = ref.transform(extrinsics["ORB3"].extrinsic, right=True)
         # xr/ORB_traj.csv holds the TrackMode == 2 rows only; relocalisation jumps are found
         # from the trajectory itself by the piecewise alignment (speed > 3 m/s)
         est = _io.read(rec.device_files["ORB3"], format="tum")
