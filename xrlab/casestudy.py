@@ -120,13 +120,17 @@ def case_study_errors(root, *, target="XR2U", settings=AUTHORS, method="mocap", 
     for dev in ("AVP", target):
         if dev not in extrinsics:
             raise XrlabError(f"{root}: calibration.json has no entry for {dev}")
+    # the way's extrinsic moves the target's markers to its centre for the mocap truth; the rig
+    # transform between the two DEVICE frames always needs the full extrinsics (a translation-only
+    # model leaves the marker axes, ~90 deg off the AVP's device axes, in the product)
     X = {d: (extrinsics[d].extrinsic if settings.extrinsic == "full" else extrinsics[d].translation_only)
          for d in ("AVP", target)}
+    X_full = {d: extrinsics[d].extrinsic for d in ("AVP", target)}
     loaded = {r.name: (r, _load_case(r, extrinsics, target)) for r in recs}
     if method == "mocap":
         Ts, spreads = [], []
         for _name, (_r, (gt_avp, gt_t, _a, _t)) in loaded.items():
-            T, sp = rig_transform_from_mocap(gt_avp, gt_t, X["AVP"], X[target])
+            T, sp = rig_transform_from_mocap(gt_avp, gt_t, X_full["AVP"], X_full[target])
             Ts.append(T)
             spreads.append(sp)
         T_rig = _mean_pose(np.stack(Ts))
@@ -205,7 +209,7 @@ def agreement_table(errors, *, granularities=("timestamp", "window", "trajectory
                         "r": float(np.corrcoef(x, y)[0, 1]) if len(p) > 2 else np.nan,
                         "bias_cm": 100 * float(ba["bias"]), "loa_low_cm": 100 * float(ba["loa_low"]),
                         "loa_high_cm": 100 * float(ba["loa_high"]),
-                        "paper_r2": _paper.CASE_STUDY.get(f"r2_{metric.lower()}", np.nan)})
+                        "paper_r2": _paper.CASE_STUDY["r2"].get(metric, np.nan)})
     return pd.DataFrame(out), paired
 
 
