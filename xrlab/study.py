@@ -474,8 +474,15 @@ def factor_changes(scores, factor, *, way="authors", statistic="mean"):
     feature-rich -> featureless per (motion, pace). Columns ``device metric <condition keys>
     from_cm to_cm change_pct increased``; ``increased`` is NA (nullable boolean) where one of the
     two levels was not recorded.
+
+    ``scores`` may also be a per-scenario table without a ``way`` column (e.g.
+    :func:`xrlab.paper.per_scenario_table`), used as it is (``way`` is then None in the
+    output), so the paper's changes come from the same code as the run's.
     """
-    sc = scenario_table(scores, way=way, statistic=statistic)
+    if "way" not in scores.columns and "value_cm" in scores.columns:
+        sc = scores
+    else:
+        sc = scenario_table(scores, way=way, statistic=statistic)
     if factor == "pace":
         keys, col, a, b = ["device", "metric", "motion", "environment"], "pace_bpm", 50, 75
     elif factor == "environment":
@@ -488,7 +495,7 @@ def factor_changes(scores, factor, *, way="authors", statistic="mean"):
     # NA where one side is missing, so effect_counts counts only cells with both levels
     both = out["from_cm"].notna() & out["to_cm"].notna()
     out["increased"] = (out["to_cm"] > out["from_cm"]).astype("boolean").mask(~both)
-    return out.assign(factor=factor, way=way)
+    return out.assign(factor=factor, way=way if sc is not scores else None)
 
 
 def effect_counts(scores, *, way="authors"):
