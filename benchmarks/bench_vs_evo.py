@@ -279,7 +279,8 @@ def angle_rows(s_xr, s_evo, n_small, n_large, measure_memory, log):
     if len(m.error) != len(res.errors):
         raise SystemExit(f"10 deg all pairs: evo found {len(m.error)} pairs, xrlab {len(res.errors)}")
     rows.append((n_small, vx, ve, len(res.errors), ""))
-    log(f"  10 deg all pairs, {n_small} poses: xrlab {vx:.4f}, evo {ve:.4f} ({len(res.errors)} pairs, same count)")
+    u = "MB" if measure_memory else "s"
+    log(f"  10 deg all pairs, {n_small} poses: xrlab {vx:.4f} {u}, evo {ve:.4f} {u} ({len(res.errors)} pairs, same count)")
     vx, res = xr(n_large)
     if measure_memory:
         rows.append((n_large, vx, None, len(res.errors), ""))
