@@ -10,3 +10,15 @@ def real_dir():
     if d is None:
         pytest.skip("real recordings not found: set XRLAB_REAL_DATA or place shared/data/real beside the checkout")
     return d
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """A small simulated testbed dataset (4 scenarios x 2 groups, case study, calibration runs, 15 s each)."""
+    from xrlab.sim import generate_dataset
+
+    root = tmp_path_factory.mktemp("tiny_dataset")
+    generate_dataset(root, seed=7, duration_s=15.0, frames="none", progress=False, workers=1,
+                     scenarios=("Rotation_Featurerich_50", "Rotation_Featurerich_75",
+                                "Side_Featurerich_50", "Side_Featureless_50"))
+    return root

@@ -1,0 +1,132 @@
+"""Whole-dataset scoring, the dataset's calibration file and the AVP-as-ground-truth study, on a
+small simulated dataset (``tiny_dataset`` fixture)."""
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from xrlab import extrinsics, study
+from xrlab.casestudy import run_case_study
+from xrlab.cli import main
+
+DEVICES = {"AVP", "MQ3", "HL2", "ML2", "XR2U", "ORB3"}
+
+
+@pytest.fixture(scope="module")
+def scored(tiny_dataset):
+    return study.score_dataset(tiny_dataset, executor="inline", progress=False)
+
+
+def test_calibration_file_is_xrlab_own_and_close_to_the_truth(tiny_dataset, scored):
+    ext, source = extrinsics.read_calibration(tiny_dataset)
+    assert "xrlab.calib" in source
+    assert {"AVP", "MQ3", "HL2", "ML2", "XR2U", "ORB3"} <= set(ext)
+    for rec in sorted(tiny_dataset.glob("Calib_*/data0/truth.json")):
+        truth = json.loads(rec.read_text())
+        (dev_id, dev_truth), = truth["devices"].items()
+        err = np.linalg.norm(ext[dev_id].lever_arm_m - np.asarray(dev_truth["lever_arm_m"]))
+        # a calibration run carries the device's own tracking error (its residual RMS), which
+        # bounds how well the lever arm can be recovered from it
+        bound = max(0.005, 2.0 * ext[dev_id].info["residual_rmse_m"])
+        assert err < bound, f"{dev_id} lever arm off by {err * 1000:.1f} mm (bound {bound * 1000:.1f} mm)"
+
+
+def test_scores_are_tidy_and_labelled(scored):
+    s = scored.scores
+    assert set(s["way"]) == {"authors", "sound"}
+    assert set(s["device"]) == DEVICES
+    assert set(s["metric"]) == {"APE", "RPE"}
+    assert {"mean", "rmse", "median", "std", "max", "n"} <= set(s["statistic"])
+    means = s[s["statistic"] == "mean"]
+    assert (means["value_m"] > 0).all() and (means["value_m"] < 0.5).all()
+    np.testing.assert_allclose(means["value_cm"], 100 * means["value_m"])
+    # every device scored in every recording it appears in, both ways
+    assert not scored.log["problem"].str.contains("no calibration").any()
+
+
+def test_overall_table_authors_rules(scored):
+    t = study.overall_table(scored.scores, way="authors")
+    assert set(t["device"]) == DEVICES
+    avp = t[t["device"] == "AVP"]
+    np.testing.assert_allclose(avp["pct_of_avp"], 100.0)
+    # AVP and ORB3 come from group S2 only, as in the authors' notebook
+    sc = study.scenario_table(scored.scores, way="authors")
+    s2 = scored.scores.query("way == 'authors' and statistic == 'mean' and group == 'S2' and device == 'AVP'")
+    merged = sc[sc["device"] == "AVP"].merge(s2, on=["scenario", "metric"], suffixes=("", "_s2"))
+    np.testing.assert_allclose(merged["value_cm"], merged["value_cm_s2"])
+    # the overall value is the mean of the per-scenario means
+    g = sc.groupby(["device", "metric"])["value_cm"].mean()
+    np.testing.assert_allclose(t.set_index(["device", "metric"])["value_cm"].sort_index(), g.sort_index())
+
+
+def test_sound_way_has_intervals_and_rmse(scored):
+    t = study.overall_table(scored.scores, way="sound", ci=True, n_boot=200)
+    assert (t["ci_low_cm"] <= t["value_cm"] + 1e-12).all() and (t["value_cm"] <= t["ci_high_cm"] + 1e-12).all()
+    rmse = study.overall_table(scored.scores, way="sound", statistic="rmse").set_index(["device", "metric"])
+    mean = t.set_index(["device", "metric"])
+    assert (rmse["value_cm"] >= mean["value_cm"] - 1e-9).all()  # RMSE >= mean
+
+
+def test_factor_changes_and_counts(scored):
+    pace = study.factor_changes(scored.scores, "pace")
+    rot = pace[(pace["motion"] == "Rotate") & (pace["environment"] == "Feature-rich")]
+    assert len(rot) == 2 * len(DEVICES) and rot["change_pct"].notna().all()
+    env = study.factor_changes(scored.scores, "environment")
+    side = env[(env["motion"] == "Shift") & (env["pace_bpm"] == 50)]
+    assert side["change_pct"].notna().all()
+    counts = study.effect_counts(scored.scores)
+    assert set(counts["factor"]) == {"pace", "environment"}
+    assert (counts["cells"] > 0).all()
+
+
+def test_executors_give_identical_scores(tiny_dataset, scored):
+    with ThreadPoolExecutor(2) as ex:
+        other = study.score_dataset(tiny_dataset, executor=ex, progress=False)
+    pd.testing.assert_frame_equal(scored.scores, other.scores)
+
+
+@pytest.mark.timeout(240)
+def test_dask_distributed_executor_gives_identical_scores(tiny_dataset, scored):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cl, \
+            distributed.Client(cl) as client:
+        other = study.score_dataset(tiny_dataset, executor=client.get_executor(), progress=False)
+    pd.testing.assert_frame_equal(scored.scores, other.scores)
+
+
+def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
+    res = run_case_study(tiny_dataset)
+    t = res["table"].set_index(["metric", "granularity"])
+    assert t.loc[("RPE", "timestamp"), "r2_regression"] > t.loc[("APE", "timestamp"), "r2_regression"]
+    assert res["closest_granularity"] in {"timestamp", "window", "trajectory"}
+    # the rig is rigid: the per-recording mocap estimates of the AVP-to-target transform agree
+    for sp in res["rig"]["per_recording"]:
+        assert max(sp["translation_std_m"]) < 0.002 and sp["rotation_std_deg"] < 0.5
+
+
+def test_study_cli_json(tiny_dataset, capsys):
+    assert main(["study", str(tiny_dataset), "--json", "--inline"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == {"authors", "sound"}
+    assert set(doc["authors"]) == DEVICES
+    for dev, e in doc["sound"].items():
+        assert {"rpe_mean_m", "rpe_rmse_m", "ape_mean_m", "ape_rmse_m"} <= set(e)
+        assert 0 < e["rpe_mean_m"] <= e["rpe_rmse_m"]
+
+
+def test_authors_calibration_round_trip(tmp_path):
+    extrinsics.write_authors_calibration(tmp_path)
+    ext, source = extrinsics.read_calibration(tmp_path)
+    np.testing.assert_allclose(ext["MQ3"].lever_arm_m, [0.024, 0.074, -0.130])
+    np.testing.assert_allclose(ext["ORB3"].extrinsic, np.eye(4))  # gt_ORB.csv carries its lever arm
+    assert "published" in source
+
+
+def test_missing_calibration_file_is_a_clear_error(tmp_path):
+    from xrlab.errors import FormatError
+
+    with pytest.raises(FormatError, match="calibrate_dataset"):
+        extrinsics.read_calibration(tmp_path)
