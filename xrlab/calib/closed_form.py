@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import CalibrationError, FrameError
+from ..errors import CalibrationError
 from ..rotations import umeyama
 
 __all__ = [
@@ -32,7 +32,6 @@ __all__ = [
     "relative_rotation_vectors",
     "rotation_excitation",
     "hand_eye_rotation",
-    "check_not_mirrored",
     "check_rotation_observable",
     "world_rotation",
     "linear_translations",
@@ -171,8 +170,9 @@ def hand_eye_rotation(alpha, beta):
 
     Notes
     -----
-    Rotation vectors are pseudo-vectors: a mirrored (left-handed) device still fits a proper
-    rotation here, so handedness is checked on positions (:func:`check_not_mirrored`).
+    Rotation vectors are axial: a mirrored (left-handed) device still fits a proper rotation
+    here, so handedness is checked elsewhere (:func:`xrlab.align.check_mirror`, on positions
+    and world-frame relative rotations).
     """
     H = alpha.T @ beta
     U, _, Vt = np.linalg.svd(H)
@@ -180,29 +180,6 @@ def hand_eye_rotation(alpha, beta):
     R = U @ np.diag([1.0, 1.0, d]) @ Vt
     rms = float(np.sqrt(np.mean(np.sum((alpha - beta @ R.T) ** 2, axis=1))))
     return R, rms
-
-
-def check_not_mirrored(p_a, p_b):
-    """Raise :class:`FrameError` when a reflection aligns the positions far better than a rotation.
-
-    ``p_a`` (reference) and ``p_b`` (device) are positions at the same instants, metres. A
-    left-handed device against a right-handed reference (Unity vs mocap) cannot be fitted by any
-    rigid transform; refusing it beats returning a meaningless extrinsic.
-    """
-    a = p_a - p_a.mean(axis=0)
-    b = p_b - p_b.mean(axis=0)
-    U, D, Vt = np.linalg.svd(a.T @ b / len(a))
-    if np.linalg.det(U @ Vt) > 0 or D[1] <= 1e-9:
-        return
-    ss = np.mean(np.sum(a * a, 1)) + np.mean(np.sum(b * b, 1))
-    rms_rot = np.sqrt(max(ss - 2 * (D[0] + D[1] - D[2]), 0.0))
-    rms_ref = np.sqrt(max(ss - 2 * D.sum(), 0.0))
-    if rms_ref < 0.5 * rms_rot:
-        raise FrameError(
-            f"the device positions match the reference only through a reflection (RMS {rms_ref:.3f} m "
-            f"mirrored vs {rms_rot:.3f} m for the best rotation): one trajectory is left-handed (e.g. "
-            "Unity); convert it first, e.g. traj.in_frame('arkit') for a trajectory with frame='unity'"
-        )
 
 
 def world_rotation(R_a, R_x, R_b):
@@ -266,26 +243,52 @@ def check_lever_arm_observable(R_a, min_rotation_deg, *, rotation_fixed=False):
     return s, V
 
 
-def alternate_translation_only(p_a, R_a, p_b, *, iterations=30, tol_m=1e-7):
+def alternate_translation_only(p_a, R_a, p_b, *, iterations=200, tol_m=1e-9):
     """The authors' model's closed-form start: ``R_X = I``, alternate Umeyama (Y) and linear lever arm.
 
     Starts from a zero lever arm, aligns the device positions onto the lever-arm-shifted
-    reference positions with Umeyama (SE(3)), solves the lever arm linearly, and repeats.
+    reference positions ``p_a + R_a p_X`` with Umeyama (SE(3)), solves the lever arm linearly
+    for that world rotation, and repeats until the lever arm moves less than ``tol_m``.
+
+    Both steps are affine in the unknowns, so after one pass over the poses (sums of outer
+    products) every iteration costs O(1): the Umeyama cross-covariance is
+    ``C0 + sum_k p_X[k] C_k`` and the lever-arm normal equations are 3 x 3.
 
     Returns
     -------
     p_x : (3,) lever arm, metres (marker frame)
     R_y : (3, 3), p_y : (3,)
         World alignment ``T_W'W``.
+
+    Raises
+    ------
+    AlignmentError
+        Static or collinear device positions (via :func:`xrlab.rotations.umeyama`).
     """
+    n = len(p_a)
+    umeyama(p_b, p_a)  # validates shapes and refuses static / collinear motion with a clear message
+    mb = p_b.mean(axis=0)
+    pa_c, Ra_c, pb_c = p_a - p_a.mean(axis=0), R_a - R_a.mean(axis=0), p_b - mb
+    C0 = pa_c.T @ pb_c / n                                    # Umeyama cross-covariance at p_X = 0
+    Ck = np.einsum("nik,nj->kij", Ra_c, pb_c) / n             # its derivative along p_X[k]
+    AtA = np.tensordot(Ra_c, Ra_c, axes=([0, 1], [0, 1]))      # lever-arm normal matrix
+    Atpa = np.einsum("nij,ni->j", Ra_c, pa_c)
+    H = np.einsum("nij,nk->ijk", Ra_c, pb_c)                   # A^T R_y p_b = sum_ik R_y[i,k] H[i,:,k]
+    mean_pa, mean_Ra = p_a.mean(axis=0), R_a.mean(axis=0)
+
+    def rotation_for(p_x):
+        U, _, Vt = np.linalg.svd(C0 + np.tensordot(p_x, Ck, axes=1))
+        S = np.diag([1.0, 1.0, -1.0 if np.linalg.det(U) * np.linalg.det(Vt) < 0 else 1.0])
+        return U @ S @ Vt
+
     p_x = np.zeros(3)
     for _ in range(iterations):
-        target = p_a + R_a @ p_x
-        R_y, p_y, _ = umeyama(p_b, target)
-        new, _ = linear_translations(p_a, R_a, p_b, R_y)
+        R_y = rotation_for(p_x)
+        new = np.linalg.solve(AtA, np.einsum("ik,ijk->j", R_y, H) - Atpa)
         done = np.linalg.norm(new - p_x) < tol_m
         p_x = new
         if done:
             break
-    R_y, p_y, _ = umeyama(p_b, p_a + R_a @ p_x)
+    R_y = rotation_for(p_x)
+    p_y = mean_pa + mean_Ra @ p_x - R_y @ mb
     return p_x, R_y, p_y

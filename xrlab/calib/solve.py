@@ -35,6 +35,13 @@ __all__ = ["Calibration", "calibrate", "calibrate_devices", "ROBUST_LOSSES"]
 
 ROBUST_LOSSES = ("linear", "huber", "soft_l1", "cauchy", "arctan")
 
+#: least-squares passes per offset window. The analytic Jacobian is the derivative with respect to
+#: a left perturbation of the *current* rotations, i.e. the true Jacobian times an invertible 3x3
+#: block per rotation, so one pass already reaches the true stationary point; a second pass
+#: (re-centred) only runs if a rotation correction was large (> _RECENTRE_RAD).
+_MAX_PASSES = 2
+_RECENTRE_RAD = 0.05
+
 
 def _skew(v):
     """(N, 3) -> (N, 3, 3) cross-product matrices."""
@@ -226,13 +233,15 @@ class _Problem:
         self.rotation, self.refine_time, self.delta_fixed = rotation, refine_time, delta_fixed
         self.rot_w, self.max_gap = rot_w, max_gap
         self.delta_bounds = delta_bounds
-        tr = ref.timestamps
-        dt = np.diff(tr)
-        Rr = ref.rotation_matrices()
-        self._t_ref = tr
-        self._v_seg = np.diff(ref.positions, axis=0) / dt[:, None]
-        self._w_seg = cf.rotvec_from_matrix(np.swapaxes(Rr[:-1], 1, 2) @ Rr[1:]) / dt[:, None]
+        if refine_time:  # per-segment velocity and body rate of the reference, for d/d offset
+            tr = ref.timestamps
+            dt = np.diff(tr)
+            Rr = ref.rotation_matrices()
+            self._t_ref = tr
+            self._v_seg = np.diff(ref.positions, axis=0) / dt[:, None]
+            self._w_seg = cf.rotvec_from_matrix(np.swapaxes(Rr[:-1], 1, 2) @ Rr[1:]) / dt[:, None]
         self._cache_key = None
+        self._fixed = None
         self.n_params = (12 if rotation else 9) + (1 if refine_time else 0)
 
     def set_centre(self, R_x0, p_x, R_y0, p_y, delta):
@@ -263,8 +272,13 @@ class _Problem:
         if key == self._cache_key:
             return self._cache
         R_x, p_x, R_y, p_y, delta = self.unpack(x)
-        it = self.ref.interpolate(self.t + delta, max_gap=self.max_gap)
-        p_a, R_a = it.positions, matrix_from_quat(it.orientations)
+        if self.refine_time or self._fixed is None:
+            it = self.ref.interpolate(self.t + delta, max_gap=self.max_gap)
+            p_a, R_a = it.positions, matrix_from_quat(it.orientations)
+            if not self.refine_time:
+                self._fixed = (p_a, R_a)  # the offset is fixed: the reference at the pairs never changes
+        else:
+            p_a, R_a = self._fixed
         Rap = R_a @ p_x
         q = self.p_b @ R_y.T
         r_p = p_a + Rap - q - p_y
@@ -325,6 +339,20 @@ def _check_frames(ref, dev):
         raise FrameError(
             f"trajectory {lh.name!r} is in the left-handed {lh.frame!r} convention and the other is "
             "right-handed; no rigid transform relates them. Convert it first: traj.in_frame('arkit')"
+        )
+
+
+def _check_not_mirrored(ref_pairs, dev_pairs):
+    """Refuse a device that is a mirror image of the reference (:func:`xrlab.align.check_mirror`:
+    positions and world-frame relative rotations, which a lever arm does not change)."""
+    from ..align import check_mirror
+
+    mc = check_mirror(dev_pairs, ref_pairs, max_pairs=1000)
+    if mc.verdict == "mirrored":
+        raise FrameError(
+            f"the device trajectory matches the reference only through a reflection ({mc.reason}): one of them "
+            "is left-handed (e.g. a Unity log); no rigid extrinsic relates them. Convert it first, e.g. "
+            "traj.replace(frame='unity').in_frame('arkit')"
         )
 
 
@@ -482,7 +510,7 @@ def calibrate(
 
         # --- closed-form start
         if attempt == 0:
-            cf.check_not_mirrored(p_a, p_b)
+            _check_not_mirrored(it, dev[mask])
             if rotation:
                 alpha, beta = cf.relative_rotation_vectors(R_a, R_b)
                 exc = cf.rotation_excitation(alpha)
@@ -509,9 +537,11 @@ def calibrate(
 
         prob = _Problem(ref, t, p_b, R_b, rotation=rotation, refine_time=refine, delta_fixed=delta0,
                         rot_w=rotation_weight_m, max_gap=max_gap, delta_bounds=(delta0 - window, delta0 + window))
+        if not refine:
+            prob._fixed = (p_a, R_a)  # the reference at t + delta0, already interpolated above
         delta_centre = delta0
         hit_bound = False
-        for _ in range(3):
+        for _ in range(_MAX_PASSES):
             prob.set_centre(R_x, p_x, R_y, p_y, delta_centre)
             res = least_squares(prob.fun, prob.x0(), jac=prob.jac, method="trf",
                                 loss=robust_loss, f_scale=fs, x_scale="jac", max_nfev=max_nfev)
@@ -523,7 +553,7 @@ def calibrate(
             if refine and (delta_new - (delta0 - window) < 1e-3 * window or (delta0 + window) - delta_new < 1e-3 * window):
                 hit_bound = True
                 break
-            if rot_step < 1e-8:
+            if rot_step < _RECENTRE_RAD:
                 break
         if not hit_bound:
             break

@@ -67,27 +67,38 @@ class SimulatedCalibrationRun:
         return self.extrinsic[:3, 3].copy()
 
 
-def _head_motion(t, motion, rng_phase):
-    """Positions (N, 3) m and rotation vectors (N, 3) rad of a smooth head-like motion at ``t`` (s)."""
-    t = np.asarray(t, dtype=float)[:, None]
-    # sums of slow sinusoids (0.05-0.4 Hz); a person standing, looking around, stepping a little
-    f_p = np.array([[0.07, 0.11, 0.05], [0.19, 0.23, 0.13]])
-    a_p = np.array([[0.35, 0.10, 0.30], [0.08, 0.04, 0.10]])
-    pos = np.array([0.0, 1.6, 0.0]) + sum(a_p[k] * np.sin(2 * np.pi * f_p[k] * t + rng_phase[k]) for k in range(2))
-    # Euler angles yaw (about y), pitch (about x), roll (about z) in degrees
-    f_r = np.array([[0.09, 0.13, 0.17], [0.31, 0.27, 0.37]])
-    a_r = np.array([[40.0, 20.0, 12.0], [8.0, 6.0, 4.0]])
-    if motion == "head":
-        ang = sum(a_r[k] * np.sin(2 * np.pi * f_r[k] * t + rng_phase[2 + k]) for k in range(2))
-    elif motion == "yaw":  # single-axis rotation (degenerate for the hand-eye rotation)
-        ang = sum(a_r[k] * np.sin(2 * np.pi * f_r[k] * t + rng_phase[2 + k]) for k in range(2))
+def _head_motion(t, motion, spec):
+    """Positions (N, 3) m and rotations of a smooth head-like motion at ``t`` (s).
+
+    ``spec`` holds per-axis sums of sinusoids with random (incommensurate) frequencies between
+    0.04 and 0.3 Hz, so the motion does not repeat within a run (a periodic motion makes clock
+    offsets ambiguous). RMS amplitudes: positions 0.2 m horizontally, 0.06 m vertically; yaw
+    25 deg, pitch 12 deg, roll 8 deg.
+    """
+    t = np.asarray(t, dtype=float)[:, None, None]
+    f, a, ph = spec
+
+    def sums(k):
+        return np.sum(a[k] * np.sin(2 * np.pi * f[k] * t + ph[k]), axis=-1)  # (N, 3)
+
+    pos = np.array([0.0, 1.6, 0.0]) + sums(0)
+    ang = sums(1)  # degrees about y (yaw), x (pitch), z (roll)
+    if motion == "yaw":  # single-axis rotation (degenerate for the hand-eye rotation)
         ang[:, 1:] = 0.0
     elif motion == "translation":  # no rotation at all
-        ang = np.zeros((len(t), 3))
-    else:
+        ang = np.zeros_like(ang)
+    elif motion != "head":
         raise XrlabError(f"unknown motion {motion!r}; use 'head', 'yaw' or 'translation'")
     R = Rotation.from_euler("YXZ", ang, degrees=True)
     return pos, R
+
+
+def _motion_spec(rng, n_terms=5):
+    f = rng.uniform(0.04, 0.3, (2, 3, n_terms))
+    w = rng.uniform(0.5, 1.0, (2, 3, n_terms)) / f  # slower terms larger, as in head motion
+    w /= np.sqrt(np.sum(w ** 2, axis=-1, keepdims=True) / 2)  # unit RMS per axis
+    scale = np.array([[0.2, 0.06, 0.2], [25.0, 12.0, 8.0]])[:, :, None]
+    return f, w * scale, rng.uniform(0, 2 * np.pi, (2, 3, n_terms))
 
 
 def _noisy(rng, pos, rot, sigma_m, sigma_rad):
@@ -141,8 +152,10 @@ def simulate_calibration_run(
     -------
     SimulatedCalibrationRun
     """
+    if motion not in ("head", "yaw", "translation"):
+        raise XrlabError(f"unknown motion {motion!r}; use 'head', 'yaw' or 'translation'")
     rng = np.random.default_rng(seed)
-    phase = rng.uniform(0, 2 * np.pi, (4, 3))
+    spec = _motion_spec(rng)
     X = rigid((4.0, -10.0, 6.0), MQ3_LEVER_ARM_M) if extrinsic is None else np.asarray(extrinsic, float)
     Y = rigid((3.0, 70.0, 0.0), (1.2, -0.4, 0.1)) if world is None else np.asarray(world, float)
 
@@ -154,12 +167,12 @@ def simulate_calibration_run(
     t_ref = t0 + np.arange(int((duration_s + 2.0) * ref_rate_hz)) / ref_rate_hz
 
     # reference: the marker pose at reference time
-    p, rot = _head_motion(t_ref, motion, phase)
+    p, rot = _head_motion(t_ref, motion, spec)
     p_m, rot_m = _noisy(rng, p, rot, ref_noise_m, np.radians(ref_noise_deg))
     ref = Trajectory(t_ref, p_m, rot_m.as_quat(), name="mocap", frame="unknown", meta={"simulated": True})
 
     # device: T_WD(t_dev) = Y^-1 T_W'M(t_dev + offset) X, then noise in its own world
-    p, rot = _head_motion(t_dev + time_offset_s, motion, phase)
+    p, rot = _head_motion(t_dev + time_offset_s, motion, spec)
     T_m = np.zeros((n_dev, 4, 4))
     T_m[:, :3, :3] = rot.as_matrix()
     T_m[:, :3, 3] = p
