@@ -450,8 +450,12 @@ def calibrate(
     chordal mean of ``R_A R_X R_B^T``, then the lever arm and world translation by linear least
     squares. With ``rotation=False``: ``R_X = I`` and Umeyama alternated with the linear lever
     arm. Then ``least_squares`` (trf, analytic Jacobian) over ``X`` (6; 3 without rotation),
-    ``Y`` (6) and the offset (1), in up to 3 passes that re-centre the rotation parameters (so
-    the first-order Jacobian is exact at the solution).
+    ``Y`` (6) and the offset (1). Rotations are left perturbations of the current estimate, so
+    the analytic Jacobian equals the true one up to an invertible 3x3 block per rotation and one
+    pass reaches the true stationary point (a re-centred second pass runs only after a rotation
+    correction above 0.05 rad). Residual layout: 3 position components (m) per pair, then, in
+    the full model, 3 rotation components ``rotation_weight_m * log(R_A R_X R_B^T R_Y^T)``.
+    The standard errors are evaluated at the solution, where the Jacobian is exact.
 
     Examples
     --------
