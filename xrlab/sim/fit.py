@@ -256,49 +256,51 @@ def quoted_comparison(scores):
     return pd.DataFrame(rows)
 
 
-def qualitative_checks(scores):
-    """The paper's qualitative findings on a run: a DataFrame ``check, value, target, ok``.
+def qualitative_checks(table):
+    """The paper's qualitative findings, checked on a per-scenario table: ``check, value, target, ok``.
 
-    - pace: 75 BPM > 50 BPM in >= 3/4 of the 48 device x condition cells (RPE and APE);
-    - environment: the two-camera devices (XR2U, ORB3) have the largest featureless/feature-rich
-      ratio of mean error (RPE + APE averaged);
-    - rotation has the lowest APE of the four motions for every device;
-    - ranking of the overall RPE and APE equals the paper's.
+    ``table`` is a tidy per-scenario table (:func:`scenario_table`, or the paper's own
+    :func:`xrlab.paper.per_scenario_table`, on which every check passes) or a scores table.
+
+    - pace: 75 BPM > 50 BPM in >= 3/4 of the device x condition cells (RPE and APE; paper 40/48);
+    - environment: featureless hurts the two-camera devices most -- the featureless/feature-rich
+      ratio of the mean APE is largest for XR2U, and of the mean RPE for a two-camera device
+      (XR2U or ORB3); on the paper's numbers XR2U APE 1.33x, ORB3 RPE 1.16x;
+    - rotation has the lowest mean APE of the four motions for every device;
+    - the overall RPE and APE rankings equal the paper's.
     """
     from .. import paper
 
-    st = scenario_table(scores)
+    st = table if "value_cm" in table.columns else scenario_table(table)
     rows = []
     for metric in ("RPE", "APE"):
         g = st[st.metric == metric].pivot_table(index=["device", "motion", "environment"], columns="pace_bpm",
                                                  values="value_cm")
         n = int((g[75] > g[50]).sum())
-        rows.append(dict(check=f"pace 75>50 cells ({metric})", value=f"{n}/{len(g)}", target=">= 36/48",
-                         ok=n >= 0.75 * len(g)))
-    ratio = {}
-    for dev, g in st.groupby("device"):
-        r = []
-        for metric in ("RPE", "APE"):
-            m = g[g.metric == metric]
-            r.append(m[m.environment == "Featureless"].value_cm.mean() / m[m.environment == "Feature-rich"].value_cm.mean())
-        ratio[dev] = float(np.mean(r))
-    top2 = sorted(ratio, key=ratio.get, reverse=True)[:2]
-    rows.append(dict(check="featureless/feature-rich ratio, top two", value=", ".join(
-        f"{d} {ratio[d]:.2f}" for d in sorted(ratio, key=ratio.get, reverse=True)), target="XR2U and ORB3 top two",
-        ok=set(top2) == {"XR2U", "ORB3"}))
+        rows.append(dict(check=f"pace: 75 > 50 BPM cells ({metric})", value=f"{n}/{len(g)}",
+                         target=f">= {int(np.ceil(0.75 * len(g)))}/{len(g)} (paper 40/48)", ok=n >= 0.75 * len(g)))
+    for metric, want in (("APE", {"XR2U"}), ("RPE", {"XR2U", "ORB3"})):
+        ratio = {}
+        for dev, g in st[st.metric == metric].groupby("device"):
+            ratio[dev] = float(g[g.environment == "Featureless"].value_cm.mean()
+                               / g[g.environment == "Feature-rich"].value_cm.mean())
+        order = sorted(ratio, key=ratio.get, reverse=True)
+        rows.append(dict(check=f"featureless/feature-rich {metric} ratio, largest",
+                         value=", ".join(f"{d} {ratio[d]:.2f}" for d in order),
+                         target=" or ".join(sorted(want)) + " first", ok=order[0] in want))
     ape_ = st[st.metric == "APE"].groupby(["device", "motion"]).value_cm.mean().unstack()
-    lowest = (ape_.idxmin(axis=1) == "Rotate")
+    lowest = ape_.idxmin(axis=1) == "Rotate"
     rot = st[(st.metric == "APE") & (st.motion == "Rotate")].value_cm
     trans = st[(st.metric == "APE") & (st.motion != "Rotate") & (st.device != "ORB3")].value_cm
-    rows.append(dict(check="rotation lowest APE (devices)", value=f"{int(lowest.sum())}/{len(lowest)}; rotate "
-                     f"{rot.min():.2f}-{rot.max():.2f} cm, others {trans.min():.2f}-{trans.max():.2f} cm",
-                     target="all; 0.4-3.8 vs 3.7-18 cm", ok=bool(lowest.all())))
-    ov = overall_from_scores(scores)
+    rows.append(dict(check="rotate has the lowest APE (devices)", value=f"{int(lowest.sum())}/{len(lowest)}; rotate "
+                     f"{rot.min():.2f}-{rot.max():.2f} cm, XR others {trans.min():.2f}-{trans.max():.2f} cm",
+                     target="all (paper: rotate 0.43-3.78, XR others 3.71-18.19 cm)", ok=bool(lowest.all())))
+    ov = st.groupby(["device", "metric"], as_index=False).value_cm.mean()
     pov = paper.overall_table()
     for metric in ("RPE", "APE"):
         sim_rank = ov[ov.metric == metric].sort_values("value_cm").device.tolist()
         pap_rank = pov[pov.metric == metric].sort_values("value_cm").device.tolist()
-        sim_rank = [d for d in sim_rank if d in pap_rank]
+        pap_rank = [d for d in pap_rank if d in sim_rank]
         rows.append(dict(check=f"ranking {metric}", value=" < ".join(sim_rank), target=" < ".join(pap_rank),
                          ok=sim_rank == pap_rank))
     return pd.DataFrame(rows)
@@ -312,7 +314,8 @@ def quick_scores(*, seeds=(0,), duration_s=None, profiles=None, devices_only=Fal
     from .specs import select_specs
 
     specs = specs or select_specs(include_case_study=False, include_calibration=False)
-    jobs = [(s, seed, duration_s, profiles, not devices_only) for seed in seeds for s in specs]
+    # ORB3 (the sensors) only where the table takes it from: group S2
+    jobs = [(s, seed, duration_s, profiles, (not devices_only) and s.group == "S2") for seed in seeds for s in specs]
     if workers and workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 

@@ -23,9 +23,10 @@ Motions
 ``patrol``   walk back and forth along world y (3.5 m legs) with U-turns, gaze along the walk,
              6/4: one leg plus its U-turn per bar. The path is a narrow ellipse (semi-axes
              1.75 m x 0.3 m), so the U-turns are quick pivots with high yaw rate.
-``calibrate`` the slow calibration run (paper §3.1.2): +-0.3 m translations and +-25 deg
-             rotations about all three axes, at incommensurate low frequencies (periods
-             9-23 s), so the full extrinsic is observable.
+``calibrate`` the slow calibration run (paper §3.1.2): standing, +-0.12 m translations and up to +-40 deg
+             (yaw) / +-25 deg (pitch, roll) rotations about all three axes, at incommensurate
+             low frequencies (periods 5-13 s) whose amplitudes wax and wane, so the full
+             extrinsic is observable and the rotation rate varies (for clock-offset estimation).
 
 Pace: one bar is ``beats * 60 / bpm`` seconds (4.8 / 3.2 s for 4/4, 7.2 / 4.8 s for 6/4 at
 50 / 75 BPM). Walking motions have one step per beat: vertical bobbing at the beat
@@ -224,12 +225,15 @@ class HeadMotion:
         f = P["calib_freqs"]
         ph = P["calib_phases"]
         sins = np.sin(2 * np.pi * f[None, :] * t[:, None] + ph[None, :])
-        x = P["x0"] + 0.3 * sins[:, 0]
-        y = P["y0"] + 0.3 * sins[:, 1]
-        z = PIVOT_HEIGHT - 0.1 + 0.15 * sins[:, 2]
-        yaw = np.deg2rad(35.0) * sins[:, 3]
-        pitch = np.deg2rad(25.0) * sins[:, 4]
-        roll = np.deg2rad(25.0) * sins[:, 5]
+        # the rotations wax and wane (periods 17 and 29 s), so the rotation rate varies
+        env_a = 0.55 + 0.45 * np.sin(2 * np.pi * t / 17.0 + ph[0])
+        env_b = 0.55 + 0.45 * np.sin(2 * np.pi * t / 29.0 + ph[1])
+        x = P["x0"] + 0.12 * sins[:, 0]
+        y = P["y0"] + 0.12 * sins[:, 1]
+        z = PIVOT_HEIGHT - 0.1 + 0.06 * sins[:, 2]
+        yaw = np.deg2rad(40.0) * sins[:, 3] * env_a
+        pitch = np.deg2rad(25.0) * sins[:, 4] * env_b
+        roll = np.deg2rad(25.0) * sins[:, 5] * env_a
         return x, y, z, yaw, pitch, roll
 
     # --------------------------------------------------------------- kinematics
@@ -295,7 +299,7 @@ def make_motion(kind, bpm, rng):
         w_yaw=_wander(rng, 3, 0.05, 0.4),
         w_pitch=_wander(rng, 3, 0.05, 0.4),
         w_roll=_wander(rng, 3, 0.05, 0.4),
-        calib_freqs=1.0 / rng.uniform(9.0, 23.0, 6),
+        calib_freqs=1.0 / rng.uniform(5.0, 13.0, 6),
         calib_phases=rng.uniform(0, 2 * np.pi, 6),
     )
     if kind == "calibrate":

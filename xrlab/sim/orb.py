@@ -10,7 +10,7 @@ count ``N`` of each frame (:mod:`xrlab.sim.sensors`), plus ORB-SLAM3's tracking 
 - tracking is lost when fewer than ``kp_lost`` keypoints are found for 3 frames in a row, or
   at the tracking model's loss events; while lost the pose is propagated by the IMU (the
   model's dead reckoning) and the state is RECENTLY_LOST;
-- if features return within ``recently_lost_s`` the same map resumes (state OK, the IMU drift
+- if features return within ``recently_lost_s`` (ORB-SLAM3's 5 s) the same map resumes (state OK, the IMU drift
   partly corrected: a jump);
 - otherwise the state becomes LOST, the map is reset (relocalisation and loop closure are off,
   as in the paper), NOT_INITIALIZED for 0.3-0.6 s, and a new map starts: its origin is the body
@@ -43,7 +43,7 @@ def _runs(mask):
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
 
 
-def simulate_orb(kin, n_keypoints, prof, rng, *, body=None, recently_lost_s=1.0):
+def simulate_orb(kin, n_keypoints, prof, rng, *, body=None):
     """Simulate ORB3 on frames with body kinematics ``kin`` and keypoint counts ``n_keypoints``.
 
     ``body`` is the head-pivot kinematics at the same times (drives the translational drift).
@@ -53,6 +53,7 @@ def simulate_orb(kin, n_keypoints, prof, rng, *, body=None, recently_lost_s=1.0)
     dict with ``state`` (N,) int, ``p`` (N, 3), ``R`` (N, 3, 3) in the current map's world,
     ``map_id`` (N,), ``q`` (N,), ``truth`` (dict: maps, lost intervals, events).
     """
+    recently_lost_s = float(prof.get("recently_lost_s", 5.0))
     t = kin.t
     n = len(t)
     N = np.asarray(n_keypoints, float)

@@ -100,6 +100,7 @@ def all_specs():
 def parse_scenario(key):
     """``"Rotation_Featurerich_50"`` / ``"rotate_fr_50"`` / ``("rotate", "featurerich", 50)`` ->
     ``(motion, env, bpm)`` in internal names."""
+    orig = key
     if isinstance(key, str):
         parts = key.split("_")
         if len(parts) == 4 and parts[0] in GROUPS:
@@ -111,7 +112,9 @@ def parse_scenario(key):
     try:
         return _ALIASES[str(motion).lower()], _ALIASES[str(env).lower()], int(bpm)
     except KeyError as exc:
-        raise ValueError(f"scenario {key!r}: unknown name {exc}") from None
+        raise ValueError(f"scenario {orig!r}: unknown name {exc}; motions Rotation/Side/Inspect/Petrol "
+                         "(or rotate/shift/inspect/patrol), environments Featurerich/Featureless (FR/FL), "
+                         "BPM 50/75") from None
 
 
 def select_specs(*, scenarios=None, groups=None, include_case_study=True, include_calibration=True):

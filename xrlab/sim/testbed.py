@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..frames import conversion_matrix
 from .clocks import simulate_sync
 from .devices import simulate_device
 from .mocap import mocap_times, sample_body
@@ -30,6 +31,8 @@ __all__ = ["Recording", "simulate_recording", "DEFAULT_DURATION_S"]
 
 #: default trial length, s (see xrlab.sim.__doc__ for why)
 DEFAULT_DURATION_S = 60.0
+#: calibration runs are never shorter than this, s (the lever arm needs the rotations)
+CALIB_MIN_DURATION_S = 30.0
 
 
 @dataclass
@@ -89,6 +92,8 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         The recording's ``sensor/`` folder; rendered PNGs are written there as they are made.
     """
     duration = float(duration_s or DEFAULT_DURATION_S)
+    if spec.kind == "calib":
+        duration = max(duration, CALIB_MIN_DURATION_S)
     profiles = profiles or load_profiles()
     epoch = spec.epoch
     motion = make_motion(spec.motion, spec.bpm, rng_for(seed, spec.name, "motion"))
@@ -101,6 +106,8 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
             "sync_residual": "t_file - t_true_capture (what the UDP sync left)",
             "latency": "the pose in a frame is the true pose latency_s before its capture",
             "lever_arm": "device centre in the marker body frame, m (Vicon marker axes: x fwd, y left, z up)",
+            "T_marker_device": "true extrinsic, device axes internal (x fwd, y left, z up)",
+            "T_marker_device_rh_axes": "the same with the device's right-handed log axes (ARKit: x right, y up, z back)",
         },
         "devices": {},
     }
@@ -128,9 +135,14 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
                               shared=shared if dev in ("AVP", "XR2U") else None)
         xr[dev] = run.traj
         T_MD = rig.marker_to_device[dev]
+        # the same extrinsic with the device's body axes as its right-handed log gives them
+        # (ARKit convention: the AVP log, or a Unity log mirrored z -> -z): what calibrate() finds
+        T_rh = T_MD.copy()
+        T_rh[:3, :3] = T_MD[:3, :3] @ conversion_matrix("arkit", "vicon")
         truth["devices"][dev] = {
             "name": name, "profile": dev, "mocap_missing_rows": n_missing,
             "lever_arm_m": T_MD[:3, 3].tolist(), "T_marker_device": T_MD.tolist(),
+            "T_marker_device_rh_axes": T_rh.tolist(),
             "T_head_marker": rig.markers[dev].tolist(), "T_head_device": rig.devices[dev].tolist(),
             **run.truth,
         }
