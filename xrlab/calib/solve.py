@@ -176,7 +176,8 @@ class Calibration:
             "extrinsic": np.asarray(self.extrinsic, float).tolist(),
             "world": np.asarray(self.world, float).tolist(),
             "residual_rmse_m": float(self.residual_rmse_m),
-            "residual_stats": {k: (float(v) if v is not None else None) for k, v in self.residual_stats.items()},
+            "residual_stats": {k: (int(v) if isinstance(v, (int, np.integer)) else float(v))
+                               for k, v in self.residual_stats.items()},
             "n_pairs": int(self.n_pairs),
             "n_device": int(self.n_device),
             "std_errors": {k: (None if v is None else (float(v) if np.ndim(v) == 0 else [float(x) for x in v]))
