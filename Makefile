@@ -6,6 +6,9 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.xrlab-installed
 export MPLBACKEND := Agg
+# one BLAS thread per process: the work is parallel over recordings (process pools), and
+# multi-threaded BLAS on 2 cores oversubscribes (the calibration's small SVDs ran ~20x slower)
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: setup test reproduce bench clean
 

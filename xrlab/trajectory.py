@@ -152,7 +152,10 @@ class Trajectory:
     def __getitem__(self, index):
         """Slice, integer-array or boolean-mask selection (an int gives a 1-pose trajectory)."""
         if isinstance(index, (int, np.integer)):
-            index = slice(index, index + 1 if index != -1 else None)
+            n = len(self)
+            if not -n <= index < n:
+                raise IndexError(f"pose index {index} out of range for {n} poses")
+            index = slice(index % n, index % n + 1)
         return self.replace(timestamps=self.timestamps[index], positions=self.positions[index],
                             orientations=self.orientations[index])
 
