@@ -22,7 +22,7 @@ $(STAMP): requirements.txt pyproject.toml
 setup: $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest --nbmake tests notebooks
+	$(PY) -m pytest --nbmake tests $(wildcard notebooks/*.ipynb)
 
 reproduce: $(STAMP)
 	$(PY) -m xrlab reproduce
