@@ -130,3 +130,19 @@ def test_missing_calibration_file_is_a_clear_error(tmp_path):
 
     with pytest.raises(FormatError, match="calibrate_dataset"):
         extrinsics.read_calibration(tmp_path)
+
+
+def test_correlation_analysis_structure_and_signs(tiny_dataset, scored):
+    from xrlab import correlation
+
+    a = correlation.correlation_analysis(scored, tiny_dataset, n_boot=100)
+    per = a["per_scenario"]
+    assert set(per["device"]) == DEVICES
+    # the authors' sensor rule: MQ3/XR2U from S1's RealSense, the others from S2's
+    groups = a["merged"].groupby("device")["group"].unique()
+    assert all(list(groups[d]) == [correlation.SENSOR_GROUP[d]] for d in groups.index)
+    assert ((per["ci_low"] <= per["r"]) & (per["r"] <= per["ci_high"])).all()
+    signs = correlation.sign_summary(a).set_index("feature")
+    # paper fig:CorrelationAnalysis: keypoints negative, angular velocity (yaw) positive, for most devices
+    assert signs.loc["NumberKeyPoints", "devices_with_paper_sign"] > len(DEVICES) / 2
+    assert signs.loc["AngVely", "devices_with_paper_sign"] > len(DEVICES) / 2
