@@ -27,7 +27,7 @@ from evo.tools import file_interface  # noqa: E402
 
 from xrlab import metrics as xm  # noqa: E402
 from xrlab.align import align  # noqa: E402
-from xrlab.sync.associate import associate  # noqa: E402
+from xrlab.sync.associate import REPEATED_TIMESTAMPS_KEY, associate  # noqa: E402
 from xrlab.trajectory import Trajectory  # noqa: E402
 
 pytestmark = pytest.mark.evo
@@ -43,36 +43,53 @@ EVO_REL = {"trans": PoseRelation.translation_part, "angle_deg": PoseRelation.rot
 EVO_UNIT = {"f": Unit.frames, "m": Unit.meters, "deg": Unit.degrees, "rad": Unit.radians}
 
 
-def to_xrlab(tr, name=""):
-    return Trajectory(tr.timestamps, tr.positions_xyz, np.roll(tr.orientations_quat_wxyz, -1, axis=1), name=name)
+def to_xrlab(tr, name="", repeats=False):
+    """An xrlab Trajectory from the same arrays (``repeats``: an associated evo trajectory may
+    hold one pose twice)."""
+    meta = {REPEATED_TIMESTAMPS_KEY: True} if repeats else {}
+    return Trajectory(tr.timestamps, tr.positions_xyz, np.roll(tr.orientations_quat_wxyz, -1, axis=1),
+                      name=name, meta=meta)
 
 
 def to_evo(tr):
     return PoseTrajectory3D(np.array(tr.positions), np.roll(tr.orientations, 1, axis=1), np.array(tr.timestamps))
 
 
+#: below this magnitude (m, deg, rad) an error is dominated by cancellation (e.g. a point-distance
+#: RPE of 1e-7 m is the difference of two 0.1 m lengths), so it is judged by ATOL, not RTOL
+SMALL = 1e-6
+MAX_ABS_SMALL = {}
+
+
 def rel_diff(a, b):
+    """Largest |a - b| / |b| over the values with |b| >= SMALL."""
     a, b = np.asarray(a, float), np.asarray(b, float)
-    d = np.abs(a - b)
-    scale = np.abs(b)
-    r = np.where(d <= ATOL, 0.0, d / np.where(scale > 0, scale, 1.0))
-    return float(r.max()) if r.size else 0.0
+    m = np.abs(b) >= SMALL
+    return float((np.abs(a - b)[m] / np.abs(b[m])).max()) if m.any() else 0.0
 
 
-def note(key, value):
-    MAX_REL[key] = max(MAX_REL.get(key, 0.0), value)
+def abs_diff_small(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    m = np.abs(b) < SMALL
+    return float(np.abs(a - b)[m].max()) if m.any() else 0.0
+
+
+def note(key, value, table=MAX_REL):
+    table[key] = max(table.get(key, 0.0), value)
 
 
 def compare(key, evo_metric, result):
     assert len(evo_metric.error) == len(result.errors), key
     np.testing.assert_allclose(result.errors, evo_metric.error, rtol=RTOL, atol=ATOL, err_msg=key)
     note(key + " errors", rel_diff(result.errors, evo_metric.error))
+    note(key + " errors", abs_diff_small(result.errors, evo_metric.error), MAX_ABS_SMALL)
     st_evo = evo_metric.get_all_statistics()
     assert set(st_evo) | {"n"} == set(result.stats)
     assert result.stats["n"] == len(evo_metric.error)
     for k, v in st_evo.items():
         np.testing.assert_allclose(result.stats[k], v, rtol=RTOL, atol=ATOL, err_msg=f"{key} {k}")
         note(key + " stats", rel_diff([result.stats[k]], [v]))
+        note(key + " stats", abs_diff_small([result.stats[k]], [v]), MAX_ABS_SMALL)
 
 
 def pipeline(ref_evo, est_evo, max_diff, alignment):
@@ -97,7 +114,8 @@ def check_ape(tag, a, b, r, e, relations=("trans", "angle_deg")):
 
 
 def check_rpe(tag, a, b, r, e, delta, unit, all_pairs, rel="trans", pairs_from_reference=False):
-    key = f"RPE {rel} {delta}{unit}{' all' if all_pairs else ''} {tag}"
+    setting = f"RPE {rel} {delta}{unit}{' all' if all_pairs else ''}"
+    key = f"{setting} {tag}"
     try:
         evo_pairs = evo_metrics.id_pairs_from_delta(
             (a if pairs_from_reference else b).poses_se3, delta, EVO_UNIT[unit], 0.1, all_pairs=all_pairs)
@@ -112,6 +130,11 @@ def check_rpe(tag, a, b, r, e, delta, unit, all_pairs, rel="trans", pairs_from_r
     m = evo_metrics.RPE(EVO_REL[rel], delta, EVO_UNIT[unit], 0.1, all_pairs, pairs_from_reference)
     m.process_data((a, b))
     compare(key, m, res)
+    # the same metric on evo's own aligned arrays: separates the metric from alignment rounding
+    same = xm.rpe(to_xrlab(a, repeats=True), to_xrlab(b, repeats=True), delta, unit, all_pairs=all_pairs,
+                  relation=rel, pairs_from_reference=pairs_from_reference)
+    np.testing.assert_array_equal(same.pairs, res.pairs, err_msg=key)
+    compare(f"{setting} (evo's aligned input) {tag}", m, same)
     np.testing.assert_array_equal(res.timestamps_est, e.timestamps[res.pairs[:, 1]])
     return len(res.pairs)
 
@@ -237,11 +260,20 @@ def test_random_pairs(seed, n_ref, rate_ref, rate_est, stationary, gaps, midway,
 
 
 def test_report_max_relative_differences():
-    """Prints the largest relative differences seen (run with -s); fails if any exceeds 1e-9."""
+    """Prints the largest differences seen (run with -s); fails if any exceeds the tolerances."""
     if not MAX_REL:
         pytest.skip("run with the comparisons above")
-    width = max(map(len, MAX_REL))
-    print("\nmax relative difference xrlab vs evo 1.38.1:")
-    for k in sorted(MAX_REL):
-        print(f"  {k:<{width}}  {MAX_REL[k]:.2e}")
+    groups = {}
+    for k, v in MAX_REL.items():  # drop the data-set tag: one line per metric setting
+        g = " ".join(w for w in k.split() if not (w.startswith(("quest", "euroc", "random")) or w in ("sub", "se3", "sim3")))
+        groups[g] = max(groups.get(g, 0.0), v)
+    small = {}
+    for k, v in MAX_ABS_SMALL.items():
+        g = " ".join(w for w in k.split() if not (w.startswith(("quest", "euroc", "random")) or w in ("sub", "se3", "sim3")))
+        small[g] = max(small.get(g, 0.0), v)
+    width = max(map(len, groups))
+    print(f"\nxrlab vs evo 1.38.1: max relative difference (values >= {SMALL}) | max absolute difference (values < {SMALL})")
+    for k in sorted(groups):
+        print(f"  {k:<{width}}  {groups[k]:.1e}  |  {small.get(k, 0.0):.1e}")
     assert max(MAX_REL.values()) <= RTOL
+    assert max(MAX_ABS_SMALL.values(), default=0.0) <= ATOL
