@@ -31,6 +31,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from pathlib import Path
 
+import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
@@ -72,8 +73,15 @@ _RC = {
 
 @contextmanager
 def _style():
+    # rc_context restores every rcParam on exit, 'interactive' included; IPython's inline backend
+    # switches 'interactive' on when the session's first figure is created, so a first figure made
+    # inside the context would leave it off and no later figure would be shown in the notebook
     with plt.rc_context(_RC):
-        yield
+        try:
+            yield
+        finally:
+            interactive = matplotlib.is_interactive()
+    matplotlib.interactive(interactive)
 
 
 # ------------------------------------------------------------------------------------------
