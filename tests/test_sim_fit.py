@@ -76,3 +76,18 @@ def test_qualitative_checks_pass_on_the_papers_own_numbers():
     q = qualitative_checks(paper.per_scenario_table())
     assert q.ok.all(), q.to_string()
     assert len(q) == 7
+
+
+@pytest.mark.timeout(120)
+def test_case_study_avp_reference_is_better_for_rpe_than_ape():
+    """Paper §6: with the AVP as ground truth the XR2U's RPE agrees better with the mocap's than
+    its APE does (R^2 0.830 vs 0.387), because AVP and XR2U share errors in inspect and patrol."""
+    from xrlab.sim.fit import case_study_errors, case_study_r2
+
+    specs = [s for s in select_specs(scenarios=[], include_calibration=False)]
+    assert len(specs) == 4
+    errs = pd.concat([case_study_errors(simulate_recording(s, seed=0, sensors=False)) for s in specs])
+    r2 = case_study_r2(errs).set_index("metric")
+    assert r2.loc["RPE", "r2_pearson"] > r2.loc["APE", "r2_pearson"]
+    assert r2.loc["RPE", "r2_pearson"] > 0.4
+    assert set(errs.motion) == {"rotate", "shift", "inspect", "patrol"}

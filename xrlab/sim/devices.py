@@ -59,7 +59,7 @@ def _yaw_matrix(psi):
 
 
 def simulate_device(dev, name, motion, T_HD, env, prof, clock, rng, *, t_start, t_end, epoch,
-                    shared=None, feature_rate_hz=10.0):
+                    shared=None, drift_scale=1.0, feature_rate_hz=10.0):
     """Simulate the log of device ``dev`` for one recording.
 
     Parameters
@@ -84,6 +84,8 @@ def simulate_device(dev, name, motion, T_HD, env, prof, clock, rng, *, t_start, 
         Mocap epoch of trial time 0, s.
     shared : callable, optional
         ``shared(t) -> (N, 3)`` error shared with another device (case study), m.
+    drift_scale : float
+        Scale of the device's own drift (the case study moves part of it into ``shared``).
     """
     t_cap = frame_times(t_start, t_end, prof["rate_hz"], prof.get("period_jitter_s", 0.0),
                         prof.get("drop_prob", 0.0), rng)
@@ -95,7 +97,7 @@ def simulate_device(dev, name, motion, T_HD, env, prof, clock, rng, *, t_start, 
                    step=max(1, int(round(prof["rate_hz"] / feature_rate_hz))))
     sh = shared(t_cap - lat) if shared is not None else None
     body = motion.kinematics(t_cap - lat)
-    est = simulate_tracking(kin, q, prof, rng, shared=sh, body=body)
+    est = simulate_tracking(kin, q, prof, rng, shared=sh, body=body, drift_scale=drift_scale)
 
     # the device's world: gravity aligned, origin and heading at its session start
     t_origin = t_start - float(rng.uniform(3.0, 20.0))

@@ -20,7 +20,8 @@ The authors' scoring (reference-testbed §3.2-3.4), built from xrlab's own piece
 Reusable entry points (for ``xrlab.study`` and the notebooks): :func:`authors_ground_truth`,
 :func:`authors_right_handed`, :func:`score_pair`, :func:`score_orb`, :func:`score_recording`,
 :func:`score_dataset`, :func:`overall_from_scores`, :func:`scenario_table`,
-:func:`compare_with_paper`, :func:`quoted_comparison`, :func:`qualitative_checks`.
+:func:`compare_with_paper`, :func:`quoted_comparison`, :func:`qualitative_checks`,
+:func:`case_study_errors`, :func:`case_study_r2`.
 The paper's numbers come from :mod:`xrlab.paper`.
 """
 
@@ -32,12 +33,13 @@ import pandas as pd
 from ..align import align, align_piecewise
 from ..metrics import ape, rpe
 from ..sync.associate import associate
-from .rig import LEVER_ARMS, ORB_LEVER_ARM
+from .rig import AVPGT_LEVER_ARM, LEVER_ARMS, ORB_LEVER_ARM
 
 __all__ = [
     "MAX_DIFF_S", "RPE_DELTA_M", "authors_ground_truth", "authors_right_handed", "score_pair", "score_orb",
     "score_recording", "score_dataset", "scenario_table", "overall_from_scores", "compare_with_paper",
-    "quoted_comparison", "qualitative_checks", "fit_profiles", "quick_scores",
+    "quoted_comparison", "qualitative_checks", "fit_profiles", "quick_scores", "case_study_errors",
+    "case_study_r2", "AVPGT_LEVER_ARM_M",
 ]
 
 MAX_DIFF_S = 0.05
@@ -156,6 +158,75 @@ def score_recording(rec):
         ref = io.read(rec.gt_files["ORB3"])
         rows.append({**base, "device": "ORB3", **_score_orb_ref(ref, io.read(rec.device_files["ORB3"]))})
     return rows
+
+
+#: the authors' AVP-device -> XR2U-device offset (``get_traj_from_avpgt``), AVP device axes, m
+AVPGT_LEVER_ARM_M = AVPGT_LEVER_ARM
+
+
+def _per_pose_errors(ref, est):
+    ref_m, est_m = associate(ref, est, max_diff=MAX_DIFF_S)
+    est_a, _ = align(est_m, ref_m, "se3", check_handedness=False)
+    e_ape, e_rpe = _metrics(ref_m, est_a)
+    a = pd.Series(e_ape.errors, index=np.round(e_ape.timestamps_est, 6))
+    r = pd.Series(e_rpe.errors, index=np.round(e_rpe.timestamps_est, 6))
+    # RPE sits at the pair's end pose; several pairs can end on one pose: keep the last (as the
+    # authors' error CSV does)
+    return a.groupby(level=0).last(), r.groupby(level=0).last()
+
+
+def case_study_errors(rec):
+    """Per-pose XR2U errors of a case-study recording against both references (paper §6).
+
+    The mocap reference is the authors' ground truth (XR2U markers + lever arm); the AVP
+    reference is the AVP's own log right-multiplied by ``[I | (0.010, 0.094, -0.060)]`` (the
+    authors' ``get_traj_from_avpgt``, AVP device axes). Both are scored the authors' way.
+    ``rec``: an in-memory :class:`xrlab.sim.testbed.Recording` or an :class:`xrlab.io.dataset.Recording`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``motion, metric ("APE"/"RPE"), t (XR2U timestamp, s), mocap_m, avpgt_m``: the poses
+        (APE) and pair ends (RPE) that both references score.
+    """
+    if hasattr(rec, "spec"):
+        motion, gt_x, xr_x, xr_a = rec.spec.motion, rec.gt["XR2U"], rec.xr["XR2U"], rec.xr["AVP"]
+    else:
+        from .. import io
+
+        motion = rec.motion
+        gt_x, xr_x, xr_a = io.read(rec.gt_files["XR2U"]), io.read(rec.device_files["XR2U"]), io.read(
+            rec.device_files["AVP"])
+    est = authors_right_handed(xr_x)
+    T = np.eye(4)
+    T[:3, 3] = AVPGT_LEVER_ARM_M
+    avp_ref = authors_right_handed(xr_a).transform(T, right=True)
+    a1, r1 = _per_pose_errors(authors_ground_truth(gt_x, "XR2U"), est)
+    a2, r2 = _per_pose_errors(avp_ref, est)
+    out = []
+    for metric, x, y in (("APE", a1, a2), ("RPE", r1, r2)):
+        j = pd.concat([x.rename("mocap_m"), y.rename("avpgt_m")], axis=1, join="inner").dropna()
+        out.append(j.rename_axis("t").reset_index().assign(metric=metric, motion=motion))
+    return pd.concat(out, ignore_index=True)[["motion", "metric", "t", "mocap_m", "avpgt_m"]]
+
+
+def case_study_r2(errors):
+    """R^2 of the AVP-referenced errors against the mocap-referenced ones, per metric, pooled over
+    the case-study recordings (``errors`` from :func:`case_study_errors`, concatenated).
+
+    Two definitions (the paper does not say which it used): ``r2_pearson`` (squared correlation,
+    per timestamp) and ``r2_identity`` (``1 - SS(avp - mocap) / SS(mocap - mean)``: agreement
+    with the identity line); plus the per-trajectory means (``n_recordings`` points) variant.
+    """
+    rows = []
+    for metric, g in errors.groupby("metric", sort=False):
+        x, y = g.mocap_m.to_numpy(), g.avpgt_m.to_numpy()
+        m = g.groupby("motion")[["mocap_m", "avpgt_m"]].mean()
+        rows.append(dict(metric=metric, n=len(g), r2_pearson=float(np.corrcoef(x, y)[0, 1] ** 2),
+                         r2_identity=float(1 - ((y - x) ** 2).sum() / ((x - x.mean()) ** 2).sum()),
+                         r2_pearson_means=float(np.corrcoef(m.mocap_m, m.avpgt_m)[0, 1] ** 2) if len(m) > 2 else np.nan,
+                         n_recordings=len(m)))
+    return pd.DataFrame(rows)
 
 
 def score_dataset(root, *, progress=False):

@@ -53,18 +53,26 @@ class Recording:
     rig: object = None
 
 
-def _shared_error(spec, seed, prof_xr2u, weight, t0, t1):
-    """Error shared by the AVP and the XR2U on the case-study rig (same view, same motion)."""
+def _shared_error(spec, seed, motion, prof, weight, t0, t1):
+    """Error shared by the AVP and the XR2U on the case-study rig (same view, same motion).
+
+    A drift walk with the XR2U's feature-rich drift rate (driven by the rig's motion) times
+    ``sqrt(weight)``: the XR2U keeps ``sqrt(1 - weight)`` of its own drift, so its total error
+    is unchanged while a share ``weight`` of its variance is common with the AVP.
+    """
     if weight <= 0:
         return None
     rng = rng_for(seed, spec.name, "shared")
     dt = 0.01
     t = np.arange(t0 - 1.0, t1 + 1.0, dt)
-    e = smooth_walk(np.full(len(t), weight * prof_xr2u["drift"] * 1.6), dt, prof_xr2u["tau_drift"], rng)
-    e[:, 2] *= prof_xr2u["vertical"]
+    k = motion.kinematics(t)
+    vs = prof["v_sat"]
+    rate = prof["drift"] * (prof["m0"] + prof["k_w"] * k.angular_speed
+                            + prof["k_v"] * vs * np.tanh(k.speed / vs) + prof["k_a"] * k.accel_norm)
+    e = smooth_walk(rate, dt, prof["tau_drift"], rng) * np.array([1.0, 1.0, prof["vertical"]]) * np.sqrt(weight)
 
     def shared(tq):
-        return np.column_stack([np.interp(tq, t, e[:, k]) for k in range(3)])
+        return np.column_stack([np.interp(tq, t, e[:, j]) for j in range(3)])
 
     return shared
 
@@ -116,7 +124,7 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
     case_weight = 0.0
     if spec.kind == "avpgt":
         case_weight = float(profiles.get("_case_study", {}).get("shared_weight", {}).get(spec.motion, 0.0))
-    shared = _shared_error(spec, seed, profiles["XR2U"], case_weight, -3.0, duration + 1.0)
+    shared = _shared_error(spec, seed, motion, profiles["XR2U"], case_weight, -3.0, duration + 1.0)
     for dev in spec.devices:
         prof = profiles[dev]
         name = FILE_NAMES[dev]
@@ -132,7 +140,8 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         run = simulate_device(dev, name, motion, rig.devices[dev], spec.env, prof, clock,
                               rng_for(seed, spec.name, f"track:{dev}"), t_start=t_start,
                               t_end=duration + float(crng.uniform(0.0, 0.1)), epoch=epoch,
-                              shared=shared if dev in ("AVP", "XR2U") else None)
+                              shared=shared if dev in ("AVP", "XR2U") else None,
+                              drift_scale=float(np.sqrt(1.0 - case_weight)) if dev == "XR2U" else 1.0)
         xr[dev] = run.traj
         T_MD = rig.marker_to_device[dev]
         # the same extrinsic with the device's body axes as its right-handed log gives them

@@ -26,7 +26,8 @@ features to be observed (velocity and scale), and the *rotational intensity*
 3. **Heading drift** ``theta(t)``: the same two-stage walk in yaw, rate
    ``yaw_drift * (0.2 + |omega|) * g^kappa`` rad/sqrt(s).
 4. **Jitter** ``j(t)``: an AR(1) sequence (correlation time ``tau_jitter``) of standard
-   deviation ``jitter * (1 + j_w |omega| + (j_v |v| + j_a |a|) g^kappa_jitter)`` (m).
+   deviation ``jitter * (1 + j_w |omega| + (j_v |v| + j_a |a|) g_j^kappa_jitter)`` (m), where
+   ``g_j`` is the feature penalty with ``beta_jitter`` (default ``beta``).
 5. **Relocalisation jumps**: Poisson events at rate ``reloc_rate * (g - 1)`` (1/s); each pulls
    the accumulated drift back by a fraction ``reloc_pull`` in one frame and adds a random
    offset of ``reloc_sd`` (m); the correction then relaxes with the drift time constant.
@@ -130,7 +131,7 @@ def _poisson_times(t, rate, rng):
     return t[np.clip(np.searchsorted(lam, u), 0, len(t) - 1)]
 
 
-def simulate_tracking(kin: Kinematics, q, prof, rng, *, shared=None, body=None):
+def simulate_tracking(kin: Kinematics, q, prof, rng, *, shared=None, body=None, drift_scale=1.0):
     """Simulate a device's estimate of the motion ``kin`` (true device kinematics).
 
     Parameters
@@ -146,6 +147,8 @@ def simulate_tracking(kin: Kinematics, q, prof, rng, *, shared=None, body=None):
     shared : (N, 3) array, optional
         An error component shared with another device (the case-study rig), metres; added to
         the drift.
+    drift_scale : float
+        Multiplies the device's own drift (the case study gives part of it to ``shared``).
     body : Kinematics, optional
         Kinematics of the head pivot at the same times: its speed and acceleration (the user's
         own translation, not the swing of the device about the neck) drive ``m_t``. Default:
@@ -179,7 +182,7 @@ def simulate_tracking(kin: Kinematics, q, prof, rng, *, shared=None, body=None):
     events["scale_error"] = s
 
     rate = prof["drift"] * (m_rot + m_trans * g ** prof["kappa"])
-    drift = smooth_walk(rate, dt, prof["tau_drift"] * g_mean, rng) * vert
+    drift = smooth_walk(rate, dt, prof["tau_drift"] * g_mean, rng) * vert * drift_scale
     if shared is not None:
         drift = drift + shared
 
@@ -216,8 +219,9 @@ def simulate_tracking(kin: Kinematics, q, prof, rng, *, shared=None, body=None):
     events["loss_intervals"] = loss_events
 
     # 4: jitter
+    g_j = feature_penalty(q, prof.get("beta_jitter", prof["beta"]), prof["q_min"])
     jit_sd = prof["jitter"] * (1.0 + prof["j_w"] * w
-                               + (prof["j_v"] * speed + prof["j_a"] * acc) * g ** prof["kappa_jitter"])
+                               + (prof["j_v"] * speed + prof["j_a"] * acc) * g_j ** prof["kappa_jitter"])
     jitter = _ar1(n, dt, prof["tau_jitter"], rng) * jit_sd[:, None]
 
     p_est = p + drift + jumps + loss + jitter
