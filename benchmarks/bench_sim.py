@@ -94,34 +94,17 @@ def main(argv=None):
         if not args.skip_default:
             bench_default(out, workers)
             if args.compare:
-                import pandas as pd
-
-                from xrlab.sim.fit import compare_with_paper, qualitative_checks, quoted_comparison, score_dataset
+                from xrlab.sim.fit import print_comparison
 
                 t0 = time.perf_counter()
-                scores = score_dataset(out)
-                print(f"\n## Paper vs simulation (scored the authors' way in {time.perf_counter() - t0:.0f} s)\n")
-                with pd.option_context("display.width", 200, "display.max_columns", 30, "display.max_colwidth", 80):
-                    print(compare_with_paper(scores).round(3).to_markdown(index=False)
-                          if hasattr(pd.DataFrame, "to_markdown") and _has_tabulate()
-                          else compare_with_paper(scores).round(3).to_string(index=False))
-                    print()
-                    print(quoted_comparison(scores).round(2).to_string(index=False))
-                    print()
-                    print(qualitative_checks(scores).to_string(index=False))
+                print("\n## Paper vs simulation (scored the authors' way)\n")
+                print_comparison(out)
+                print(f"\n(scoring took {time.perf_counter() - t0:.0f} s)")
         if not args.skip_full:
             bench_full(Path(tmp) / "frames")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 0
-
-
-def _has_tabulate():
-    try:
-        import tabulate  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 if __name__ == "__main__":

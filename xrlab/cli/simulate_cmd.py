@@ -45,12 +45,9 @@ def run(args):
         raise XrlabError(str(exc)) from None
     print(f"wrote {out}")
     if args.compare:
-        import pandas as pd
+        from ..sim.fit import print_comparison
 
-        from ..sim.fit import compare_with_paper
-
-        with pd.option_context("display.width", 120, "display.max_columns", 20):
-            print(compare_with_paper(out, progress=not args.quiet).round(3).to_string(index=False))
+        print_comparison(out, progress=not args.quiet)
     return 0
 
 

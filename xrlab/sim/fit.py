@@ -21,7 +21,8 @@ Reusable entry points (for ``xrlab.study`` and the notebooks): :func:`authors_gr
 :func:`authors_right_handed`, :func:`score_pair`, :func:`score_orb`, :func:`score_recording`,
 :func:`score_dataset`, :func:`overall_from_scores`, :func:`scenario_table`,
 :func:`compare_with_paper`, :func:`quoted_comparison`, :func:`qualitative_checks`,
-:func:`case_study_errors`, :func:`case_study_r2`.
+:func:`case_study_errors`, :func:`case_study_r2`, :func:`per_scenario_comparison`,
+:func:`paper_vs_sim`, :func:`print_comparison`.
 The paper's numbers come from :mod:`xrlab.paper`.
 """
 
@@ -39,7 +40,7 @@ __all__ = [
     "MAX_DIFF_S", "RPE_DELTA_M", "authors_ground_truth", "authors_right_handed", "score_pair", "score_orb",
     "score_recording", "score_dataset", "scenario_table", "overall_from_scores", "compare_with_paper",
     "quoted_comparison", "qualitative_checks", "fit_profiles", "quick_scores", "case_study_errors",
-    "case_study_r2", "AVPGT_LEVER_ARM_M",
+    "case_study_r2", "AVPGT_LEVER_ARM_M", "per_scenario_comparison", "paper_vs_sim", "print_comparison",
 ]
 
 MAX_DIFF_S = 0.05
@@ -375,6 +376,45 @@ def qualitative_checks(table):
         rows.append(dict(check=f"ranking {metric}", value=" < ".join(sim_rank), target=" < ".join(pap_rank),
                          ok=sim_rank == pap_rank))
     return pd.DataFrame(rows)
+
+
+def per_scenario_comparison(table):
+    """Paper beside simulation for every per-scenario mean: ``device, scenario, metric, paper_cm,
+    sim_cm, ratio`` (``table``: a per-scenario table or a scores table)."""
+    from .. import paper
+
+    st = table if "value_cm" in table.columns else scenario_table(table)
+    keys = ["device", "motion", "environment", "pace_bpm", "scenario_id", "scenario", "metric"]
+    m = paper.per_scenario_table()[keys + ["value_cm"]].merge(st[keys + ["value_cm"]], on=keys, how="outer",
+                                                                suffixes=("_paper", "_sim"))
+    m = m.rename(columns={"value_cm_paper": "paper_cm", "value_cm_sim": "sim_cm"})
+    m["ratio"] = m["sim_cm"] / m["paper_cm"]
+    return m
+
+
+def paper_vs_sim(root_or_scores, *, progress=False):
+    """Every paper-versus-simulation table of a dataset: a dict with ``overall``
+    (:func:`compare_with_paper`), ``quoted`` (:func:`quoted_comparison`), ``checks``
+    (:func:`qualitative_checks`), ``per_scenario`` (:func:`per_scenario_comparison`) and ``scores``."""
+    scores = root_or_scores if isinstance(root_or_scores, pd.DataFrame) else score_dataset(root_or_scores,
+                                                                                          progress=progress)
+    return {"overall": compare_with_paper(scores), "quoted": quoted_comparison(scores),
+            "checks": qualitative_checks(scores), "per_scenario": per_scenario_comparison(scores), "scores": scores}
+
+
+def print_comparison(root_or_scores, *, progress=False, file=None):
+    """Print the overall table, the quoted per-scenario numbers and the qualitative checks, paper
+    beside simulation; returns the tables of :func:`paper_vs_sim`."""
+    t = paper_vs_sim(root_or_scores, progress=progress)
+    with pd.option_context("display.width", 200, "display.max_columns", 30, "display.max_colwidth", 80):
+        print("Overall (cm): mean of the 16 per-scenario means; AVP and ORB3 from S2", file=file)
+        print(t["overall"].round(3).to_string(index=False), file=file)
+        print("\nPer-scenario numbers quoted in the paper's text (cm; change in % or ratio)", file=file)
+        q = t["quoted"].drop(columns=["motion"]).round(2)
+        print(q.to_string(index=False), file=file)
+        print("\nQualitative findings", file=file)
+        print(t["checks"].to_string(index=False), file=file)
+    return t
 
 
 # --------------------------------------------------------------------------------------------- fitting

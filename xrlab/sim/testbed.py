@@ -109,6 +109,8 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
     truth = {
         "recording": spec.name, "kind": spec.kind, "group": spec.group, "motion": spec.motion,
         "environment": spec.env, "bpm": spec.bpm, "duration_s": duration, "seed": int(seed),
+        "seed_derivation": "numpy SeedSequence(seed, spawn_key=(crc32(recording), crc32(component)))",
+        "profiles": {d: d for d in spec.devices},
         "epoch_s": epoch, "conventions": {
             "time_offset": "t_mocap = t_file + time_offset_s (what a data-driven estimator should find)",
             "sync_residual": "t_file - t_true_capture (what the UDP sync left)",
