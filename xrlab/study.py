@@ -7,7 +7,8 @@ Two ways of scoring, each labelled in every output:
     The testbed's exact settings (reference-testbed.md 3.2-3.4): ground truth = the device's
     Vicon rigid body right-multiplied by the translation-only lever arm; nearest-time
     association within 0.05 s; one SE(3) Umeyama fit per device trajectory, piecewise Sim(3)
-    across tracking loss for ORB3 (whose stamps are first end-aligned to the ground truth);
+    across tracking loss for ORB3 (whose ``xr/ORB_traj.csv`` stamps the authors' processing has
+    already end-aligned to the ground truth);
     APE = point distance per pose; RPE = evo's ``point_distance`` over 0.1 m of path with all
     pairs; the statistic is the **mean** (the authors' "RMSE" columns are means); the overall
     table is the unweighted mean of the 16 per-scenario means, AVP and ORB3 from group S2 only.
@@ -81,7 +82,10 @@ class ScoringSettings:
         Sub-trajectory length, metres of path (0.1 m in the paper).
     orb_alignment : {"piecewise_sim3", "se3"}
     orb_end_align : bool
-        Shift ORB3's stamps by ``gt_last - orb_last`` (the authors' clock hack).
+        Shift ORB3's stamps by ``gt_last - orb_last`` (the authors' clock hack). Off in both
+        presets: the ``xr/ORB_traj.csv`` of the dataset layout is the output of their
+        ``process_raw_SLAM_data``, which already did it (on the whole log, lost frames included);
+        applying it again to the tracked rows only would shift a run whose tracking ends early.
     """
 
     name: str
@@ -92,12 +96,12 @@ class ScoringSettings:
     rpe_relation: str = "point_distance"
     rpe_delta_m: float = 0.1
     orb_alignment: str = "piecewise_sim3"
-    orb_end_align: bool = True
+    orb_end_align: bool = False
 
 
 AUTHORS = ScoringSettings("authors")
 SOUND = ScoringSettings("sound", extrinsic="full", association="interpolate", estimate_offset=True,
-                        rpe_relation="trans", orb_alignment="se3", orb_end_align=False)
+                        rpe_relation="trans", orb_alignment="se3")
 WAYS = {"authors": AUTHORS, "sound": SOUND}
 
 
@@ -352,6 +356,22 @@ def _dataset_fingerprint(root):
     return h.hexdigest(), len(entries)
 
 
+def _scoring_code_hash():
+    """Hash of the source of the modules scoring depends on, so a code change invalidates the cache."""
+    import hashlib
+    import sys
+
+    h = hashlib.sha256()
+    # by module name: the package re-exports the function ``xrlab.align`` over the module's name
+    for name in ("xrlab.align", "xrlab.extrinsics", "xrlab.metrics", "xrlab.rotations", "xrlab.trajectory",
+                 "xrlab.sync.associate", "xrlab.study", "xrlab.calib.solve"):
+        __import__(name)
+        h.update(Path(sys.modules[name].__file__).read_bytes())
+    for f in sorted(Path(sys.modules["xrlab.io"].__file__).parent.glob("*.py")):
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
                   executor=None, progress=True, refresh=False):
     """:func:`score_dataset`, cached under ``<root>/.xrlab-cache/`` so that several notebooks share it.
@@ -393,7 +413,7 @@ def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     key = hashlib.sha256(args.encode()).hexdigest()[:16]
     path = root / CACHE_DIR / f"study-{key}.pkl"
     fingerprint, n_files = _dataset_fingerprint(root)
-    stamp = {"fingerprint": fingerprint, "xrlab": __version__, "args": args}
+    stamp = {"fingerprint": fingerprint, "xrlab": __version__, "code": _scoring_code_hash(), "args": args}
     if path.is_file() and not refresh:
         try:
             with open(path, "rb") as fh:
