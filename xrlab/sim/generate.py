@@ -53,12 +53,6 @@ def generate_recording(spec, out_dir, *, seed=0, duration_s=None, frames="sample
     return write_recording(rec, out_dir)
 
 
-def _init_worker():
-    import cv2
-
-    cv2.setNumThreads(1)  # one process per core already; OpenCV's own threads would oversubscribe
-
-
 def _job(args):
     spec, out_dir, seed, duration_s, frames, sample_every_s = args
     t0 = time.perf_counter()
@@ -125,7 +119,7 @@ def generate_dataset(out_dir, *, seed=0, duration_s=None, frames="sample", scena
         else:
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as ex:
+            with ProcessPoolExecutor(max_workers=workers) as ex:
                 futs = [ex.submit(_job, j) for j in jobs]
                 for f in as_completed(futs):
                     name, dt = f.result()

@@ -207,6 +207,10 @@ def simulate_sensors(spec, motion, rig, avp_gt, profiles, *, seed, duration, fra
         "ACCx": accel[j_imu, 0], "ACCy": accel[j_imu, 1], "ACCz": accel[j_imu, 2],
         "AngVelx": gyro[j_imu, 0], "AngVely": gyro[j_imu, 1], "AngVelz": gyro[j_imu, 2],
     })
+    # 8 significant digits: OpenCV's threaded reductions differ in the last bits between runs
+    # with different thread counts; rounding keeps the files byte-identical for a seed
+    for c in ("Brightness", "Contrast", "Entropy", "Laplacian"):
+        log[c] = [float(f"{v:.8g}") for v in log[c].to_numpy()]
     keep = t_orb >= gt_first
     log = log[keep].reset_index(drop=True)
     okk = ok[keep]
