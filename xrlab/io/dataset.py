@@ -305,7 +305,7 @@ def discover(root, *, strict=False):
         if p.name.startswith("."):  # hidden: xrlab's .xrlab-cache/, the generator's .complete marker
             continue
         if p.is_file():
-            if p.name != "calibration.json":
+            if p.name not in ("calibration.json", "xrlab_sim.json", "README.md"):  # dataset metadata
                 skipped.append((p, "file at the dataset root"))
             continue
         try:

@@ -26,14 +26,17 @@ __all__ = ["generate_dataset", "generate_recording", "REDUCED", "DEFAULT_SAMPLE_
 DEFAULT_SAMPLE_EVERY_S = 5.0
 MANIFEST = "xrlab_sim.json"
 
-#: a small dataset for the notebook tests: 12 s trials, two scenarios in both groups (so S1 and
+#: a small dataset for the notebook tests: 12 s trials, four scenarios in both groups (so S1 and
 #: S2 sensors, both environments, both paces and two motions exist), the four case-study
 #: recordings and the five calibration runs; a stereo pair every 4 s. Generates in ~15-30 s.
 REDUCED = dict(
     duration_s=12.0,
     frames="sample",
     sample_every_s=4.0,
-    scenarios=("Rotation_Featurerich_50", "Petrol_Featureless_75"),
+    # pairs that differ in one factor each, so the pace (R-FR 50/75) and environment (R-FR/FL 50)
+    # comparisons of notebooks 06 and 07 have cells to compare
+    scenarios=("Rotation_Featurerich_50", "Rotation_Featurerich_75", "Rotation_Featureless_50",
+               "Petrol_Featureless_75"),
     groups=("S1", "S2"),
     include_case_study=True,
     include_calibration=True,
