@@ -21,6 +21,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+_HOW_TO_NAME = ("name the format: read(path, format=...) in Python, --ref-format/--est-format on the "
+                "command line (tum, kitti, euroc, vicon, arkit, unity, unity-ticks, csv, bag)")
+
 from ..errors import FormatError, XrlabError
 from ._text import is_blank, is_number, load_lines, sniff_sep, split_fields
 
@@ -142,7 +145,7 @@ def _by_data(p, data, sep, sep_name):
         return "camera-list", "lines '<t> <image path>' -> camera-list"
     if not numeric:
         raise FormatError(p, None, f"no header and non-numeric fields ({n} {sep_name}-separated fields, e.g. "
-                          f"{first[:4]}); pass format=")
+                          f"{first[:4]}); {_HOW_TO_NAME}")
     big = abs(float(first[0])) > 1e17
     if n == 8:
         if sep is None and in_testbed_gt(p):
@@ -161,4 +164,4 @@ def _by_data(p, data, sep, sep_name):
         return "realsense-imu", "7 comma-separated numbers, t in seconds -> realsense-imu (t, gyro, accel)"
     if n == 4 and sep == "," and big:
         return "euroc-leica", "4 comma-separated numbers starting with integer ns -> euroc-leica"
-    raise FormatError(p, None, f"{n} {sep_name}-separated numbers per line matches no known format; pass format=")
+    raise FormatError(p, None, f"{n} {sep_name}-separated numbers per line matches no known format; {_HOW_TO_NAME}")
