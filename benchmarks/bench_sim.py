@@ -4,7 +4,7 @@
 Usage::
 
     python benchmarks/bench_sim.py                      # default dataset + frames=full on one recording
-    python benchmarks/bench_sim.py --out /tmp/simdata   # keep the dataset there
+    python benchmarks/bench_sim.py --out build/simdata   # keep the dataset there
     python benchmarks/bench_sim.py --compare            # also score it the authors' way
     python benchmarks/bench_sim.py --skip-default       # only the frames=full cost
 

@@ -18,9 +18,9 @@ there is no checkout and the defaults are relative to the current directory.
 Examples
 --------
 >>> import os
->>> os.environ["XRLAB_DATA"] = "/tmp/my-dataset"
+>>> os.environ["XRLAB_DATA"] = "data/my-dataset"
 >>> str(data_root())
-'/tmp/my-dataset'
+'data/my-dataset'
 >>> del os.environ["XRLAB_DATA"]
 """
 

@@ -8,7 +8,7 @@ latencies, the seeds) that only tests and "did we recover it" cells read.
 
 >>> from xrlab.sim import generate_dataset, REDUCED          # doctest: +SKIP
 >>> generate_dataset("data/sim", seed=0)                      # the default dataset  # doctest: +SKIP
->>> generate_dataset("/tmp/small", **REDUCED)                 # the notebook-test one  # doctest: +SKIP
+>>> generate_dataset("build/small", **REDUCED)                 # the notebook-test one  # doctest: +SKIP
 
 Modules: :mod:`~xrlab.sim.motion` (the four motions and the calibration run),
 :mod:`~xrlab.sim.rig` (helmet, lever arms, RealSense), :mod:`~xrlab.sim.scene` (the room),
