@@ -63,7 +63,8 @@ def merged_errors_and_features(result, root, *, way="authors", metric="RPE", tol
     Returns
     -------
     merged : pandas.DataFrame
-        ``device scenario group t <metric> <features>``.
+        ``device scenario group recording t <metric> <features>`` (rows the NaN policy left NaN
+        are kept and counted in the report; the correlations omit them).
     report : pandas.DataFrame
         Per device and scenario: frames, rows trimmed, values filled, rows left NaN.
     """
@@ -84,21 +85,22 @@ def merged_errors_and_features(result, root, *, way="authors", metric="RPE", tol
         if key not in feature_cache:
             feature_cache[key] = sensor_features(rec.orb_log)
         feats = feature_cache[key]
-        e = g[["t", "value_m"]].rename(columns={"value_m": metric}).sort_values("t")
-        e = e.groupby("t", as_index=False)[metric].mean()  # several pairs may end on one pose
+        e = g[["t", "value_m"]].rename(columns={"value_m": metric}).sort_values("t", kind="stable")
+        # several pairs may end on one pose: the last one wins, as in the authors' save_error_csv
+        e = e.drop_duplicates("t", keep="last")
         m, rep = merge_on_time(e, feats, on="t", direction="backward", tolerance=tolerance,
                                nan_policy="fill_short", max_fill=max_fill, columns=[metric])
-        m = m.dropna(subset=[metric])
-        frames.append(m.assign(device=device, scenario=scenario, group=own))
-        reports.append({"device": device, "scenario": scenario, "frames": len(feats), "rows": len(m),
-                        **{k: v for k, v in vars(rep).items() if isinstance(v, (int, float))}})
+        frames.append(m.assign(device=device, scenario=scenario, group=own, recording=recording))
+        reports.append({"device": device, "scenario": scenario, "recording": recording, "frames": len(feats),
+                        **rep.as_dict()})
     if not frames:
         raise XrlabError(f"{root}: no scenario with both {metric} errors and an ORB log")
-    cols = ["device", "scenario", "group", "t", metric, *FEATURES]
+    cols = ["device", "scenario", "group", "recording", "t", metric, *FEATURES]
     return pd.concat(frames, ignore_index=True)[cols], pd.DataFrame(reports)
 
 
-def correlation_analysis(result, root, *, way="authors", metric="RPE", smooth_window=5, n_boot=500, seed=0):
+def correlation_analysis(result, root, *, way="authors", metric="RPE", smooth_window=5, n_boot=500, seed=0,
+                         tolerance=0.05):
     """The paper's correlation analysis with honest uncertainty.
 
     Returns
@@ -111,29 +113,33 @@ def correlation_analysis(result, root, *, way="authors", metric="RPE", smooth_wi
     """
     from .stats import average_authors_way, correlation_table, pooled
 
-    merged, report = merged_errors_and_features(result, root, way=way, metric=metric)
+    merged, report = merged_errors_and_features(result, root, way=way, metric=metric, tolerance=tolerance)
     per = correlation_table(merged, metric, list(FEATURES), by=("device", "scenario"), smooth_window=smooth_window,
                             n_boot=n_boot, seed=seed)
     avg = average_authors_way(per, n_boot=n_boot, seed=seed)
-    from .features import smooth_trailing
-
-    smoothed = smooth_trailing(merged, window=smooth_window, columns=list(FEATURES), by=["device", "scenario"])
-    pool = pooled(smoothed, metric, list(FEATURES), by=("device",), group_col="scenario", n_boot=n_boot, seed=seed)
+    pool = pooled(merged, metric, list(FEATURES), by=("device",), group_col="scenario", smooth_window=smooth_window,
+                  n_boot=n_boot, seed=seed)
     return {"per_scenario": per, "authors_average": avg, "pooled": pool, "merge_report": report,
             "merged": merged}
 
 
 def sign_summary(analysis, *, value="r_mean"):
-    """For each feature, how many devices show the paper's sign (negative for image features,
-    positive for |Acc-Right|, |Acc-Front| and angular velocities, negative for |Acc-Up|)."""
+    """Per feature: the paper's sign, how many devices show it (in ``value`` of the authors'
+    average: ``r_mean`` or ``r_nanmean``), and the share of per-scenario r whose interval excludes 0.
+
+    The paper's signs: negative for the image features and the keypoint count and for |Acc-Up|,
+    positive for |Acc-Right|, |Acc-Front| and the angular velocities.
+    """
     from . import paper
 
-    signs = paper.correlation_signs().set_index("feature")["paper_sign"]
-    avg = analysis["authors_average"]
+    w = analysis["authors_average"].pivot(index="feature", columns="device", values=value)
+    per = analysis["per_scenario"]
+    share = ((per["ci_low"] > 0) | (per["ci_high"] < 0)).groupby(per["feature"]).mean()
     rows = []
-    for feat, g in avg.groupby("feature"):
-        expected = np.sign(signs.get(feat, np.nan))
-        v = g[value].to_numpy()
-        rows.append({"feature": feat, "paper_sign": expected, "devices": len(v),
-                     "devices_with_paper_sign": int(np.sum(np.sign(v) == expected)) if np.isfinite(expected) else np.nan})
+    for _, s in paper.correlation_signs().iterrows():
+        r = w.loc[s["feature"]] if s["feature"] in w.index else pd.Series(dtype=float)
+        rows.append({"feature": s["feature"], "label": s["label"], "paper_sign": s["paper_sign"],
+                     "devices_with_paper_sign": int((np.sign(r) == s["paper_sign"]).sum()),
+                     "devices": int(r.notna().sum()),
+                     "share_of_scenario_r_with_ci_excluding_0": share.get(s["feature"], np.nan)})
     return pd.DataFrame(rows)
