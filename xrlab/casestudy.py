@@ -33,9 +33,8 @@ from . import io as _io
 from . import paper as _paper
 from .errors import XrlabError
 from .extrinsics import ensure_calibration
-from .rotations import invert_poses, pq_from_poses, quat_from_matrix
+from .rotations import invert_poses
 from .study import AUTHORS, WAYS, score_trajectory
-from .trajectory import Trajectory
 
 __all__ = ["rig_transform_from_mocap", "avp_derived_truth", "case_study_errors", "agreement_table", "run_case_study"]
 

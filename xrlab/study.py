@@ -24,7 +24,7 @@ Units: every ``value_m`` is metres; ``value_cm`` is the same number in centimetr
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +129,7 @@ class StudyResult:
 
 
 # --------------------------------------------------------------------------- one trajectory
-def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0, tracking=None):
+def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
     """Score one device trajectory against its device-centred ground truth.
 
     Parameters
@@ -143,8 +143,6 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0, tracking=
         ``"ORB3"`` switches to the ORB alignment settings.
     offset_s : float
         Clock offset used for matching (``t_reference = t_device + offset_s``).
-    tracking : array_like, optional
-        Per-pose tracking states of ``est`` (ORB ``TrackMode``) for the piecewise alignment.
 
     Returns
     -------
@@ -179,31 +177,37 @@ def _stats_rows(result, metric):
 
 
 # --------------------------------------------------------------------------- one recording
-def _load_device(rec, dev, extrinsics, settings):
-    """(device-centred ground truth, right-handed estimate, tracking states or None)."""
+def _read_device(rec, dev):
+    """The raw files of one device: (marker or gt_ORB poses, device poses, right-handed)."""
     if dev == "ORB3":
-        ref = _io.read(rec.gt_files["ORB3"], format="tum", frame="vicon")
+        # xr/ORB_traj.csv holds the TrackMode == 2 rows only; relocalisation jumps are found
+        # from the trajectory itself by the piecewise alignment (speed > 3 m/s)
+        return (_io.read(rec.gt_files["ORB3"], format="tum", frame="vicon"),
+                _io.read(rec.device_files["ORB3"], format="tum"))
+    est = _io.read(rec.device_files[dev], format=rec.device_format(dev))
+    return _io.read(rec.gt_files[dev], format="vicon"), est.in_frame("arkit") if est.frame == "unity" else est
+
+
+def _load_device(rec, dev, extrinsics, settings, raw):
+    """(device-centred ground truth, estimate) for one way of scoring, from the raw files ``raw``."""
+    gt, est = raw
+    if dev == "ORB3":
+        ref = gt
         if settings.extrinsic == "full" and "ORB3" in extrinsics:
             # gt_ORB.csv carries the lever arm; the body rotation comes from the calibration file
             ref = ref.transform(extrinsics["ORB3"].extrinsic, right=True)
-        # xr/ORB_traj.csv holds the TrackMode == 2 rows only; relocalisation jumps are found
-        # from the trajectory itself by the piecewise alignment (speed > 3 m/s)
-        est = _io.read(rec.device_files["ORB3"], format="tum")
         if settings.orb_end_align:
             est = est.shifted(ref.timestamps[-1] - est.timestamps[-1])
-        return ref, est, None
+        return ref, est
     if dev not in extrinsics:
         raise XrlabError(f"{rec.path}: no calibration for {dev} in the dataset's calibration.json "
                          "(add a Calib_<Device> recording or the device's published offset)")
     cal = extrinsics[dev]
     X = cal.extrinsic if settings.extrinsic == "full" else cal.translation_only
-    ref = _io.read(rec.gt_files[dev], format="vicon").transform(X, right=True)
-    est = _io.read(rec.device_files[dev], format=rec.device_format(dev))
-    if est.frame == "unity":
-        est = est.in_frame("arkit")
+    ref = gt.transform(X, right=True)
     if cal.time_offset_s:
         est = est.shifted(cal.time_offset_s)
-    return ref, est, None
+    return ref, est
 
 
 def _estimate_offset(ref, est):
@@ -211,10 +215,8 @@ def _estimate_offset(ref, est):
 
     try:
         off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, n_boot=0)
-    except XrlabError as exc:
+    except XrlabError as exc:  # too little rotation: keep the UDP-synchronised clocks, and say so in the log
         return 0.0, f"offset not estimated ({exc}); 0 used"
-    except TypeError:  # n_boot not accepted
-        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True)
     return float(off.offset_s), ""
 
 
@@ -231,15 +233,17 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
     """
     rows, errors, log = [], [], []
     for dev in sorted(set(rec.device_files) & set(rec.gt_files)):
+        raw = None  # read once, scored every way
         for st in ways:
             entry = {"recording": rec.name, "device": dev, "way": st.name, "problem": ""}
             try:
-                ref, est, tracking = _load_device(rec, dev, extrinsics, st)
+                raw = raw or _read_device(rec, dev)
+                ref, est = _load_device(rec, dev, extrinsics, st, raw)
                 offset = 0.0
                 if st.estimate_offset and dev != "ORB3":
                     offset, note = _estimate_offset(ref, est)
                     entry["problem"] = note
-                a, p, info = score_trajectory(ref, est, st, device=dev, offset_s=offset, tracking=tracking)
+                a, p, info = score_trajectory(ref, est, st, device=dev, offset_s=offset)
             except XrlabError as exc:
                 entry["problem"] = str(exc)
                 log.append(entry)
