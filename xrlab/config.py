@@ -11,6 +11,10 @@ function            variable            default
 :func:`notebooks_dir`                   ``<checkout>/notebooks``, else ``./notebooks``
 ==================  ==================  ====================================================
 
+Caches and derived files (the study cache, derived calibrations, image features) live outside
+every dataset, in :func:`cache_dir`: ``$XRLAB_CACHE``, else ``$XDG_CACHE_HOME/xrlab``, else
+``~/.cache/xrlab`` (a ``--work DIR`` option or a ``work=`` keyword overrides it per call).
+
 ``<checkout>`` is the folder holding xrlab's ``pyproject.toml`` when the package runs from a
 source checkout (an editable install or the repository on ``sys.path``); for an installed wheel
 there is no checkout and the defaults are relative to the current directory.
@@ -33,10 +37,12 @@ __all__ = [
     "DATA_ENV",
     "REPORTS_ENV",
     "NOTEBOOK_ENV",
+    "CACHE_ENV",
     "checkout_root",
     "data_root",
     "reports_dir",
     "notebooks_dir",
+    "cache_dir",
     "real_data_dir",
 ]
 
@@ -46,6 +52,8 @@ DATA_ENV = "XRLAB_DATA"
 REPORTS_ENV = "XRLAB_REPORTS"
 #: set by :func:`xrlab.report.run_notebooks` inside each kernel: the notebook being executed
 NOTEBOOK_ENV = "XRLAB_NOTEBOOK"
+#: environment variable naming the folder xrlab keeps its caches and derived files in
+CACHE_ENV = "XRLAB_CACHE"
 
 
 def checkout_root() -> Path | None:
@@ -86,6 +94,24 @@ def reports_dir() -> Path:
 def notebooks_dir() -> Path:
     """The numbered notebooks: ``notebooks`` in the checkout (else in the cwd)."""
     return _default("notebooks")
+
+
+def cache_dir(work=None) -> Path:
+    """Where caches and derived files go (never inside a dataset).
+
+    ``work`` when given (a ``--work DIR`` option, a ``work=`` keyword), else ``$XRLAB_CACHE``,
+    else ``$XDG_CACHE_HOME/xrlab``, else ``~/.cache/xrlab``. The folder may not exist yet.
+    """
+    if work is not None and str(work).strip():
+        return Path(work).expanduser()
+    value = os.environ.get(CACHE_ENV, "").strip()
+    if value:
+        return Path(value).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
+    # XDG: a relative $XDG_CACHE_HOME is invalid and must be ignored
+    if xdg and os.path.isabs(xdg):
+        return Path(xdg) / "xrlab"
+    return Path.home() / ".cache" / "xrlab"
 
 
 def real_data_dir() -> Path | None:

@@ -16,9 +16,12 @@ A testbed dataset carries one ``calibration.json`` at its root::
   synchronised on its own).
 
 For the authors' dataset the file holds their published offsets (:data:`AUTHORS_LEVER_ARMS_M`,
-written by :func:`write_authors_calibration`). For a simulated dataset it holds the result of
-xrlab's own calibration on the simulator's ``Calib_<Device>`` recordings
-(:func:`calibrate_dataset`) -- never the simulator's truth.
+written by :func:`write_authors_calibration` when you call it). A dataset without the file is
+calibrated by xrlab on its own ``Calib_<Device>`` recordings (:func:`calibrate_dataset`; for a
+simulated dataset never the simulator's truth), and :func:`ensure_calibration` keeps that derived
+calibration in xrlab's cache folder (:func:`xrlab.config.cache_dir`), keyed on the calibration
+recordings and the xrlab source: the dataset folder is only read. :func:`write_calibration` writes
+a ``calibration.json`` into a dataset, only when called (``xrlab study --write-calibration``).
 """
 
 from __future__ import annotations
@@ -29,23 +32,30 @@ from pathlib import Path
 
 import numpy as np
 
+from . import cache
 from .errors import FormatError, XrlabError
 from .rotations import pose_matrix
 
 __all__ = [
     "CALIBRATION_FILE",
+    "DERIVED_SOURCE",
     "AUTHORS_LEVER_ARMS_M",
     "AUTHORS_AVP_TO_XR2U_M",
     "DeviceExtrinsics",
     "read_calibration",
+    "calibration_doc",
     "write_calibration",
     "write_authors_calibration",
     "calibrate_dataset",
     "ensure_calibration",
+    "calibration_inputs",
+    "calibration_path",
     "orb_body_rotation",
 ]
 
 CALIBRATION_FILE = "calibration.json"
+#: the ``source`` of a calibration xrlab derived from a dataset's ``Calib_<Device>`` recordings
+DERIVED_SOURCE = "xrlab.calib on the dataset's Calib_<Device> recordings"
 
 #: The authors' hard-coded calibration results (metres, in the marker frame; rotation identity),
 #: ``software/calibration/utils.py:get_traj_from_gt`` (reference-testbed.md 3.6). ORB3 is the
@@ -109,34 +119,56 @@ def read_calibration(path_or_root):
         raise FormatError(p, None, "no calibration file; run xrlab.extrinsics.calibrate_dataset(root) on a "
                                    "simulated dataset, or write_authors_calibration(root) for the authors' one")
     try:
-        doc = json.loads(p.read_text())
+        doc = json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(p, None, f"cannot be read as UTF-8 JSON ({exc})") from None
+    return _parse_calibration(doc, p)
+
+
+def _parse_calibration(doc, p):
+    """``(extrinsics, source)`` of a calibration document (the parsed JSON of file ``p``)."""
+    if not isinstance(doc, dict) or not isinstance(doc.get("devices", {}), dict):
+        raise FormatError(p, None, 'expected a JSON object {"source": ..., "devices": {"<device>": {"extrinsic": '
+                                   "[[4x4]], ...}}}; write one with xrlab.extrinsics.write_calibration")
     out = {}
     for dev, entry in (doc.get("devices") or {}).items():
         try:
             X = np.asarray(entry["extrinsic"], dtype=float)
             assert X.shape == (4, 4)
-        except (KeyError, AssertionError, TypeError, ValueError):
-            raise FormatError(p, None, f"device {dev!r}: 'extrinsic' must be a 4x4 list of lists") from None
-        t_only = np.asarray(entry.get("lever_arm_translation_only_m", X[:3, 3]), dtype=float)
+            t_only = np.asarray(entry.get("lever_arm_translation_only_m", X[:3, 3]), dtype=float)
+            assert t_only.shape == (3,)
+            offset = float(entry.get("time_offset_s", 0.0))
+        except (KeyError, AssertionError, TypeError, ValueError, AttributeError):
+            raise FormatError(p, None, f"device {dev!r}: 'extrinsic' must be a 4x4 list of lists (and "
+                                       "'lever_arm_translation_only_m' 3 numbers, 'time_offset_s' a number)") from None
         info = {k: v for k, v in entry.items()
                 if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s")}
-        out[dev] = DeviceExtrinsics(dev, X, t_only, float(entry.get("time_offset_s", 0.0)), info)
-    return out, doc.get("source", "")
+        out[dev] = DeviceExtrinsics(dev, X, t_only, offset, info)
+    return out, str(doc.get("source", ""))
+
+
+def calibration_doc(extrinsics, source):
+    """The JSON document of a calibration (``calibration.json``'s content) from ``{device: DeviceExtrinsics}``."""
+    return {"source": source, "convention": "extrinsic = T_marker_device; t_reference = t_device + time_offset_s",
+            "devices": {d: e.to_dict() for d, e in sorted(extrinsics.items())}}
 
 
 def write_calibration(root, extrinsics, source):
-    """Write ``calibration.json`` at ``root`` from ``{device: DeviceExtrinsics}``; returns its path."""
+    """Write ``calibration.json`` at ``root`` from ``{device: DeviceExtrinsics}``; returns its path.
+
+    This writes into the dataset folder: xrlab calls it only when asked to
+    (``xrlab study --write-calibration``); derived calibrations otherwise stay in the cache.
+    """
     p = Path(root) / CALIBRATION_FILE
-    doc = {"source": source, "convention": "extrinsic = T_marker_device; t_reference = t_device + time_offset_s",
-           "devices": {d: e.to_dict() for d, e in sorted(extrinsics.items())}}
-    p.write_text(json.dumps(doc, indent=2) + "\n")
+    p.write_text(json.dumps(calibration_doc(extrinsics, source), indent=2) + "\n")
     return p
 
 
 def write_authors_calibration(root):
-    """Write the authors' published lever arms (rotation identity) as the dataset's calibration file."""
+    """Write the authors' published lever arms (rotation identity) as the dataset's calibration
+    file (``<root>/calibration.json``: a write into the dataset, done only when you call it)."""
     ext = {d: DeviceExtrinsics(d, pose_matrix(t=t), np.asarray(t, float), 0.0, {"method": "authors' grid search (published)"})
            for d, t in AUTHORS_LEVER_ARMS_M.items() if d != "ORB3"}
     # their gt/gt_ORB.csv already carries the RealSense lever arm: the ORB3 entry is relative to it
@@ -181,7 +213,8 @@ def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
 
 
 def calibrate_dataset(root, *, executor=None, progress=True):
-    """Calibrate every device that has a ``Calib_<Device>`` recording and write ``calibration.json``.
+    """Calibrate every device that has a ``Calib_<Device>`` recording (nothing is written: see
+    :func:`ensure_calibration` for the cached result, :func:`write_calibration` to write it).
 
     The time offset is estimated per calibration recording (and recorded in the entry as
     ``recording_time_offset_s``) but not carried over: each recording is synchronised on its own,
@@ -223,7 +256,6 @@ def calibrate_dataset(root, *, executor=None, progress=True):
         X = np.eye(4)
         X[:3, :3] = R
         ext["ORB3"] = DeviceExtrinsics("ORB3", X, np.zeros(3), 0.0, info)
-    write_calibration(root, ext, "xrlab.calib on the dataset's Calib_<Device> recordings")
     return ext
 
 
@@ -278,9 +310,57 @@ def orb_body_rotation(pairs, *, max_diff=0.02, per_recording=120):
                "recordings": len(alphas), "skipped": skipped}
 
 
-def ensure_calibration(root, *, executor=None, progress=True):
-    """The dataset's calibration, computing it first (simulated datasets) when the file is missing."""
-    p = Path(root) / CALIBRATION_FILE
-    if not p.exists():
-        calibrate_dataset(root, executor=executor, progress=progress)
-    return read_calibration(p)
+def calibration_inputs(root):
+    """The files :func:`calibrate_dataset` reads (the ``Calib_<Device>`` recordings' logs and the
+    scenario recordings' ORB3 files), sorted: what a derived calibration is keyed on."""
+    from .io import discover
+
+    files = set()
+    for r in discover(root):
+        if r.kind == "calibration":
+            files.update(r.gt_files.values())
+            files.update(r.device_files.values())
+        elif r.kind == "scenario" and "ORB3" in r.device_files and "ORB3" in r.gt_files:
+            files.update((r.gt_files["ORB3"], r.device_files["ORB3"]))
+    return sorted(files)
+
+
+def _derived_entry(root, work):
+    root = Path(root).resolve()
+    path = cache.entry_path("calibration", {"root": str(root)}, ".json", work=work)
+    stamp = {"format": cache.FORMAT, "root": str(root), "inputs": cache.files_fingerprint(calibration_inputs(root), root),
+             "code": cache.package_hash()}
+    return path, stamp
+
+
+def calibration_path(root, *, work=None):
+    """The file :func:`ensure_calibration` reads: the dataset's ``calibration.json`` when it has
+    one, else the cache entry of its derived calibration (which may not exist yet)."""
+    own = Path(root) / CALIBRATION_FILE
+    return own if own.exists() else _derived_entry(root, work)[0]
+
+
+def ensure_calibration(root, *, executor=None, progress=True, work=None):
+    """The dataset's calibration -> ``(dict[device, DeviceExtrinsics], source)``.
+
+    The dataset's own ``calibration.json`` when it has one (the authors' published offsets, or
+    one you wrote); otherwise xrlab's calibration of its ``Calib_<Device>`` recordings
+    (:func:`calibrate_dataset`), kept in the cache folder (``work``, else
+    :func:`xrlab.config.cache_dir`) and recomputed when the calibration recordings (paths, sizes,
+    modification times) or the xrlab source change, or when the entry cannot be read. The
+    dataset folder is never written; an unwritable cache folder gives one
+    :class:`~xrlab.cache.CacheWarning` and the calibration is returned uncached.
+    """
+    own = Path(root) / CALIBRATION_FILE
+    if own.exists():
+        return read_calibration(own)
+    path, stamp = _derived_entry(root, work)
+    doc, _reason = cache.load_json(path, stamp)
+    if doc is not None:
+        try:
+            return _parse_calibration(doc, path)
+        except FormatError:
+            pass  # a damaged entry with a valid stamp: recompute, never trust
+    ext = calibrate_dataset(root, executor=executor, progress=progress)
+    cache.save_json(path, calibration_doc(ext, DERIVED_SOURCE), stamp)
+    return _parse_calibration(calibration_doc(ext, DERIVED_SOURCE), path)

@@ -30,12 +30,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from . import cache as _cache
 from . import io as _io
 from . import paper as _paper
 from ._parallel import map_jobs
 from .align import align, align_piecewise
 from .errors import XrlabError
-from .extrinsics import ensure_calibration
+from .extrinsics import calibration_doc, calibration_path, ensure_calibration
 from .metrics import ape, rpe
 from .sync.associate import associate
 
@@ -50,7 +51,6 @@ __all__ = [
     "score_recording",
     "score_dataset",
     "load_or_score",
-    "CACHE_DIR",
     "overall_table",
     "scenario_table",
     "factor_changes",
@@ -121,7 +121,13 @@ class StudyResult:
         ``keep_errors``: ``recording group scenario device way metric t value_m`` (``t`` on the
         reference clock, seconds).
     log : pandas.DataFrame
-        One row per recording x device x way: poses matched, offsets used, ORB segments, problems.
+        One row per recording x device x way: poses matched, offsets used, ORB segments,
+        ``problem`` (why it was not scored, or a note on how it was) and ``scored``.
+
+    Every frame's ``attrs["not_scored"]`` lists what could not be scored, as
+    ``{"recording", "device", "way", "reason"}`` dicts (``device``/``way`` None when the whole
+    recording or file was not understood): a device log missing beside its ground truth (or the
+    reverse), an unreadable file, a failed alignment, a misnamed recording folder.
     """
 
     scores: pd.DataFrame
@@ -226,8 +232,19 @@ def _estimate_offset(ref, est):
     return float(off.offset_s), ""
 
 
+def _missing_file_reason(rec, dev):
+    if dev not in rec.device_files:
+        return (f"no device log for {dev} in {rec.path.name}/xr/ (its ground truth gt/{rec.gt_files[dev].name} "
+                "is there): add the log, or remove the ground truth if the device was not recorded")
+    return (f"no ground-truth file for {dev} in {rec.path.name}/gt/ (its log xr/{rec.device_files[dev].name} "
+            "is there): add the motion-capture file")
+
+
 def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",)):
     """Score every device of one scenario or case-study recording.
+
+    A device with a ground-truth file but no log (or the reverse), an unreadable file or a
+    failed scoring step gets a log entry with ``scored=False`` and the reason in ``problem``.
 
     Returns
     -------
@@ -236,15 +253,20 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
     errors : list of pandas.DataFrame
         Per-pose/per-pair errors for the ways in ``keep_errors``.
     log : list of dict
+        One per device x way: ``recording device way problem scored`` and, when scored, the
+        counts and offset used.
     """
     rows, errors, log = [], [], []
-    for dev in sorted(set(rec.device_files) & set(rec.gt_files)):
-        try:  # read once, scored every way; a file that cannot be read is not retried per way
-            raw, read_problem = _read_device(rec, dev), None
-        except XrlabError as exc:
-            raw, read_problem = None, str(exc)
+    for dev in sorted(set(rec.device_files) | set(rec.gt_files)):
+        if dev in rec.device_files and dev in rec.gt_files:
+            try:  # read once, scored every way; a file that cannot be read is not retried per way
+                raw, read_problem = read_device(rec, dev), None
+            except XrlabError as exc:
+                raw, read_problem = None, str(exc)
+        else:
+            raw, read_problem = None, _missing_file_reason(rec, dev)
         for st in ways:
-            entry = {"recording": rec.name, "device": dev, "way": st.name, "problem": ""}
+            entry = {"recording": rec.name, "device": dev, "way": st.name, "problem": "", "scored": False}
             if raw is None:  # the log keeps one row per way (notebooks select rows by way)
                 entry["problem"] = read_problem
                 log.append(entry)
@@ -260,7 +282,7 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
                 entry["problem"] = str(exc)
                 log.append(entry)
                 continue
-            entry.update({k: v for k, v in info.items() if k != "segments"}, offset_s=offset)
+            entry.update({k: v for k, v in info.items() if k != "segments"}, offset_s=offset, scored=True)
             log.append(entry)
             rows += [(dev, st.name) + r for r in _stats_rows(a, "APE") + _stats_rows(p, "RPE")]
             if st.name in keep_errors:
@@ -270,12 +292,50 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
                         "t": np.asarray(res.timestamps_ref, dtype=float),
                         "value_m": np.asarray(res.errors, dtype=float),
                     }))
+    if not rec.device_files and not rec.gt_files:
+        log.append({"recording": rec.name, "device": None, "way": None, "scored": False,
+                    "problem": f"{rec.path}: no device logs in xr/ and no ground truth in gt/"})
     return rows, errors, log
 
 
 def _score_job(rec, extrinsics, way_names, keep_errors):
     ways = [WAYS[w] for w in way_names]
     return score_recording(rec, extrinsics, ways, keep_errors)
+
+
+#: recording-folder prefixes of each kind (a folder starting so that does not parse was meant as one)
+_KIND_PREFIXES = {"scenario": ("s1", "s2"), "case_study": ("avpgt",), "calibration": ("calib",)}
+
+
+def _discovery_omissions(found, kinds):
+    """``not_scored`` entries for what discovery could not use: recording folders whose name does
+    not parse (for the kinds asked) and device files in ``gt/``/``xr/`` it did not understand."""
+    import re
+
+    prefixes = {p for k in kinds for p in _KIND_PREFIXES.get(k, ())}
+    out = []
+    for path, why in found.skipped:
+        if re.split(r"[_\-]", Path(path).name)[0].lower() in prefixes:
+            out.append({"recording": Path(path).name, "device": None, "way": None,
+                        "reason": f"{path}: not scored: {why}"})
+    for rec in found:
+        if rec.kind not in kinds:
+            continue
+        for path, why in rec.skipped:
+            if Path(path).parent.name in ("gt", "xr"):
+                out.append({"recording": rec.name, "device": None, "way": None,
+                            "reason": f"{Path(path).parent.name}/{Path(path).name}: not used: {why}"})
+    return out
+
+
+def _not_scored(found, kinds, log):
+    """The ``attrs["not_scored"]`` list: discovery omissions, then every log row not scored."""
+    out = _discovery_omissions(found, kinds)
+    for r in log:
+        if not r.get("scored", False):
+            out.append({"recording": r["recording"], "device": r.get("device"), "way": r.get("way"),
+                        "reason": r.get("problem") or "not scored"})
+    return out
 
 
 def _meta(rec):
@@ -288,14 +348,15 @@ def _meta(rec):
 
 
 def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
-                  executor=None, progress=True):
-    """Score every recording of a testbed dataset.
+                  executor=None, progress=True, work=None):
+    """Score every recording of a testbed dataset (the dataset folder is only read).
 
     Parameters
     ----------
     root : path
-        Dataset root (``S1_Rotation_Featurerich_50/data0/...`` folders and ``calibration.json``;
-        the file is computed from the ``Calib_*`` recordings first when missing).
+        Dataset root (``S1_Rotation_Featurerich_50/data0/...`` folders, and ``calibration.json``
+        when the dataset has its own; otherwise xrlab calibrates the ``Calib_*`` recordings and
+        keeps the result in the cache folder: :func:`xrlab.extrinsics.ensure_calibration`).
     ways : sequence of str
         Keys of :data:`WAYS`.
     kinds : sequence of str
@@ -307,17 +368,40 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
         this process; a ``dask.distributed`` client's ``get_executor()`` runs them on a cluster).
     progress : bool
         tqdm progress bar.
+    work : path, optional
+        Folder for caches and derived files (default :func:`xrlab.config.cache_dir`); refused
+        when it is a file or cannot be written.
 
     Returns
     -------
     StudyResult
+        Its frames' ``attrs["not_scored"]`` name every recording/device that could not be
+        scored, with why.
     """
     root = Path(root)
-    recs = [r for r in _io.discover(root) if r.kind in kinds]
+    if work is not None:
+        work = _cache.work_dir(work, option="work=")
+    _check_root(root)
+    extrinsics, source = ensure_calibration(root, executor=executor, progress=progress, work=work)
+    res = _score(root, extrinsics, ways=ways, kinds=kinds, keep_errors=keep_errors, executor=executor,
+                 progress=progress)
+    res.log.attrs["calibration"] = {"source": source, "path": str(calibration_path(root, work=work))}
+    return res
+
+
+def _check_root(root):
+    if not Path(root).is_dir():
+        raise XrlabError(f"{root}: dataset root is not a folder; set XRLAB_DATA or generate one with "
+                         "`xrlab simulate --out DIR`")
+
+
+def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress):
+    """:func:`score_dataset` with the calibration given."""
+    found = _io.discover(root)
+    recs = [r for r in found if r.kind in kinds]
     if not recs:
         raise XrlabError(f"{root}: no {'/'.join(kinds)} recordings found (expected folders like "
                          "S1_Rotation_Featurerich_50/data0/); generate one with `xrlab simulate --out DIR`")
-    extrinsics, _source = ensure_calibration(root, executor=executor, progress=progress)
     jobs = [(r, extrinsics, tuple(ways), tuple(keep_errors)) for r in recs]
     results = map_jobs(_score_job, jobs, executor=executor, progress=progress, desc="scoring")
     score_frames, error_frames, logs = [], [], []
@@ -335,74 +419,33 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     scores["value_cm"] = np.where(scores["statistic"] == "n", scores["value_m"], scores["value_m"] * 100.0)
     errors = pd.concat(error_frames, ignore_index=True) if error_frames else pd.DataFrame(
         columns=["device", "way", "metric", "t", "value_m", "recording", "group", "scenario"])
-    return StudyResult(scores, errors, pd.DataFrame(logs))
+    not_scored = _not_scored(found, kinds, logs)
+    result = StudyResult(scores, errors, pd.DataFrame(logs))
+    for df in (result.scores, result.errors, result.log):
+        df.attrs["not_scored"] = [dict(e) for e in not_scored]
+    return result
 
 
 # --------------------------------------------------------------------------- cached scoring
-#: folder (under the dataset root) where :func:`load_or_score` keeps its results
-CACHE_DIR = ".xrlab-cache"
-
-
-def _dataset_fingerprint(root):
-    """SHA-256 over (relative path, size, mtime_ns) of every file of the dataset.
-
-    Hidden entries (``.xrlab-cache``, ``.complete``) and xrlab's feature caches
-    (``*.xrlab-cache``) are left out: they are derived, not data.
-    """
-    import hashlib
-    import os
-
-    h = hashlib.sha256()
-    root = Path(root)
-    entries = []
-    stack = [root]
-    while stack:
-        d = stack.pop()
-        with os.scandir(d) as it:
-            for e in it:
-                if e.name.startswith(".") or e.name.endswith(".xrlab-cache"):
-                    continue
-                if e.is_dir(follow_symlinks=False):
-                    stack.append(Path(e.path))
-                elif e.is_file():
-                    st = e.stat()
-                    entries.append((os.path.relpath(e.path, root), st.st_size, st.st_mtime_ns))
-    for rel, size, mtime in sorted(entries):
-        h.update(f"{rel}\0{size}\0{mtime}\n".encode("utf-8", "surrogateescape"))
-    return h.hexdigest(), len(entries)
-
-
-def _scoring_code_hash():
-    """Hash of the source of the modules scoring depends on, so a code change invalidates the cache."""
-    import hashlib
-    import sys
-
-    h = hashlib.sha256()
-    # by module name: the package re-exports the function ``xrlab.align`` over the module's name
-    for name in ("xrlab.align", "xrlab.extrinsics", "xrlab.metrics", "xrlab.rotations", "xrlab.trajectory",
-                 "xrlab.sync.associate", "xrlab.study", "xrlab.calib.solve"):
-        __import__(name)
-        h.update(Path(sys.modules[name].__file__).read_bytes())
-    for f in sorted(Path(sys.modules["xrlab.io"].__file__).parent.glob("*.py")):
-        h.update(f.read_bytes())
-    return h.hexdigest()[:16]
-
-
 def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
-                  executor=None, progress=True, refresh=False):
-    """:func:`score_dataset`, cached under ``<root>/.xrlab-cache/`` so that several notebooks share it.
+                  executor=None, progress=True, refresh=False, work=None):
+    """:func:`score_dataset`, cached so that several notebooks (and ``xrlab study``) share it.
 
-    The cache entry is keyed on the arguments (``ways``, ``kinds``, ``keep_errors``) and is valid
-    while the dataset's files (paths, sizes and modification times, ``calibration.json``
-    included) and the xrlab version are unchanged; otherwise the dataset is scored again and
-    the entry replaced. The file is written atomically, so concurrent notebooks never read a
-    half-written one; an unreadable entry is recomputed.
+    The entry lives in the cache folder (``work``, else :func:`xrlab.config.cache_dir`), never
+    in the dataset, as data only (``.npz`` read without pickle; :mod:`xrlab.cache`). It is keyed
+    on the dataset's absolute path and the arguments (``ways``, ``kinds``, ``keep_errors``) and
+    is valid while the dataset's files (paths, sizes and modification times), the calibration
+    used and the whole xrlab source (:func:`xrlab.cache.package_hash`) are unchanged; otherwise,
+    or when it cannot be read, the dataset is scored again and the entry replaced. The file is
+    written atomically, so concurrent notebooks never read a half-written one; an unwritable
+    cache folder gives one :class:`~xrlab.cache.CacheWarning` and the result is returned uncached.
+    Old ``<root>/.xrlab-cache/*.pkl`` entries are never opened.
 
     Parameters
     ----------
     root : path
         Dataset root.
-    ways, kinds, keep_errors, executor, progress
+    ways, kinds, keep_errors, executor, progress, work
         As for :func:`score_dataset`.
     refresh : bool
         Score again even when a valid entry exists.
@@ -412,47 +455,40 @@ def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     StudyResult
         ``result.log.attrs["cache"]`` says whether it came from the cache (``"hit"``) or was
         computed (``"miss"``, with the ``reason``: no entry, refresh, what changed, or why the
-        entry could not be read), and the cache file.
+        entry could not be read), the cache file and whether it was ``written``.
     """
     import hashlib
-    import os
-    import pickle
-
-    from . import __version__
+    import json
 
     root = Path(root)
-    if not root.is_dir():
-        raise XrlabError(f"{root}: dataset root is not a folder; set XRLAB_DATA or generate one with "
-                         "`xrlab simulate --out DIR`")
-    # the calibration file is part of the input: make sure it exists before fingerprinting
-    ensure_calibration(root, executor=executor, progress=progress)
-    args = repr((tuple(ways), tuple(kinds), tuple(keep_errors)))
-    key = hashlib.sha256(args.encode()).hexdigest()[:16]
-    path = root / CACHE_DIR / f"study-{key}.pkl"
-    fingerprint, n_files = _dataset_fingerprint(root)
-    stamp = {"fingerprint": fingerprint, "xrlab": __version__, "code": _scoring_code_hash(), "args": args}
-    reason = "refresh asked for" if refresh else "no cache entry"
-    if path.is_file() and not refresh:
-        try:
-            with open(path, "rb") as fh:
-                entry = pickle.load(fh)
-            if entry.get("stamp") == stamp:
-                result = entry["result"]
-                result.log.attrs["cache"] = {"status": "hit", "path": str(path), "files": n_files}
-                return result
-            old = entry.get("stamp")
-            old = old if isinstance(old, dict) else {}
-            reason = "stale: " + ", ".join(k for k in stamp if old.get(k) != stamp[k]) + " changed"
-        except Exception as exc:  # noqa: BLE001 - any unreadable entry (old pandas, truncated) is recomputed
-            reason = f"unreadable entry ({type(exc).__name__}: {exc})"
-    result = score_dataset(root, ways=ways, kinds=kinds, keep_errors=keep_errors, executor=executor,
-                           progress=progress)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        pickle.dump({"stamp": stamp, "result": result}, fh, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)
-    result.log.attrs["cache"] = {"status": "miss", "path": str(path), "files": n_files, "reason": reason}
+    if work is not None:
+        work = _cache.work_dir(work, option="work=")
+    _check_root(root)
+    # the calibration is part of the input: make sure it exists before fingerprinting
+    extrinsics, source = ensure_calibration(root, executor=executor, progress=progress, work=work)
+    args = [list(ways), list(kinds), list(keep_errors)]
+    where = str(root.resolve())
+    path = _cache.entry_path("study", {"root": where, "args": args}, ".npz", work=work)
+    fingerprint, n_files = _cache.tree_fingerprint(root)
+    cal = hashlib.sha256(json.dumps(calibration_doc(extrinsics, source), sort_keys=True).encode()).hexdigest()[:16]
+    stamp = {"format": _cache.FORMAT, "root": where, "args": args, "data": fingerprint, "calibration": cal,
+             "code": _cache.package_hash()}
+    calibration = {"source": source, "path": str(calibration_path(root, work=work))}
+    reason = "refresh asked for"
+    if not refresh:
+        frames, reason = _cache.load_frames(path, stamp)
+        if frames is not None and set(frames) == {"scores", "errors", "log"}:
+            result = StudyResult(frames["scores"], frames["errors"], frames["log"])
+            result.log.attrs["calibration"] = calibration
+            result.log.attrs["cache"] = {"status": "hit", "path": str(path), "files": n_files}
+            return result
+        reason = reason or "entry without the three frames"
+    result = _score(root, extrinsics, ways=ways, kinds=kinds, keep_errors=keep_errors, executor=executor,
+                    progress=progress)
+    written = _cache.save_frames(path, {"scores": result.scores, "errors": result.errors, "log": result.log}, stamp)
+    result.log.attrs["calibration"] = calibration
+    result.log.attrs["cache"] = {"status": "miss", "path": str(path), "files": n_files, "reason": reason,
+                                 "written": bool(written)}
     return result
 
 
@@ -470,7 +506,8 @@ def scenario_table(scores, *, way="authors", statistic="mean"):
     ``authors``: S1 values written first, then S2 overwrites devices present in both (so AVP and
     ORB3 come from S2, as in their notebook). ``sound``: the mean over both groups.
 
-    Returns a DataFrame ``device motion environment pace_bpm scenario_id scenario metric value_cm way statistic``.
+    Returns a DataFrame ``device motion environment pace_bpm scenario_id scenario metric value_cm way statistic``;
+    its ``attrs["not_scored"]`` lists the omissions of ``scores`` that concern this way.
     """
     df = _select(scores, way, statistic)
     keys = ["device", "motion", "environment", "pace_bpm", "scenario_id", "scenario", "metric"]
@@ -479,14 +516,22 @@ def scenario_table(scores, *, way="authors", statistic="mean"):
         out = df[keys + ["value_cm"]]
     else:
         out = df.groupby(keys, as_index=False, observed=True)["value_cm"].mean()
-    return out.assign(way=way, statistic=statistic).reset_index(drop=True)
+    out = out.assign(way=way, statistic=statistic).reset_index(drop=True)
+    out.attrs = {"not_scored": _omissions_of(scores, way)}
+    return out
+
+
+def _omissions_of(scores, way):
+    """The ``not_scored`` entries of a scores frame that concern ``way`` (or every way)."""
+    return [dict(e) for e in scores.attrs.get("not_scored", []) if e.get("way") in (way, None)]
 
 
 def overall_table(scores, *, way="authors", statistic="mean", ci=False, n_boot=2000, seed=0):
     """Mean over the 16 per-scenario values per device and metric, and % of AVP (the paper's table).
 
     With ``ci=True`` adds a percentile bootstrap 95 % interval over scenarios (``ci_low_cm``,
-    ``ci_high_cm``).
+    ``ci_high_cm``). ``n_scenarios`` counts the scenarios a device was scored in, and
+    ``attrs["not_scored"]`` lists what could not be scored (see :class:`StudyResult`).
     """
     sc = scenario_table(scores, way=way, statistic=statistic)
     g = sc.groupby(["device", "metric"], observed=True)["value_cm"]
@@ -512,7 +557,9 @@ def overall_table(scores, *, way="authors", statistic="mean", ci=False, n_boot=2
     out["pct_of_avp"] = 100.0 * out["value_cm"] / out["metric"].map(avp)
     order = {d: i for i, d in enumerate(_paper.DEVICES)}
     out = out.sort_values(["metric", "device"], key=lambda s: s.map(order) if s.name == "device" else s)
-    return out.assign(way=way, statistic=statistic).reset_index(drop=True)
+    out = out.assign(way=way, statistic=statistic).reset_index(drop=True)
+    out.attrs = {"not_scored": _omissions_of(scores, way)}
+    return out
 
 
 def factor_changes(scores, factor, *, way="authors", statistic="mean"):
