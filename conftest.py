@@ -10,6 +10,10 @@ import os
 
 def pytest_configure(config):
     os.environ.setdefault("MPLBACKEND", "Agg")
+    # caches and derived calibrations of test runs stay in build/, not in the user's ~/.cache/xrlab
+    from xrlab.testing import project_root as _root
+
+    os.environ.setdefault("XRLAB_CACHE", str(_root() / "build" / "test-cache"))
     if config.getoption("--nbmake", default=False):
         # notebooks run under nbmake save their figures and tables here, not into reports/
         from xrlab.testing import project_root

@@ -16,12 +16,11 @@ last test shows the confound); ``make reproduce`` writes their signs on the defa
 reports/tables/08_signs.csv.
 """
 
-import shutil
 
 import numpy as np
 import pytest
 
-from xrlab import correlation, study
+from xrlab import correlation, extrinsics, study
 from xrlab.sim import generate_dataset, motion
 
 IMAGE = correlation.IMAGE_FEATURES
@@ -92,7 +91,9 @@ def test_contrast_and_entropy_signs_follow_where_the_sweep_faces(signs, tmp_path
     generate_dataset(away, seed=5, duration_s=30.0, frames="none", include_case_study=False,
                      include_calibration=False, workers=1, progress=False,
                      scenarios=[f"Rotation_{env}_{bpm}" for env in ("Featurerich", "Featureless") for bpm in (50, 75)])
-    shutil.copy(root / "calibration.json", away / "calibration.json")  # same rig, same calibration runs
+    # same rig, same calibration runs: the first dataset's (derived, cached) calibration, written
+    # into this test's own generated dataset
+    extrinsics.write_calibration(away, *extrinsics.ensure_calibration(root))
     result = study.score_dataset(away, ways=("authors",), keep_errors=("authors",), executor="inline",
                                  progress=False)
     flipped = correlation.correlation_analysis(result, away, n_boot=50)

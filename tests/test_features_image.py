@@ -258,7 +258,8 @@ def test_dask_client_executor(processes):
     pd.testing.assert_frame_equal(got, serial)
 
 
-def test_frame_features_from_list(tmp_path):
+def test_frame_features_from_list(tmp_path, monkeypatch):
+    monkeypatch.setenv("XRLAB_CACHE", str(tmp_path / "xrlab-cache"))
     imgs = frames_stack(5, (120, 160))
     left = write_frames(tmp_path, imgs)
     right = write_frames(tmp_path, [np.roll(im, -5, axis=1) for im in imgs], "cam1")
@@ -270,8 +271,9 @@ def test_frame_features_from_list(tmp_path):
     assert df.attrs["n_unpaired"] == 1
     assert np.isnan(df["StereoInliers"][2]) and df["StereoInliers"].drop(index=2).notna().all()
     assert pd.isna(df["path_right"][2])
-    # default cache next to the frames
-    assert df.attrs["cache"]["path"].startswith(str(tmp_path / "cam0.xrlab-cache"))
+    # default cache in xrlab's cache folder, never beside the frames
+    assert df.attrs["cache"]["path"].startswith(str(tmp_path / "xrlab-cache" / "features"))
+    assert not list(tmp_path.glob("*.xrlab-cache"))
     from xrlab.io import FrameList
 
     fl = FrameList(t, [os.path.basename(p) for p in left], camera="cam0", files=left)
@@ -280,10 +282,11 @@ def test_frame_features_from_list(tmp_path):
     np.testing.assert_array_equal(df2["Brightness"], df["Brightness"])
 
 
-def test_frame_features_from_camera_list_file(tmp_path):
+def test_frame_features_from_camera_list_file(tmp_path, monkeypatch):
     """Through xrlab.io's reader: the collector's stale ./data/cam0/ paths resolve to <dir>/cam0/."""
     from xrlab.io import write_camera_list
 
+    monkeypatch.setenv("XRLAB_CACHE", str(tmp_path / "xrlab-cache"))
     imgs = frames_stack(4)
     t = 1700000000.0 + np.arange(4) / 30.0
     names = write_camera_list(tmp_path / "cam0.csv", t, "cam0")
@@ -294,6 +297,6 @@ def test_frame_features_from_camera_list_file(tmp_path):
     np.testing.assert_allclose(df["t"], t, atol=1e-6)
     np.testing.assert_array_equal(df.drop(columns=["t", "path"]).to_numpy(),
                                   image_features(imgs, progress=False).to_numpy())
-    assert df.attrs["cache"]["path"].startswith(str(tmp_path / "cam0.csv.xrlab-cache"))
+    assert df.attrs["cache"]["path"].startswith(str(tmp_path / "xrlab-cache" / "features"))
     again = frame_features_from_list(tmp_path / "cam0.csv", progress=False)
     assert again.attrs["cache"]["hits"] == 4

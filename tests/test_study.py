@@ -21,8 +21,9 @@ def scored(tiny_dataset):
 
 
 def test_calibration_file_is_xrlab_own_and_close_to_the_truth(tiny_dataset, scored):
-    ext, source = extrinsics.read_calibration(tiny_dataset)
+    ext, source = extrinsics.ensure_calibration(tiny_dataset)  # derived, kept in the cache folder
     assert "xrlab.calib" in source
+    assert not (tiny_dataset / extrinsics.CALIBRATION_FILE).exists()  # the dataset is only read
     assert {"AVP", "MQ3", "HL2", "ML2", "XR2U", "ORB3"} <= set(ext)
     for rec in sorted(tiny_dataset.glob("Calib_*/data0/truth.json")):
         truth = json.loads(rec.read_text())
@@ -112,7 +113,7 @@ def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
 def test_study_cli_json(tiny_dataset, capsys):
     assert main(["study", str(tiny_dataset), "--json", "--inline"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"authors", "sound"}
+    assert set(doc) == {"authors", "sound", "not_scored"} and doc["not_scored"] == []
     assert set(doc["authors"]) == DEVICES
     for dev, e in doc["sound"].items():
         assert {"rpe_mean_m", "rpe_rmse_m", "ape_mean_m", "ape_rmse_m"} <= set(e)

@@ -317,8 +317,20 @@ def save_frames(path, frames, stamp):
     except (TypeError, ValueError) as exc:
         warnings.warn(CacheWarning(f"cache entry {path} not written: {exc}"), stacklevel=2)
         return False
+    arrays["__digest__"] = np.array(_digest(arrays))
     arrays["__meta__"] = np.array(text)
     return atomic_write(path, lambda fh: np.savez(fh, **arrays))
+
+
+def _digest(arrays):
+    """SHA-256 over the names, dtypes, shapes and bytes of the data arrays: an entry whose
+    content was changed after it was written (or damaged in place) is recomputed."""
+    h = hashlib.sha256()
+    for name in sorted(k for k in arrays if not k.startswith("__")):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        h.update(a.view(np.uint8).reshape(-1) if a.size else b"")
+    return h.hexdigest()
 
 
 def load_npz(path):
@@ -338,13 +350,16 @@ def load_frames(path, stamp):
             meta = json.loads(str(z["__meta__"][()]))
             if meta.get("stamp") != stamp:
                 return None, stale_reason(meta.get("stamp"), stamp)
+            arrays = {k: z[k] for k in z.files if not k.startswith("__")}
+            if _digest(arrays) != str(z["__digest__"][()]):
+                raise ValueError("the content does not match the digest written with it")
             out = {}
             for name, fm in meta["frames"].items():
                 n = int(fm["n"])
                 data = {}
                 for i, c in enumerate(fm["columns"]):
-                    data[_decode(c["name"])] = _decode_column(c, z[f"{name}/{i}"], n)
-                index = None if fm["index"] is None else _decode_column(fm["index"], z[f"{name}/index"], n)
+                    data[_decode(c["name"])] = _decode_column(c, arrays[f"{name}/{i}"], n)
+                index = None if fm["index"] is None else _decode_column(fm["index"], arrays[f"{name}/index"], n)
                 df = pd.DataFrame(data, index=index)
                 if index is None:
                     df.index = pd.RangeIndex(n)

@@ -233,10 +233,11 @@ def _estimate_offset(ref, est):
 
 
 def _missing_file_reason(rec, dev):
+    where = f"{rec.name}/{rec.trial}" if rec.trial else rec.name
     if dev not in rec.device_files:
-        return (f"no device log for {dev} in {rec.path.name}/xr/ (its ground truth gt/{rec.gt_files[dev].name} "
+        return (f"no device log for {dev} in {where}/xr/ (its ground truth gt/{rec.gt_files[dev].name} "
                 "is there): add the log, or remove the ground truth if the device was not recorded")
-    return (f"no ground-truth file for {dev} in {rec.path.name}/gt/ (its log xr/{rec.device_files[dev].name} "
+    return (f"no ground-truth file for {dev} in {where}/gt/ (its log xr/{rec.device_files[dev].name} "
             "is there): add the motion-capture file")
 
 

@@ -72,8 +72,14 @@ def stale_generated_seed(root):
 
 
 def run(args):
+    import os
+
+    from ..cache import work_dir
     from ..report import run_notebooks
 
+    if args.work is not None:
+        # the notebook kernels inherit the environment: their caches and derived files go there
+        os.environ[config.CACHE_ENV] = str(work_dir(args.work).resolve())
     data = Path(args.data) if args.data else config.data_root()
     out = Path(args.out) if args.out else config.reports_dir()
     notebooks = Path(args.notebooks) if args.notebooks else config.notebooks_dir()
@@ -113,5 +119,8 @@ def register(subparsers):
     p.add_argument("--skip-generate", action="store_true",
                    help="never generate a dataset, even when the data root is empty")
     p.add_argument("--timeout", type=float, default=600, help="seconds allowed per notebook cell (default 600)")
+    p.add_argument("--work", metavar="DIR", default=None,
+                   help="folder for caches and derived files (default $XRLAB_CACHE, else $XDG_CACHE_HOME/xrlab, "
+                        "else ~/.cache/xrlab); the dataset is only written when this command generates it")
     p.set_defaults(func=run)
     return p

@@ -1,9 +1,17 @@
-"""``xrlab study DIR [--json]``: score a whole testbed dataset and print the overall table both ways."""
+"""``xrlab study DIR [--json]``: score a whole testbed dataset and print the overall table both ways.
+
+The dataset folder is only read: the scores are cached (data only) and a derived calibration is
+kept in the cache folder (``--work DIR``, else ``$XRLAB_CACHE``, ``$XDG_CACHE_HOME/xrlab`` or
+``~/.cache/xrlab``); ``--write-calibration`` writes ``calibration.json`` into the dataset on
+request. Every recording/device that could not be scored is named on stderr (``not scored:``)
+and in the JSON (``not_scored``); the exit status is 0 when the rest was scored.
+"""
 
 from __future__ import annotations
 
 import json
 import sys
+import warnings
 
 
 def register(sub):
@@ -13,6 +21,12 @@ def register(sub):
     p.add_argument("--ways", default="authors,sound", help="comma-separated: authors, sound (default both)")
     p.add_argument("--inline", action="store_true", help="run in this process (no process pool)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--work", metavar="DIR", default=None,
+                   help="folder for caches and derived files such as the calibration (default $XRLAB_CACHE, "
+                        "else $XDG_CACHE_HOME/xrlab, else ~/.cache/xrlab); the dataset is never written")
+    p.add_argument("--refresh", action="store_true", help="score again even when the cache holds the result")
+    p.add_argument("--write-calibration", action="store_true",
+                   help="write the calibration used into the dataset as DIR/calibration.json (off by default)")
     p.set_defaults(func=run)
 
 
@@ -31,9 +45,15 @@ def _by_device(table, metrics):
 def run(args):
     from .. import study
 
+    from ..cache import CacheWarning, work_dir
+
     ways = [w.strip() for w in args.ways.split(",") if w.strip()]
-    res = study.score_dataset(args.root, ways=ways, executor="inline" if args.inline else None,
-                              progress=not args.no_progress and not args.json)
+    work = work_dir(args.work) if args.work is not None else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CacheWarning)
+        res = study.load_or_score(args.root, ways=ways, executor="inline" if args.inline else None,
+                                  progress=not args.no_progress and not args.json, refresh=args.refresh, work=work)
+    _report_warnings(caught)
     doc, tables = {}, {}
     if "authors" in ways:
         t = study.overall_table(res.scores, way="authors")
@@ -51,7 +71,10 @@ def run(args):
                 k = r["metric"].lower()
                 d[dev][f"{k}_mean_ci95_m"] = [float(r["ci_low_cm"]) / 100.0, float(r["ci_high_cm"]) / 100.0]
         doc["sound"] = d
-    problems = res.log[res.log["problem"].astype(bool)] if len(res.log) else res.log
+    not_scored = res.scores.attrs.get("not_scored", [])
+    doc["not_scored"] = not_scored
+    scored = res.log["scored"].astype(bool) if "scored" in res.log else True
+    problems = res.log[res.log["problem"].astype(bool) & scored] if len(res.log) else res.log
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
@@ -66,4 +89,55 @@ def run(args):
             print(wide.round(2).to_string())
     for _, r in problems.iterrows():
         print(f"note: {r['recording']} {r['device']} ({r['way']}): {r['problem']}", file=sys.stderr)
+    _print_not_scored(not_scored)
+    if args.write_calibration:
+        return _write_calibration(args.root, work)
+    return 0
+
+
+def _report_warnings(caught):
+    """Cache warnings once on stderr (one line, however many entries were not written); others as usual."""
+    from ..cache import CacheWarning
+
+    cache_msgs = [str(w.message) for w in caught if issubclass(w.category, CacheWarning)]
+    if cache_msgs:
+        more = f" ({len(cache_msgs) - 1} more cache entries not written)" if len(cache_msgs) > 1 else ""
+        print(f"xrlab study: warning: {cache_msgs[0]}{more}", file=sys.stderr)
+    for w in caught:
+        if not issubclass(w.category, CacheWarning):
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+
+
+def _print_not_scored(entries):
+    """One ``not scored:`` line per recording/device and reason (the ways it concerns in brackets)."""
+    grouped = {}
+    for e in entries:
+        key = (e["recording"], e["device"], e["reason"])
+        grouped.setdefault(key, []).append(e["way"])
+    for (rec, dev, reason), ways in grouped.items():
+        what = rec if dev is None else f"{rec} {dev}"
+        ways = [w for w in ways if w]
+        print(f"not scored: {what}" + (f" ({', '.join(ways)})" if ways else "") + f": {reason}", file=sys.stderr)
+    if entries:
+        print(f"xrlab study: {len(grouped)} recording/device entries not scored (listed above); "
+              "the tables are over what was scored", file=sys.stderr)
+
+
+def _write_calibration(root, work):
+    from pathlib import Path
+
+    from .. import extrinsics
+    from ..errors import XrlabError
+
+    own = Path(root) / extrinsics.CALIBRATION_FILE
+    if own.exists():
+        print(f"xrlab study: {own} already exists (it is the calibration used); not rewritten", file=sys.stderr)
+        return 0
+    ext, source = extrinsics.ensure_calibration(root, progress=False, work=work)
+    try:
+        path = extrinsics.write_calibration(root, ext, source)
+    except OSError as exc:
+        raise XrlabError(f"--write-calibration: cannot write {own} ({exc.strerror or exc}); the scores above "
+                         "are complete and cached") from None
+    print(f"xrlab study: wrote {path}", file=sys.stderr)
     return 0

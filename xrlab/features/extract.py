@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from ..cache import entry_path
 from ..errors import FormatError
 from ._cache import FeatureCache, frame_key
 from .image import FeatureError, ImageFeatureSettings, _compute_chunk, _is_path
@@ -122,7 +123,8 @@ def image_features(images_or_paths, *, timestamps=None, orb=True, stereo_pairs=N
         the executor.
     cache_dir : path-like, optional
         Cache directory (frames must be files); see :mod:`xrlab.features._cache` for the key.
-        Cache hits are not recomputed; the others are computed and added.
+        Cache hits are not recomputed; the others are computed and added. ``attrs["cache"]``
+        gets a ``reason`` when an existing cache file was discarded.
     settings : ImageFeatureSettings, optional
         Feature definitions' parameters (Laplacian aperture, ORB and stereo settings).
     chunk_size : int, optional
@@ -195,6 +197,8 @@ def image_features(images_or_paths, *, timestamps=None, orb=True, stereo_pairs=N
         values[hit] = cached[hit]
         todo = np.flatnonzero(~hit)
         cache_info = {"path": str(cache.path), "hits": int(hit.sum()), "misses": int((~hit).sum())}
+        if cache.reason:  # an existing file was discarded (other xrlab source, unreadable)
+            cache_info["reason"] = cache.reason
 
     sub_l = [lefts[i] for i in todo]
     sub_r = None if rights is None else [rights[i] for i in todo]
@@ -273,8 +277,9 @@ def frame_features_from_list(frames, *, right=None, pair_tolerance=1e-3, cache_d
     pair_tolerance : float
         Seconds.
     cache_dir : path-like, "auto" or None
-        "auto": ``<camera list>.xrlab-cache`` when the list file is known, else
-        ``<directory of the first frame>.xrlab-cache`` (e.g. ``data/cam0.xrlab-cache``).
+        "auto": a folder of xrlab's cache (:func:`xrlab.config.cache_dir`, ``features/<hash>``)
+        named after the camera list file when it is known, else after the folder of the first
+        frame; never beside the data (old ``*.xrlab-cache`` folders there are not read).
     **kwargs
         Passed to :func:`image_features`.
 
@@ -303,12 +308,9 @@ def frame_features_from_list(frames, *, right=None, pair_tolerance=1e-3, cache_d
                 stereo[i] = fr[order[pick[i]]]
         n_unpaired = sum(s is None for s in stereo)
     if isinstance(cache_dir, str) and cache_dir == "auto":
-        if list_path is not None:
-            cache_dir = Path(str(list_path) + ".xrlab-cache")
-        elif files:
-            cache_dir = Path(str(Path(files[0]).parent) + ".xrlab-cache")
-        else:
-            cache_dir = None
+        source = list_path if list_path is not None else (Path(files[0]).parent if files else None)
+        cache_dir = None if source is None else entry_path(
+            "features", {"frames": os.path.abspath(source)}, "")
     df = image_features(files, timestamps=t, stereo_pairs=stereo, cache_dir=cache_dir, **kwargs)
     df.attrs["n_unpaired"] = n_unpaired
     return df
