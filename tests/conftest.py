@@ -22,3 +22,16 @@ def tiny_dataset(tmp_path_factory):
                      scenarios=("Rotation_Featurerich_50", "Rotation_Featurerich_75",
                                 "Side_Featurerich_50", "Side_Featureless_50"))
     return root
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory):
+    """The smallest dataset ``xrlab study`` scores: one simulated scenario recording (S1 rotate,
+    10 s: AVP, MQ3, XR2U, ORB3) and the five calibration runs, no frames, no calibration.json.
+    Shared: copy it before changing anything."""
+    from xrlab.sim import generate_dataset
+
+    root = tmp_path_factory.mktemp("small_dataset")
+    generate_dataset(root, seed=3, duration_s=10.0, frames="none", progress=False, workers=1,
+                     scenarios=("Rotation_Featurerich_50",), groups=("S1",), include_case_study=False)
+    return root
