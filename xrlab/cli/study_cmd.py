@@ -12,6 +12,9 @@ from __future__ import annotations
 import json
 import sys
 import warnings
+from pathlib import Path
+
+from ..errors import XrlabError
 
 
 def register(sub):
@@ -43,17 +46,19 @@ def _by_device(table, metrics):
 
 
 def run(args):
-    from .. import study
-
-    from ..cache import CacheWarning, work_dir
+    from .. import cache, study
 
     ways = [w.strip() for w in args.ways.split(",") if w.strip()]
-    work = work_dir(args.work) if args.work is not None else None
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", CacheWarning)
-        res = study.load_or_score(args.root, ways=ways, executor="inline" if args.inline else None,
-                                  progress=not args.no_progress and not args.json, refresh=args.refresh, work=work)
-    _report_warnings(caught)
+    work = cache.work_dir(args.work) if args.work is not None else None
+    caught = []
+    try:  # the warnings are shown even when scoring fails
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", cache.CacheWarning)
+            res = study.load_or_score(args.root, ways=ways, executor="inline" if args.inline else None,
+                                      progress=not args.no_progress and not args.json, refresh=args.refresh,
+                                      work=work)
+    finally:
+        _report_warnings(caught, cache.CacheWarning)
     doc, tables = {}, {}
     if "authors" in ways:
         t = study.overall_table(res.scores, way="authors")
@@ -95,10 +100,8 @@ def run(args):
     return 0
 
 
-def _report_warnings(caught):
+def _report_warnings(caught, CacheWarning):
     """Cache warnings once on stderr (one line, however many entries were not written); others as usual."""
-    from ..cache import CacheWarning
-
     cache_msgs = [str(w.message) for w in caught if issubclass(w.category, CacheWarning)]
     if cache_msgs:
         more = f" ({len(cache_msgs) - 1} more cache entries not written)" if len(cache_msgs) > 1 else ""
@@ -124,10 +127,7 @@ def _print_not_scored(entries):
 
 
 def _write_calibration(root, work):
-    from pathlib import Path
-
     from .. import extrinsics
-    from ..errors import XrlabError
 
     own = Path(root) / extrinsics.CALIBRATION_FILE
     if own.exists():
