@@ -24,6 +24,7 @@ Units: every ``value_m`` is metres; ``value_cm`` is the same number in centimetr
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -311,8 +312,6 @@ _KIND_PREFIXES = {"scenario": ("s1", "s2"), "case_study": ("avpgt",), "calibrati
 def _discovery_omissions(found, kinds):
     """``not_scored`` entries for what discovery could not use: recording folders whose name does
     not parse (for the kinds asked) and device files in ``gt/``/``xr/`` it did not understand."""
-    import re
-
     prefixes = {p for k in kinds for p in _KIND_PREFIXES.get(k, ())}
     out = []
     for path, why in found.skipped:

@@ -5,7 +5,9 @@ Steps: (1) if the data root holds no dataset, generate the default simulated one
 generated with another version of the simulator is regenerated); (2) execute every
 numbered notebook with :func:`xrlab.report.run_notebooks`; (3) print one timing line per
 notebook and where ``summary.md`` is. Exit status 0 when every notebook ran, 1 when one failed
-(the summary names the failing cell), 2 on bad input.
+(the summary names the failing cell), 2 on bad input. Caches and derived files (the scores, a
+derived calibration) go to ``--work DIR`` (else :func:`xrlab.config.cache_dir`), never into the
+dataset.
 """
 
 from __future__ import annotations
