@@ -70,6 +70,7 @@ def _run_everything(root, camera_list, capsys):
     return res, doc, feats, explicit
 
 
+@pytest.mark.filterwarnings("ignore:ignoring unreadable feature cache")  # the poisoned entries, said and rebuilt
 def test_planted_pickles_never_run(small_dataset, tmp_path, monkeypatch, capsys):
     root = tmp_path / "data"
     shutil.copytree(small_dataset, root)
