@@ -24,8 +24,20 @@ decimal comma (when the reader allows it)
     With ``;`` separators, ``1,5`` is read as 1.5. With ``,`` separators, a line with exactly
     twice the expected fields whose pairs look like ``<int>,<digits>`` is re-joined (the C#
     culture bug). Counted in ``repaired["comma_decimal"]``.
+numbers
+    The grammar of C's ``strtod`` for decimal text, the same in every text format:
+    ``[+-]? (digits [. digits?] | . digits) ([eE] [+-]? digits)?`` with ASCII digits only
+    (:data:`NUMBER_RE`). Python's ``float()`` (and so evo, which reads with it) also takes
+    ``0_5`` (= 5.0), Arabic-Indic or full-width digits, or inner spaces; no trajectory writer
+    produces those, so such a field is not a number (``unparseable_number``). Integer columns
+    (nanoseconds, .NET ticks) use the same grammar (see ``int_cols``).
 nan
-    A row with an empty, NaN or infinite field is dropped (``refused["nan"]``).
+    A row with an empty, NaN or infinite field is dropped (``refused["nan"]``). The non-finite
+    spellings recognised (:data:`NONFINITE_RE`, any case, optional sign) are the ones real
+    writers print: ``nan``, ``inf``, ``infinity`` (C/C++ streams, numpy, Python), ``NaN``,
+    ``Infinity``, ``∞`` (C#/.NET, so Unity logs). They are decided once for every format: each
+    format here is written by one of those runtimes, and a NaN row means "no pose", never a
+    value.
 bad lines
     A data line with the wrong field count or a field that is not a number: with
     ``on_bad_lines="raise"`` (default) the reader raises :class:`~xrlab.errors.FormatError` naming
@@ -36,8 +48,11 @@ truncated last line
     leave one.
 junk after data
     Lines after the last good data line that are not blank or comments (e.g. a spreadsheet's
-    residue) are dropped under both policies (``refused["junk_after_data"]``), unless they are only
-    NaN rows (counted as ``nan``) or a single truncated line.
+    residue) are counted as ``refused["junk_after_data"]``, unless they are only NaN rows
+    (counted as ``nan``) or a single truncated line. Under ``on_bad_lines="raise"`` only a short
+    trailer is dropped (:func:`max_trailer_lines`: at most :data:`TRAILER_MAX_LINES` lines and
+    1 % of the data lines); a longer one raises :class:`~xrlab.errors.FormatError` naming the
+    first junk line. ``on_bad_lines="skip"`` drops any trailer (said in the report's notes).
 """
 
 from __future__ import annotations
@@ -57,8 +72,34 @@ __all__ = []
 
 BAD_LINE_POLICIES = ("raise", "skip")
 _INT64_MAX = np.iinfo(np.int64).max
-_INT_RE = re.compile(r"^[+-]?\d+$")
-_PAIR_TAIL = re.compile(r"^\d+([eE][+-]?\d+)?$")
+#: a decimal number as C's strtod reads it, ASCII digits only (no ``_``, no other scripts' digits)
+NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+#: the non-finite spellings real writers print (C, numpy, Python, C#); the row is dropped as ``nan``
+NONFINITE_RE = re.compile(r"[+-]?(?:nan|inf|infinity|\u221e)", re.IGNORECASE)
+_INT_RE = re.compile(r"[+-]?[0-9]+")
+_PAIR_TAIL = re.compile(r"^[0-9]+([eE][+-]?[0-9]+)?$")
+
+#: Under the default ``on_bad_lines="raise"``, a file may end with at most this many junk lines
+#: (and at most 1 % of its data lines, but always 1): real files have such trailers (the EuRoC
+#: IMU spreadsheet export in ``data/real`` ends with 5, evo's test files with none or 1), while
+#: half a file of unreadable rows is not a trailer but a broken file. See :func:`max_trailer_lines`.
+TRAILER_MAX_LINES = 5
+
+
+def max_trailer_lines(n_data):
+    """Junk lines a file with ``n_data`` good data lines may end with under the strict default:
+    ``min(TRAILER_MAX_LINES, max(1, n_data // 100))`` (5 lines and 1 % of the data, at least 1)."""
+    return min(TRAILER_MAX_LINES, max(1, int(n_data) // 100))
+
+
+def parse_number(tok):
+    """``tok`` as a float by the format grammar (module doc): NaN for a non-finite spelling,
+    ``ValueError`` for anything else that is not :data:`NUMBER_RE`."""
+    if NUMBER_RE.fullmatch(tok):
+        return float(tok)
+    if NONFINITE_RE.fullmatch(tok):
+        return float("nan")
+    raise ValueError(f"not a number: {tok!r}")
 
 
 @dataclass
@@ -138,11 +179,8 @@ def _unquote(f):
 
 
 def is_number(tok):
-    try:
-        float(tok)
-        return True
-    except ValueError:
-        return False
+    """True when ``tok`` is a number of the format grammar (finite or a non-finite spelling)."""
+    return bool(NUMBER_RE.fullmatch(tok) or NONFINITE_RE.fullmatch(tok))
 
 
 def sniff_sep(lines, limit=50):
@@ -355,12 +393,33 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
         others = f" ({len(bad_mid)} such lines)" if len(bad_mid) > 1 else ""
         hint = fix_hint or "fix the line, or pass on_bad_lines='skip' to drop and count malformed lines"
         raise FormatError(path, i + 1, f"{status[i][1]}{others}: {_clip(lines[i])!r}; {hint}")
+    _trailer_policy(path, lines, status, len(good_idx), last_good, on_bad_lines, rep)
     by_reason = {}
     for i, (r, _) in status.items():
         by_reason.setdefault(r, []).append(i + 1)
     for r, ls in sorted(by_reason.items()):
         rep.refuse(r, sorted(ls))
     return Table(values, ints, good_idx + 1, header_fields, ncols, rep, L, text, cand + 1)
+
+
+def _trailer_policy(path, lines, status, n_data, last_good, on_bad_lines, rep):
+    """Refuse a ``junk_after_data`` trailer longer than :func:`max_trailer_lines` under "raise"."""
+    junk = sorted(i for i, (r, _) in status.items() if r == "junk_after_data")
+    if not junk:
+        return
+    allowed = max_trailer_lines(n_data)
+    if len(junk) <= allowed:
+        return
+    if on_bad_lines == "raise":
+        i = junk[0]
+        raise FormatError(
+            path, i + 1,
+            f"{len(junk)} unreadable lines after the last data line (line {last_good + 1}), more than the "
+            f"{allowed}-line trailer a file with {n_data} data lines may end with; the first: "
+            f"{_clip(lines[i])!r} ({status[i][1]}). Is the file cut or two files joined? If the rest "
+            "is residue, pass on_bad_lines='skip' (command line: --on-bad-lines skip) to drop and count it")
+    rep.notes.append(f"{len(junk)} junk lines after the data dropped: more than the {allowed}-line trailer "
+                     "allowed by default (on_bad_lines='skip')")
 
 
 def _clip(s, n=80):
@@ -384,7 +443,7 @@ def _looks_truncated(toks, ncols, st):
 
 
 def _pairs_ok(toks):
-    return all(_INT_RE.match(toks[2 * k]) and _PAIR_TAIL.match(toks[2 * k + 1]) for k in range(len(toks) // 2))
+    return all(_INT_RE.fullmatch(toks[2 * k]) and _PAIR_TAIL.match(toks[2 * k + 1]) for k in range(len(toks) // 2))
 
 
 def _to_numbers(toks, ncols, int_cols, rep, idx, use_cols):
@@ -397,8 +456,13 @@ def _to_numbers(toks, ncols, int_cols, rep, idx, use_cols):
     status = {}
     if n == 0 or ncols == 0:
         return values, ints, ok if n else np.zeros(0, bool), status
-    fast = True
-    try:  # Python's float()/int() on the tokens: exact (round-trip) and faster than numpy's str casts
+    # Python's float()/int() on the tokens: exact (round-trip) and faster than numpy's str casts.
+    # They accept more than the grammar only with "_" or non-ASCII characters (or whitespace,
+    # stripped by the split): text without them goes the fast way, the rest token by token.
+    fast = _plain_ascii(toks, use_cols)
+    try:
+        if not fast:
+            raise ValueError
         fcols = [c for c in use_cols if c not in int_cols]
         if fcols and len(fcols) == ncols:
             values[:] = np.fromiter(map(float, chain.from_iterable(toks)), np.float64, n * ncols).reshape(n, ncols)
@@ -441,7 +505,7 @@ def _to_numbers(toks, ncols, int_cols, rep, idx, use_cols):
                     reason = reason or ("nan", f"field {c + 1} is empty")
                     continue
                 try:
-                    v = float(tok)
+                    v = parse_number(tok)
                 except ValueError:
                     reason = ("unparseable_number", f"field {c + 1} {_clip(tok, 30)!r} is not a number")
                     break
@@ -465,6 +529,15 @@ def _to_numbers(toks, ncols, int_cols, rep, idx, use_cols):
     return values, ints, ok, status
 
 
+def _plain_ascii(toks, use_cols):
+    """True when no parsed field holds ``_`` or a non-ASCII character (module doc, numbers)."""
+    if len(use_cols) == (len(toks[0]) if toks else 0):
+        text = "".join(chain.from_iterable(toks))
+    else:
+        text = "".join(r[c] for r in toks for c in use_cols)
+    return text.isascii() and "_" not in text
+
+
 def _sig_digits(tok):
     m = re.match(r"^[+-]?(\d*)\.?(\d*)[eE]", tok)
     if not m:
@@ -476,9 +549,13 @@ def _parse_int(tok):
     """-> (value, kind) with kind in int/sci/float/nan/bad."""
     if not tok:
         return 0, "nan"
-    if _INT_RE.match(tok):
+    if _INT_RE.fullmatch(tok):
         v = int(tok)
         return (v, "int") if abs(v) <= _INT64_MAX else (0, "bad")
+    if NONFINITE_RE.fullmatch(tok):
+        return 0, "nan"
+    if not NUMBER_RE.fullmatch(tok):
+        return 0, "bad"
     try:
         d = Decimal(tok)
     except (InvalidOperation, ValueError):

@@ -191,7 +191,7 @@ def parse_recording_name(name):
             raise FormatError(name, None, f"{len(parts)} parts, expected 4: {_SCENARIO_PATTERN}")
         motion = MOTIONS.get(parts[1].lower())
         env = ENVIRONMENTS.get(parts[2].lower())
-        m = re.fullmatch(r"(\d+)(bpm)?", parts[3].lower())
+        m = re.fullmatch(r"([0-9]+)(bpm)?", parts[3].lower())
         problems = []
         if motion is None:
             problems.append(f"motion {parts[1]!r} (expected Rotate, Shift, Inspect, Patrol or the authors' "

@@ -25,7 +25,7 @@ _HOW_TO_NAME = ("name the format: read(path, format=...) in Python, --ref-format
                 "command line (tum, kitti, euroc, vicon, arkit, unity, unity-ticks, csv, bag)")
 
 from ..errors import FormatError, XrlabError
-from ._text import is_blank, is_number, load_lines, sniff_sep, split_fields
+from ._text import is_blank, is_number, load_lines, parse_number, sniff_sep, split_fields
 
 __all__ = ["detect_format", "FORMATS", "TRAJECTORY_FORMATS"]
 
@@ -146,7 +146,7 @@ def _by_data(p, data, sep, sep_name):
     if not numeric:
         raise FormatError(p, None, f"no header and non-numeric fields ({n} {sep_name}-separated fields, e.g. "
                           f"{first[:4]}); {_HOW_TO_NAME}")
-    big = abs(float(first[0])) > 1e17
+    big = abs(parse_number(first[0])) > 1e17
     if n == 8:
         if sep is None and in_testbed_gt(p):
             return "vicon", "8 space-separated numbers per line, no header, in a testbed gt/ folder -> vicon"

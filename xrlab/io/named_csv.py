@@ -25,7 +25,7 @@ import re
 
 from ..errors import FormatError, XrlabError
 from ._common import make_trajectory
-from ._text import is_blank, load_lines, parse_table, seconds_from_int, sniff_sep, split_fields
+from ._text import is_blank, load_lines, parse_number, parse_table, seconds_from_int, sniff_sep, split_fields
 
 __all__ = ["read_named_csv", "match_columns", "ROLES"]
 
@@ -171,7 +171,7 @@ def _guess_unit(lines, first, sep, col):
         toks = split_fields(s, sep)
         if len(toks) > col:
             try:
-                return "ns" if abs(float(toks[col])) > 1e14 else "s"
+                return "ns" if abs(parse_number(toks[col])) > 1e14 else "s"
             except ValueError:
                 continue
     return "s"
