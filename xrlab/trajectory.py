@@ -22,7 +22,7 @@ from .rotations import (
     quat_slerp,
 )
 
-__all__ = ["Trajectory", "QUAT_NORM_TOLERANCE", "REPEATED_TIMESTAMPS_KEY"]
+__all__ = ["Trajectory", "QUAT_NORM_TOLERANCE", "REPEATED_TIMESTAMPS_KEY", "FILE_ORDER_KEY"]
 
 #: quaternions whose norm differs from 1 by at most this are renormalised; beyond it, refused
 QUAT_NORM_TOLERANCE = 1e-2
@@ -31,6 +31,12 @@ QUAT_NORM_TOLERANCE = 1e-2
 #: nearest-time association (:mod:`xrlab.sync.associate`) is not one-to-one (evo's isn't
 #: either): two poses of the shorter trajectory can pick the same pose of the longer one.
 REPEATED_TIMESTAMPS_KEY = "allow_repeated_timestamps"
+
+#: ``meta`` key of a trajectory whose poses are in the order of its file, as evo reads them
+#: (``time_order="file"`` in :mod:`xrlab.io`, for ``xrlab ape``/``rpe``'s evo semantics): its
+#: timestamps may go back. Only the nearest-time association and the metrics take such a
+#: trajectory; interpolation refuses it. Nothing else in xrlab builds one.
+FILE_ORDER_KEY = "file_order"
 
 
 def readonly_copy(a):
@@ -65,7 +71,8 @@ class Trajectory:
         Free-form provenance (source file, clock, load report...). Not used by the maths,
         except ``meta["allow_repeated_timestamps"] = True``, set by the nearest-time
         association when it pairs one pose twice, which relaxes the timestamps to
-        non-decreasing.
+        non-decreasing, and ``meta["file_order"] = True`` (:data:`FILE_ORDER_KEY`), which
+        lifts the order check for evo-semantics scoring of an unsorted file.
 
     Examples
     --------
@@ -99,7 +106,7 @@ class Trajectory:
                     f"trajectory {self.name!r}: {int(bad.sum())} non-finite {label} (first at index "
                     f"{int(np.argmax(bad))}); drop or interpolate them when reading"
                 )
-        if n > 1:
+        if n > 1 and not (self.meta or {}).get(FILE_ORDER_KEY):
             dt = np.diff(t)
             # an associated trajectory may hold one pose twice (nearest-time matching is not
             # one-to-one); it says so in meta, and then only non-decreasing time is required
@@ -291,6 +298,10 @@ class Trajectory:
     def _insertion(self, times):
         """``searchsorted(t, times, "left")``: the one search that both :meth:`_mask_at` and
         :meth:`_resample_at` use (computed once per call of :meth:`interpolate`)."""
+        if self.meta.get(FILE_ORDER_KEY) and np.any(np.diff(self.timestamps) < 0):
+            raise XrlabError(f"trajectory {self.name!r} is in file order with times going back "
+                             "(read with time_order='file'): it cannot be interpolated; read it with "
+                             "time_order='sort'")
         return np.searchsorted(self.timestamps, times, side="left")
 
     def _mask_at(self, times, k, max_gap):

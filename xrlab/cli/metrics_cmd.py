@@ -10,6 +10,14 @@ Examples
     xrlab ape gt.txt est.txt --align se3
     xrlab rpe gt.txt est.txt --align se3 --delta 0.1 --delta-unit m --all-pairs --relation point_distance --json
 
+Reading follows evo too (``--stamps evo``, the default): TUM, Vicon and EuRoC files keep every
+row in file order, repeated and unsorted stamps included, and association treats them as
+``evo_ape`` does, so n and every statistic are evo 1.38.1's on the files evo reads. The load
+report on stderr says what was odd about a file. ``--stamps sort`` applies xrlab's reader
+policy instead (stable sort, repeated stamps dropped, the first kept); ``--stamps raise`` refuses
+such files. ``--on-bad-lines skip`` drops and counts malformed lines and a junk trailer of any
+length (default: refuse them, except a trailer of a few lines).
+
 ``--json`` prints exactly one JSON object ``{"n", "rmse", "mean", "median", "std", "min", "max",
 "sse"}`` on stdout; everything else (detected formats, association and alignment summaries) goes
 to stderr.
@@ -23,6 +31,7 @@ import sys
 
 from ..errors import XrlabError
 from ..io.detect import TRAJECTORY_FORMATS
+from ..trajectory import FILE_ORDER_KEY
 
 #: trajectory formats the two commands do not offer
 _NOT_SCORED = ("euroc-leica", "orb-log")
@@ -31,6 +40,10 @@ FORMAT_CHOICES = ("auto", *(f for f in TRAJECTORY_FORMATS if f not in _NOT_SCORE
 ALIGN_CHOICES = ("none", "se3", "sim3", "scale", "yaw", "origin")
 RELATION_CHOICES = ("trans", "angle_deg", "angle_rad", "full", "point_distance")
 DELTA_UNIT_CHOICES = ("f", "m", "s", "deg", "rad")
+#: ``--stamps`` -> the readers' ``time_order`` (:mod:`xrlab.io._common`)
+STAMPS_CHOICES = {"evo": "file", "sort": "sort", "raise": "raise"}
+#: the formats whose readers take ``time_order`` (the text formats evo reads, and Vicon = TUM bytes)
+_TIME_ORDER_FORMATS = ("tum", "vicon", "euroc")
 
 
 def _common(p):
@@ -51,6 +64,12 @@ def _common(p):
                    help="seconds added to EST's timestamps for matching, t_ref = t_est + offset (default: 0)")
     p.add_argument("--relation", default="trans", choices=RELATION_CHOICES,
                    help="pose relation (default: trans)")
+    p.add_argument("--stamps", default="evo", choices=tuple(STAMPS_CHOICES),
+                   help="repeated or unsorted timestamps in TUM/Vicon/EuRoC files: evo keeps every row in "
+                        "file order as evo does (default), sort sorts and drops repeats, raise refuses the file")
+    p.add_argument("--on-bad-lines", default="raise", choices=("raise", "skip"),
+                   help="malformed lines, and a junk trailer longer than a few lines: raise (default) or "
+                        "skip (drop and count them in the load report)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with n, rmse, mean, median, std, min, max, sse")
 
@@ -80,12 +99,19 @@ def _say(msg):
     print(msg, file=sys.stderr)
 
 
-def _read(path, fmt, label):
+def _read(path, fmt, label, args):
     from .. import io
 
     if not os.path.exists(path):
         raise XrlabError(f"{label} file not found: {path}")
-    traj, rep = io.read_with_report(path, fmt)
+    reason = f"format={fmt!r} given"
+    if fmt == "auto":
+        fmt, reason = io.detect_format(path)
+    opts = {"on_bad_lines": args.on_bad_lines}
+    if fmt in _TIME_ORDER_FORMATS:
+        opts["time_order"] = STAMPS_CHOICES[args.stamps]
+    traj, rep = io.read_with_report(path, fmt, **opts)
+    traj.meta["format_reason"] = reason
     how = traj.meta.get("format_reason", "")
     _say(f"{label}: {path}: format {traj.meta.get('format', fmt)} ({how}); {len(traj)} poses")
     if rep.refused_total or rep.repaired:
@@ -98,12 +124,12 @@ def _prepare(args):
     from ..align import align
     from ..sync.associate import associate_by_index, associate_with_report
 
-    ref = _read(args.ref, args.ref_format, "reference")  # readers always name it (file stem, bag topic)
-    est = _read(args.est, args.est_format, "estimate")
+    ref = _read(args.ref, args.ref_format, "reference", args)  # readers always name it (file stem, bag topic)
+    est = _read(args.est, args.est_format, "estimate", args)
     kitti = "kitti" in (ref.meta.get("format"), est.meta.get("format"))
     if kitti:
         r, e = associate_by_index(ref, est)
-        _say(f"association: by index (KITTI files have no timestamps): {len(r)} pairs")
+        _say(f"association: by frame (KITTI files have no timestamps): {r.meta['association'].summary()}")
     else:
         r, e, report = associate_with_report(ref, est, args.max_diff, args.offset)
         _say(f"association: {report.summary()}")
@@ -133,6 +159,9 @@ def run_rpe(args):
     from ..metrics import rpe
 
     r, e = _prepare(args)
+    if args.delta_unit == "s" and any(tr.meta.get(FILE_ORDER_KEY) for tr in (r, e)):
+        raise XrlabError("--delta-unit s needs time-ordered poses, but a file's stamps go back and were kept in "
+                         "file order (--stamps evo; evo has no seconds unit): pass --stamps sort")
     delta = args.delta
     if args.delta_unit == "f":
         if delta != int(delta):

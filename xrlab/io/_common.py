@@ -8,6 +8,13 @@ unsorted
 duplicate timestamps
     after the sort, a row whose float64 time (seconds) equals the previous one is dropped;
     the one earlier in the file is kept (``refused["duplicate_timestamp"]``).
+time_order (the readers that take it: TUM, Vicon, EuRoC ground truth)
+    ``"sort"`` (default) applies the two policies above. ``"file"`` keeps every row in file
+    order, as evo reads it: unsorted rows and repeated stamps are kept and counted in
+    ``repaired["unsorted_kept"]`` / ``repaired["repeated_timestamp_kept"]``, and the Trajectory
+    is marked (:data:`~xrlab.trajectory.REPEATED_TIMESTAMPS_KEY` when the times only repeat,
+    :data:`~xrlab.trajectory.FILE_ORDER_KEY` when they go back). ``"raise"`` refuses the file
+    at its first unsorted or repeated row.
 quaternions
     norm farther than :data:`xrlab.trajectory.QUAT_NORM_TOLERANCE` from 1 (or 0) is a bad
     line (raise or skip by ``on_bad_lines``: ``refused["bad_quaternion"]``); a norm off by more
@@ -22,31 +29,65 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, XrlabError
-from ..trajectory import QUAT_NORM_TOLERANCE, Trajectory
+from ..trajectory import FILE_ORDER_KEY, QUAT_NORM_TOLERANCE, REPEATED_TIMESTAMPS_KEY, Trajectory
 from .imu import ImuSeries
 from .report import RENORM_REPORT_THRESHOLD
 
 __all__ = []
 
 
-def order_rows(t, line_no, rep):
-    """Stable sort on ``t`` and drop duplicates (keep first). Returns the row index to keep."""
+TIME_ORDERS = ("sort", "file", "raise")
+
+
+def order_rows(t, line_no, rep, time_order="sort", path=None):
+    """Apply the ``time_order`` policy (module doc). Returns the row index to keep, in order.
+
+    With ``"sort"``: stable sort on ``t``, duplicates dropped (the first kept). With ``"file"``:
+    every row, in file order. With ``"raise"``: every row, or :class:`FormatError` (``path``).
+    """
+    if time_order not in TIME_ORDERS:
+        raise XrlabError(f"time_order must be one of {TIME_ORDERS}, got {time_order!r}")
     t = np.asarray(t, dtype=np.float64)
     line_no = np.asarray(line_no)
     if len(t) == 0:
         return np.zeros(0, dtype=np.int64)
     cm = np.maximum.accumulate(t)
     late = np.nonzero(t[1:] < cm[:-1])[0] + 1
-    if len(late):
-        rep.repair("unsorted", line_no[late])
-        rep.notes.append(f"{len(late)} rows out of time order: stably sorted")
     order = np.argsort(t, kind="stable")
     ts = t[order]
     dup = np.zeros(len(ts), bool)
     dup[1:] = ts[1:] == ts[:-1]
+    if time_order == "raise" and (len(late) or dup.any()):
+        k = int(min(late[0] if len(late) else len(t), order[dup].min() if dup.any() else len(t)))
+        what = "repeats an earlier timestamp" if dup.any() and k == int(order[dup].min()) else \
+            "is earlier than a row above it"
+        raise FormatError(path, int(line_no[k]), f"t = {t[k]!r} {what} ({len(late)} unsorted rows, "
+                          f"{int(dup.sum())} repeated stamps); pass time_order='sort' to sort and drop repeats, "
+                          "or 'file' to keep the rows as they are (evo semantics)")
+    if time_order == "file":
+        if len(late):
+            rep.repair("unsorted_kept", line_no[late])
+            rep.notes.append(f"{len(late)} rows out of time order: kept in file order (time_order='file')")
+        if dup.any():
+            rep.repair("repeated_timestamp_kept", np.sort(line_no[order][dup]))
+            rep.notes.append(f"{int(dup.sum())} rows repeat an earlier timestamp: kept (time_order='file')")
+        return np.arange(len(t))
+    if len(late):
+        rep.repair("unsorted", line_no[late])
+        rep.notes.append(f"{len(late)} rows out of time order: stably sorted")
     if dup.any():
         rep.refuse("duplicate_timestamp", np.sort(line_no[order][dup]))
     return order[~dup]
+
+
+def _order_key(t):
+    """The Trajectory meta that lets rows kept in file order through: {} when ``t`` increases."""
+    d = np.diff(t)
+    if np.any(d < 0):
+        return {FILE_ORDER_KEY: True}
+    if np.any(d == 0):
+        return {REPEATED_TIMESTAMPS_KEY: True}
+    return {}
 
 
 def check_quaternions(path, q, line_no, rep, on_bad_lines, order="x y z w"):
@@ -86,9 +127,9 @@ def default_name(path, name):
     return Path(path).stem if name is None else str(name)
 
 
-def keep_rows(path, t, line_no, rep, expect):
+def keep_rows(path, t, line_no, rep, expect, time_order="sort"):
     """:func:`order_rows`, then :func:`finish_report` with the rows left. Returns the row index to keep."""
-    idx = order_rows(t, line_no, rep)
+    idx = order_rows(t, line_no, rep, time_order, path)
     finish_report(path, rep, len(idx), expect)
     return idx
 
@@ -110,14 +151,14 @@ def reader_meta(path, fmt, rep, extra=None):
 
 
 def make_trajectory(path, fmt, t, p, q, line_no, rep, *, name=None, frame="unknown", on_bad_lines="raise",
-                    meta=None, expect="", check_quat=True):
+                    meta=None, expect="", check_quat=True, time_order="sort"):
     """Apply the quaternion and time policies and build the Trajectory; finish the report."""
     t = np.asarray(t, dtype=np.float64)
     line_no = np.asarray(line_no)
     keep = check_quaternions(path, q, line_no, rep, on_bad_lines) if check_quat else np.ones(len(t), bool)
     t, p, q, line_no = t[keep], np.asarray(p)[keep], np.asarray(q)[keep], line_no[keep]
-    idx = keep_rows(path, t, line_no, rep, expect)
-    m = reader_meta(path, fmt, rep, meta)
+    idx = keep_rows(path, t, line_no, rep, expect, time_order)
+    m = reader_meta(path, fmt, rep, {**(meta or {}), **_order_key(t[idx])})
     try:
         tr = Trajectory(t[idx], p[idx], q[idx], name=default_name(path, name), frame=frame, meta=m)
     except XrlabError as e:  # should not happen after the checks above; name the file anyway

@@ -36,12 +36,13 @@ EUROC_IMU_HEADER = ("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_R
 _NS = 10 ** 9
 
 
-def read_euroc_gt(path, *, name=None, frame="unknown", on_bad_lines="raise"):
+def read_euroc_gt(path, *, name=None, frame="unknown", on_bad_lines="raise", time_order="sort"):
     """Read an EuRoC ground-truth CSV (w-first quaternion converted to x y z w).
 
     The column count is the header's, or without a header 8 or 17 (the ASL
     ``state_groundtruth_estimate0`` layout with velocity and biases), whichever is more common
-    (a tie goes to the earlier line). Columns after the eighth are ignored.
+    (a tie goes to the earlier line). Columns after the eighth are ignored. ``time_order`` as
+    in :func:`~xrlab.io.read_tum`.
 
     Returns
     -------
@@ -61,7 +62,7 @@ def read_euroc_gt(path, *, name=None, frame="unknown", on_bad_lines="raise"):
     t = seconds_from_int(tab.ints.get(0, np.zeros(len(v), np.int64)), _NS)
     q = v[:, [5, 6, 7, 4]]
     return make_trajectory(tab.lines.path, fmt, t, v[:, 1:4], q, tab.line_no, tab.report, name=name, frame=frame,
-                           on_bad_lines=on_bad_lines, expect="ns, px, py, pz, qw, qx, qy, qz")
+                           on_bad_lines=on_bad_lines, expect="ns, px, py, pz, qw, qx, qy, qz", time_order=time_order)
 
 
 def read_euroc_imu(path, *, name=None, frame="unknown", on_bad_lines="raise"):

@@ -8,7 +8,7 @@ line of the file exactly once::
 ``refused`` maps a reason to the number of lines dropped for it. The reasons used by the
 readers are listed in :data:`REFUSE_REASONS`. Lines that were kept but changed or moved are
 counted separately in ``repaired`` (they are part of ``data_lines_kept``, so they do not enter
-the sum): ``"unsorted"`` (a row that came after a later timestamp and was moved by the stable
+the sum; kept oddities such as ``"repeated_timestamp_kept"`` too): ``"unsorted"`` (a row that came after a later timestamp and was moved by the stable
 sort), ``"comma_decimal"`` (``1,5`` read as 1.5), ``"scientific_ns"`` (an integer nanosecond
 stamp written as ``1.40363657975856E+018``), ``"ticks_disagree"`` (the two .NET tick columns of a
 Unity raw log differ by more than the tolerance)...
@@ -52,6 +52,8 @@ REPAIR_REASONS = {
                                "tolerance), renormalised",
     "float_formatted_int": "an integer field (nanoseconds, ticks) written with a decimal point, e.g. "
                            "1403636579758555000.0 (read exactly)",
+    "unsorted_kept": "row earlier than a row above it, kept in file order (time_order='file', evo semantics)",
+    "repeated_timestamp_kept": "same timestamp as an earlier row, kept (time_order='file', evo semantics)",
 }
 
 

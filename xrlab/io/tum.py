@@ -6,7 +6,8 @@ Readers
 fields separated by any run of spaces or tabs (or commas: sniffed), a header line with or
 without ``#``, ``#`` comments anywhere, blank lines, a BOM, CRLF line ends, and the shared
 policies of :mod:`xrlab.io._text` / :mod:`xrlab.io._common` (NaN rows dropped, unsorted rows
-sorted, duplicate stamps keep the first, truncated last line dropped). Quaternions are
+sorted, duplicate stamps keep the first, truncated last line dropped; ``time_order="file"``
+keeps the rows as evo does). Quaternions are
 ``qx qy qz qw`` in the file and in the Trajectory (no reordering).
 
 Writers
@@ -31,7 +32,7 @@ __all__ = ["read_tum", "read_vicon_csv", "read_kitti", "write_tum", "write_vicon
 TUM_EXPECT = "t x y z qx qy qz qw"
 
 
-def read_tum(path, *, name=None, frame="unknown", sep="auto", on_bad_lines="raise", _fmt="tum"):
+def read_tum(path, *, name=None, frame="unknown", sep="auto", on_bad_lines="raise", time_order="sort", _fmt="tum"):
     """Read a TUM trajectory file: ``t x y z qx qy qz qw`` per line.
 
     Parameters
@@ -47,7 +48,11 @@ def read_tum(path, *, name=None, frame="unknown", sep="auto", on_bad_lines="rais
         whitespace.
     on_bad_lines : {"raise", "skip"}
         Malformed lines inside the data: raise :class:`~xrlab.errors.FormatError` naming the
-        line (default), or drop and count them.
+        line (default), or drop and count them; also a junk trailer longer than a few lines
+        (:func:`xrlab.io._text.max_trailer_lines`).
+    time_order : {"sort", "file", "raise"}
+        Unsorted rows and repeated stamps: stably sort and drop repeats (default), keep every
+        row in file order as evo does, or refuse (:mod:`xrlab.io._common`).
 
     Returns
     -------
@@ -57,16 +62,17 @@ def read_tum(path, *, name=None, frame="unknown", sep="auto", on_bad_lines="rais
     tab = parse_table(path, _fmt, ncols=8, sep=sep, on_bad_lines=on_bad_lines, expect=TUM_EXPECT)
     v = tab.values
     return make_trajectory(tab.lines.path, _fmt, v[:, 0], v[:, 1:4], v[:, 4:8], tab.line_no, tab.report,
-                           name=name, frame=frame, on_bad_lines=on_bad_lines, expect=TUM_EXPECT)
+                           name=name, frame=frame, on_bad_lines=on_bad_lines, expect=TUM_EXPECT,
+                           time_order=time_order)
 
 
-def read_vicon_csv(path, *, name=None, frame="vicon", on_bad_lines="raise"):
+def read_vicon_csv(path, *, name=None, frame="vicon", on_bad_lines="raise", time_order="sort"):
     """Read a Vicon-logger file (``gt/<Device>_<timestamp>.csv``): TUM bytes, frame ``"vicon"``.
 
     ``t`` is the mocap host's ROS time (epoch s); the pose is the rigid body in the Vicon world
     (right-handed, z up), xyzw. Same tolerance as :func:`read_tum`.
     """
-    return read_tum(path, name=name, frame=frame, on_bad_lines=on_bad_lines, _fmt="vicon")
+    return read_tum(path, name=name, frame=frame, on_bad_lines=on_bad_lines, time_order=time_order, _fmt="vicon")
 
 
 def read_kitti(path, *, name=None, frame="unknown", on_bad_lines="raise", rate=None):

@@ -10,7 +10,8 @@ Three ways to pair two trajectories:
   times of the shorter one by linear interpolation and slerp -- but, unlike evo, never
   extrapolated or bridged across gaps longer than ``max_gap``; those poses are dropped and
   counted;
-- :func:`associate_by_index` for files without timestamps (KITTI): pose k pairs with pose k.
+- :func:`associate_by_index` for files without timestamps (KITTI): by frame number (the line
+  a pose came from), so a frame refused in one file never shifts the later pairs.
 
 Clock convention: ``offset`` (s) is added to the estimate's timestamps for matching only,
 ``t_reference = t_estimate + offset``. Each returned trajectory keeps its own timestamps.
@@ -27,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import AssociationError
-from ..trajectory import REPEATED_TIMESTAMPS_KEY, Trajectory
+from ..trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY, Trajectory
 
 __all__ = [
     "Association",
@@ -127,12 +128,20 @@ def nearest_indices(t_short, t_long, max_diff):
     ``ub < lb``, else ``j - 1`` if ``lb <= max_diff`` and ``lb <= ub`` (ties go to the lower
     index), else ``s`` has no partner. Cost ``O(S log L)``.
 
+    When ``t_long`` is not sorted (a file kept in file order, ``time_order="file"``) the rule is
+    evo's fallback, its linear search: the first minimum of ``|t_long - s|`` in array order,
+    taken if it is ``<= max_diff``. It is computed in ``O((S + L) log L)`` on a stable sort of
+    ``t_long`` (among equal stamps the first in array order), which gives the same index as
+    the linear search unless two *different* stamps lie at exactly the same rounded distance
+    from ``s``, impossible for stamps within a factor 2 of ``s`` (exact subtraction).
+
     Parameters
     ----------
     t_short : array_like (S,)
         Query times, seconds (any order).
     t_long : array_like (L,)
-        Non-decreasing times, seconds, already shifted onto the clock of ``t_short``.
+        Times, seconds, already shifted onto the clock of ``t_short``; non-decreasing for the
+        binary-search rule, any order for the linear-search fallback.
     max_diff : float
         Largest accepted ``|t_long[j] - s|``, seconds, inclusive.
 
@@ -151,7 +160,7 @@ def nearest_indices(t_short, t_long, max_diff):
     if len(L) == 0 or len(s) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     if len(L) > 1 and not np.all(np.diff(L) >= 0):
-        raise AssociationError("nearest_indices: t_long must be sorted (non-decreasing)")
+        return _first_nearest_unsorted(s, L, max_diff)
     inside = ~((s < L[0] - max_diff) | (s > L[-1] + max_diff))
     j = np.searchsorted(L, s, side="right")
     j = np.minimum(j, len(L) - 1)
@@ -165,6 +174,27 @@ def nearest_indices(t_short, t_long, max_diff):
     return short_idx.astype(np.int64), long_idx.astype(np.int64)
 
 
+def _first_nearest_unsorted(s, L, max_diff):
+    """evo's linear search for unsorted ``L`` (see :func:`nearest_indices`), vectorised."""
+    order = np.argsort(L, kind="stable")
+    Ls = L[order]
+    n = len(Ls)
+    k = np.searchsorted(Ls, s, side="left")  # Ls[k-1] < s <= Ls[k]
+    has_lo, has_hi = k > 0, k < n
+    lo = Ls[np.maximum(k - 1, 0)]
+    hi = Ls[np.minimum(k, n - 1)]
+    d_lo = np.where(has_lo, s - lo, np.inf)  # = |lo - s| exactly (IEEE subtraction is sign-symmetric)
+    d_hi = np.where(has_hi, hi - s, np.inf)
+    d = np.minimum(d_lo, d_hi)
+    # the first in array order among the equal stamps of each side: the head of its run in the stable sort
+    i_lo = order[np.searchsorted(Ls, lo, side="left")]
+    i_hi = order[np.minimum(k, n - 1)]
+    big = np.iinfo(np.int64).max
+    best = np.minimum(np.where(d_lo == d, i_lo, big), np.where(d_hi == d, i_hi, big))
+    keep = d <= max_diff
+    return np.flatnonzero(keep).astype(np.int64), best[keep].astype(np.int64)
+
+
 def matching_indices(t_ref, t_est, max_diff=0.01, offset=0.0):
     """Index pairs of the nearest-time association of evo 1.38.1.
 
@@ -176,7 +206,8 @@ def matching_indices(t_ref, t_est, max_diff=0.01, offset=0.0):
     Parameters
     ----------
     t_ref, t_est : array_like
-        Timestamps, seconds, sorted.
+        Timestamps, seconds, in the trajectories' order (sorted, or file order: see
+        :func:`nearest_indices`).
     max_diff : float
         Seconds, inclusive.
     offset : float
@@ -230,19 +261,25 @@ def _no_match_error(ref, est, max_diff, offset):
     return AssociationError(msg)
 
 
-def _with_meta(traj, report, *, repeated=False):
+def _with_meta(traj, report, *, repeated=False, file_order=False):
     meta = dict(traj.meta)
     meta["association"] = report
     if repeated:
         meta[REPEATED_TIMESTAMPS_KEY] = True
+    if file_order:
+        meta[FILE_ORDER_KEY] = True
     return meta
 
 
 def _take(traj, idx, report):
     idx = np.asarray(idx, dtype=np.int64)
-    repeated = len(idx) > 1 and bool(np.any(np.diff(idx) == 0))
-    return Trajectory(traj.timestamps[idx], traj.positions[idx], traj.orientations[idx],
-                      name=traj.name, frame=traj.frame, meta=_with_meta(traj, report, repeated=repeated))
+    t = traj.timestamps[idx]
+    dt = np.diff(t)
+    # the pairs follow the driving trajectory; when that one is in file order (evo semantics on
+    # an unsorted file) the other side's picks go back in time too
+    return Trajectory(t, traj.positions[idx], traj.orientations[idx], name=traj.name, frame=traj.frame,
+                      meta=_with_meta(traj, report, repeated=bool(np.any(dt == 0)),
+                                      file_order=bool(np.any(dt < 0))))
 
 
 def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest", *, max_gap=None):
@@ -380,24 +417,65 @@ def associate(ref, est, max_diff=0.01, offset=0.0, method="nearest", *, max_gap=
     return r, e
 
 
+def _frame_numbers(traj):
+    """The frame number of each pose of a KITTI-style trajectory read without a rate
+    (``meta["time_is_index"]``: its timestamps are the line's frame index), else None."""
+    if not traj.meta.get("time_is_index"):
+        return None
+    return np.asarray(traj.timestamps).astype(np.int64)
+
+
+def _lost_rows(traj):
+    """Data rows the reader refused or moved (from ``meta["load_report"]``), 0 if unknown."""
+    rep = traj.meta.get("load_report")
+    if rep is None:
+        return 0
+    return int(rep.refused_total + rep.repaired.get("unsorted", 0))
+
+
 def associate_by_index(ref, est):
-    """Pair pose k of ``ref`` with pose k of ``est`` (files without timestamps, e.g. KITTI).
+    """Pair the poses of files without timestamps (KITTI) by frame.
+
+    A KITTI reader keeps each pose's frame number (the data line it came from, refused lines
+    included: ``meta["time_is_index"]``), so when both sides have frame numbers, pose pairs
+    are the frames present in both: a frame refused in one file drops that frame only (counted
+    in ``n_dropped_ref``/``n_dropped_est``) and every later pair keeps its identity. Otherwise
+    pose k pairs with pose k, which is only meaningful when neither file lost a row.
 
     Raises
     ------
     AssociationError
-        If the two trajectories have different numbers of poses (index pairing would then be
-        meaningless: one of the files is cut or subsampled).
+        Different pose counts without frame numbers, a side without frame numbers that lost
+        rows in reading (pairing by position would shift every later pair), or no common frame.
     """
-    if len(ref) != len(est):
-        raise AssociationError(
-            f"index association needs equal pose counts: reference {_label(ref, '(unnamed)')} has "
-            f"{len(ref)}, estimate {_label(est, '(unnamed)')} has {len(est)}; KITTI-style files have "
-            f"no timestamps, so cut both to the same frames")
-    if len(ref) == 0:
+    if len(ref) == 0 or len(est) == 0:
         raise AssociationError("cannot associate empty trajectories")
+    fr, fe = _frame_numbers(ref), _frame_numbers(est)
+    if fr is not None and fe is not None:
+        common, ri, ei = np.intersect1d(fr, fe, assume_unique=True, return_indices=True)
+        if len(common) == 0:
+            raise AssociationError(f"reference {_label(ref, '(unnamed)')} and estimate {_label(est, '(unnamed)')} "
+                                   "share no frame number")
+    else:
+        for side, f, other in ((ref, fr, est), (est, fe, ref)):
+            lost = (f is not None and not np.array_equal(f, np.arange(len(f)))) or \
+                (f is None and _lost_rows(side) > 0)
+            if lost:
+                raise AssociationError(
+                    f"index association: {_label(side, 'one side')} lost rows in reading (see its load "
+                    f"report) and {_label(other, 'the other')} has no frame numbers, so pairing pose k "
+                    "with pose k would shift every later pair; fix the file or give both sides timestamps")
+        if len(ref) != len(est):
+            raise AssociationError(
+                f"index association needs equal pose counts: reference {_label(ref, '(unnamed)')} has "
+                f"{len(ref)}, estimate {_label(est, '(unnamed)')} has {len(est)}; KITTI-style files have "
+                f"no timestamps, so cut both to the same frames")
+        ri = ei = np.arange(len(ref))
+    n = len(ri)
     report = Association(
-        method="index", n_ref=len(ref), n_est=len(est), n_matched=len(ref), n_dropped_ref=0,
-        n_dropped_est=0, n_repeated=0, n_unmatched=0, n_outside_range=0, n_in_gap=0,
+        method="index", n_ref=len(ref), n_est=len(est), n_matched=n, n_dropped_ref=len(ref) - n,
+        n_dropped_est=len(est) - n, n_repeated=0, n_unmatched=0, n_outside_range=0, n_in_gap=0,
         driver="est", interpolated=None, max_diff=0.0, offset=0.0, max_gap=None)
-    return (ref.replace(meta=_with_meta(ref, report)), est.replace(meta=_with_meta(est, report)))
+    if n == len(ref) == len(est):
+        return ref.replace(meta=_with_meta(ref, report)), est.replace(meta=_with_meta(est, report))
+    return _take(ref, ri, report), _take(est, ei, report)
