@@ -130,7 +130,7 @@ def test_kitti_pairs_by_index(capsys, tmp_path):
     write_kitti(c, 40, 2)
     code, out, err = run(capsys, "rpe", str(a), str(b), "--ref-format", "kitti", "--est-format", "kitti",
                          "--json")
-    assert code == 0 and json.loads(out)["n"] == 49 and "by index" in err
+    assert code == 0 and json.loads(out)["n"] == 49 and "by frame" in err
     code, _, err = run(capsys, "ape", str(a), str(c), "--ref-format", "kitti", "--est-format", "kitti")
     assert code == 2 and "equal pose counts" in err
 

@@ -80,7 +80,9 @@ def read_kitti(path, *, name=None, frame="unknown", on_bad_lines="raise", rate=N
 
     KITTI files carry no time: ``t`` is the frame index (0, 1, ... counting every data line,
     refused ones included, so indices stay aligned with the sequence), or index / ``rate`` s
-    if ``rate`` (Hz) is given. ``meta["time_is_index"]`` is True when no rate was given.
+    if ``rate`` (Hz) is given. ``meta["time_is_index"]`` is True when no rate was given;
+    ``meta["n_frames"]`` is the number of frames in the file (its data lines, refused ones
+    included), so :func:`xrlab.sync.associate.associate_by_index` pairs frames, not positions.
     A matrix whose rotation part is not orthonormal (``|R^T R - I| > 1e-2``) is a bad line
     (``refused["bad_rotation"]`` under ``on_bad_lines="skip"``).
 
@@ -109,7 +111,8 @@ def read_kitti(path, *, name=None, frame="unknown", on_bad_lines="raise", rate=N
     frame_index = np.searchsorted(tab.data_line_no, line_no).astype(np.float64)
     t = frame_index / rate if rate else frame_index
     q = quat_from_matrix(R[keep])
-    meta = {"time_is_index": rate is None}
+    # frames in the file: every data line, refused ones included, but not a junk trailer
+    meta = {"time_is_index": rate is None, "n_frames": len(tab.data_line_no) - rep.refused.get("junk_after_data", 0)}
     return make_trajectory(tab.lines.path, fmt, t, M[keep, :, 3], q, line_no, rep, name=name, frame=frame,
                            on_bad_lines=on_bad_lines, meta=meta, expect="12 numbers per line")
 

@@ -437,21 +437,28 @@ def associate_by_index(ref, est):
     """Pair the poses of files without timestamps (KITTI) by frame.
 
     A KITTI reader keeps each pose's frame number (the data line it came from, refused lines
-    included: ``meta["time_is_index"]``), so when both sides have frame numbers, pose pairs
-    are the frames present in both: a frame refused in one file drops that frame only (counted
+    included: ``meta["time_is_index"]``, and the file's frame count ``meta["n_frames"]``), so
+    when both sides have frame numbers and the same frame count, pose pairs are the frames
+    present in both: a frame refused in one file drops that frame only (counted
     in ``n_dropped_ref``/``n_dropped_est``) and every later pair keeps its identity. Otherwise
     pose k pairs with pose k, which is only meaningful when neither file lost a row.
 
     Raises
     ------
     AssociationError
-        Different pose counts without frame numbers, a side without frame numbers that lost
+        Different pose (or frame) counts, a side without frame numbers that lost
         rows in reading (pairing by position would shift every later pair), or no common frame.
     """
     if len(ref) == 0 or len(est) == 0:
         raise AssociationError("cannot associate empty trajectories")
     fr, fe = _frame_numbers(ref), _frame_numbers(est)
     if fr is not None and fe is not None:
+        nr, ne = ref.meta.get("n_frames", len(ref)), est.meta.get("n_frames", len(est))
+        if nr != ne:
+            raise AssociationError(
+                f"index association needs equal pose counts: reference {_label(ref, '(unnamed)')} has "
+                f"{nr} frames, estimate {_label(est, '(unnamed)')} has {ne}; KITTI-style files have no "
+                "timestamps, so cut both to the same frames")
         common, ri, ei = np.intersect1d(fr, fe, assume_unique=True, return_indices=True)
         if len(common) == 0:
             raise AssociationError(f"reference {_label(ref, '(unnamed)')} and estimate {_label(est, '(unnamed)')} "
