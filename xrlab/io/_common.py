@@ -61,9 +61,9 @@ def order_rows(t, line_no, rep, time_order="sort", path=None):
         k = int(min(late[0] if len(late) else len(t), order[dup].min() if dup.any() else len(t)))
         what = "repeats an earlier timestamp" if dup.any() and k == int(order[dup].min()) else \
             "is earlier than a row above it"
-        raise FormatError(path, int(line_no[k]), f"t = {t[k]!r} {what} ({len(late)} unsorted rows, "
-                          f"{int(dup.sum())} repeated stamps); pass time_order='sort' to sort and drop repeats, "
-                          "or 'file' to keep the rows as they are (evo semantics)")
+        raise FormatError(path, int(line_no[k]), f"t = {float(t[k])!r} {what} ({len(late)} unsorted rows, "
+                          f"{int(dup.sum())} repeated stamps); pass time_order='sort' (command line: --stamps "
+                          "sort) to sort and drop repeats, or 'file' (--stamps evo) to keep the rows as evo does")
     if time_order == "file":
         if len(late):
             rep.repair("unsorted_kept", line_no[late])
