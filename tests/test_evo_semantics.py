@@ -13,6 +13,8 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from xrlab.cli import main
@@ -208,3 +210,22 @@ def test_real_euroc_estimate_with_repeated_stamps(capsys, real_dir, tmp_path):
         assert "repeated_timestamp_kept: 4" in err
     x, _ = xrlab_stats(capsys, gt, est, "ape", extra=("--stamps", "sort"))
     assert x["n"] == ev["n"] + 1 - 4  # rpe n = pairs - 1; the sorted read drops the four repeats
+
+
+# ------------------------------------------------------------------------- association, index level
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(long_k=st.lists(st.integers(0, 40), min_size=1, max_size=60),
+       short_k=st.lists(st.integers(-4, 84), min_size=1, max_size=40),
+       max_diff=st.sampled_from([0.0, 0.0025, 0.005, 0.01, 0.03]), offset=st.sampled_from([0.0, 0.0025, -0.01]))
+def test_nearest_indices_is_evo_on_any_order(long_k, short_k, max_diff, offset):
+    """Unsorted and repeated stamps on both sides, ties included (stamps on a 5 ms grid, queries
+    on a 2.5 ms grid): the index pairs equal evo's matching_time_indices (linear search when the
+    long side is unsorted, binary search when it is sorted)."""
+    from xrlab.sync.associate import nearest_indices
+
+    t_long = 100 + np.array(long_k) * 0.005
+    t_short = 100 + np.array(short_k) * 0.0025
+    logging.getLogger("evo").setLevel(logging.ERROR)
+    ev_s, ev_l = evo_sync.matching_time_indices(t_short, t_long, max_diff, offset)
+    xs, xl = nearest_indices(t_short, t_long + offset, max_diff)
+    assert xs.tolist() == ev_s and xl.tolist() == ev_l
