@@ -112,8 +112,7 @@ def _read(path, fmt, label, args):
         opts["time_order"] = STAMPS_CHOICES[args.stamps]
     traj, rep = io.read_with_report(path, fmt, **opts)
     traj.meta["format_reason"] = reason
-    how = traj.meta.get("format_reason", "")
-    _say(f"{label}: {path}: format {traj.meta.get('format', fmt)} ({how}); {len(traj)} poses")
+    _say(f"{label}: {path}: format {traj.meta.get('format', fmt)} ({reason}); {len(traj)} poses")
     if rep.refused_total or rep.repaired:
         _say(f"  {rep}")
     return traj
