@@ -229,3 +229,31 @@ def test_nearest_indices_is_evo_on_any_order(long_k, short_k, max_diff, offset):
     ev_s, ev_l = evo_sync.matching_time_indices(t_short, t_long, max_diff, offset)
     xs, xl = nearest_indices(t_short, t_long + offset, max_diff)
     assert xs.tolist() == ev_s and xl.tolist() == ev_l
+
+
+# ------------------------------------------------------------------------- the readers' time_order
+def test_time_order_policies_in_the_readers(tmp_path):
+    from xrlab import io
+    from xrlab.errors import FormatError, XrlabError
+    from xrlab.trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY
+
+    gt = tmp_path / "gt.csv"
+    gt.write_text("#timestamp,px,py,pz,qw,qx,qy,qz\n" + "".join(
+        f"{ns},{k},0,0,1,0,0,0\n" for k, ns in enumerate([10, 20, 20, 40, 30, 50])))
+    tr, rep = io.read_with_report(gt, "euroc", time_order="file")
+    assert tr.positions[:, 0].tolist() == [0, 1, 2, 3, 4, 5] and tr.meta[FILE_ORDER_KEY]
+    assert rep.repaired == {"repeated_timestamp_kept": 1, "unsorted_kept": 1} and rep.refused == {}
+    with pytest.raises(XrlabError, match="file order"):
+        tr.interpolate([25e-9])
+    tr, rep = io.read_with_report(gt, "euroc")
+    assert tr.positions[:, 0].tolist() == [0, 1, 4, 3, 5] and rep.refused == {"duplicate_timestamp": 1}
+    with pytest.raises(FormatError, match="repeats an earlier timestamp") as ei:
+        io.read(gt, "euroc", time_order="raise")
+    assert ei.value.line == 4
+    rep_only = tmp_path / "rep.txt"
+    rep_only.write_text("0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n1 2 0 0 0 0 0 1\n")
+    tr = io.read(rep_only, "tum", time_order="file")
+    assert tr.meta[REPEATED_TIMESTAMPS_KEY] and FILE_ORDER_KEY not in tr.meta and len(tr) == 3
+    assert FILE_ORDER_KEY not in io.read(rep_only, "tum").meta
+    with pytest.raises(XrlabError, match="time_order must be one of"):
+        io.read(rep_only, "tum", time_order="bogus")
