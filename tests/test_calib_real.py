@@ -1,58 +1,142 @@
-"""Extrinsic calibration on the real Quest 2 hand-eye run (UR5e tool pose vs Unity head pose).
+"""Hand-eye calibration on the real Quest 2 hand-eye run (UR5e tool pose vs Unity head pose),
+held to the digits the README prints for it.
 
 Data: quest_head_trajectory (Banaszczyk et al., ISMAR-Adjunct 2024), reached only through the
 ``real_dir`` fixture. The robot TCP (about 30 Hz, right-handed) is the reference; the Unity
 CenterEyeAnchor (about 72 Hz) is left-handed and is mirrored to right-handed first; the two
 clocks are not synchronised, so the offset is estimated.
+
+The run is the README's own command, ``xrlab calibrate calib_tool.csv calib_unity.csv
+--dev-frame unity --time-offset estimate --json``, called in-process; every number of the
+README's row (and of its paragraph on the residuals' autocorrelation) is read from README.md
+and must be what the code prints, to the last printed digit (lever arm 0.005 mm, rotation
+0.05 deg, offset 0.05 ms, RMSE 0.005 mm, pair count exact): tighter than a real change of
+0.5 mm / 0.2 deg / 2 ms / 2 % would need to be caught.
 """
+
+import contextlib
+import io
+import json
+import re
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from xrlab.calib import calibrate
+from xrlab.cli import main
 from xrlab.io import read
+from xrlab.testing.readme import assert_printed, numbers, readme_text, row_with
 
 pytestmark = pytest.mark.real
 
 SUB = "quest_head_trajectory/data/experiments/quest2/hand_eye_calib_input_data"
+SECTION = "On real recordings"
 
 
 @pytest.fixture(scope="module")
-def quest(real_dir):
+def files(real_dir):
     d = real_dir / SUB
-    ref = read(d / "calib_tool.csv", name="ur5e_tcp")
-    dev = read(d / "calib_unity.csv", name="quest2").replace(frame="unity").in_frame("arkit")
+    return d / "calib_tool.csv", d / "calib_unity.csv"
+
+
+@pytest.fixture(scope="module")
+def cli_result(files):
+    """``xrlab calibrate ... --json`` exactly as the README's row gives it."""
+    argv = ["calibrate", str(files[0]), str(files[1]), "--dev-frame", "unity", "--time-offset", "estimate", "--json"]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(argv)
+    assert rc == 0, err.getvalue()
+    return json.loads(out.getvalue())
+
+
+@pytest.fixture(scope="module")
+def quest(files):
+    ref = read(files[0], name="ur5e_tcp")
+    dev = read(files[1], name="quest2").replace(frame="unity").in_frame("arkit")
     return ref, dev
 
 
+def _claim():
+    """The README row's numbers: lever arm x y z (mm), rotation (deg), offset, +-, RMSE (mm), pairs."""
+    row = row_with(SECTION, "hand-eye run")
+    assert "xrlab calibrate calib_tool.csv calib_unity.csv --dev-frame unity --time-offset estimate --json" in \
+        row["command / where"], "the README's command changed: update this test's argv"
+    text = row["result"]
+    m = re.fullmatch(r"lever arm \((.+)\) mm, X rotation (.+)°, clock offset (.+) ms ± (.+) ms, "
+                     r"residual RMSE (.+) mm over (.+) pairs", text)
+    assert m, f"README row changed shape: {text!r}"
+    return [numbers(g) for g in m.groups()]
+
+
 @pytest.mark.timeout(120)
-def test_quest2_hand_eye(quest):
+def test_readme_hand_eye_row(cli_result):
+    (lx, ly, lz), (rot,), (off,), (off_se,), (rmse,), (pairs,) = _claim()
+    la_mm = np.array(cli_result["lever_arm_m"]) * 1e3
+    for v, tok, ax in zip(la_mm, (lx, ly, lz), "xyz"):
+        assert_printed(v, tok, f"lever arm {ax} (mm)")
+    assert_printed(cli_result["rotation_deg"], rot, "rotation (deg)")
+    assert_printed(cli_result["time_offset_s"] * 1e3, off, "clock offset (ms)")
+    assert off.startswith("+")  # t_reference = t_device + offset: the robot's clock is ahead
+    assert_printed(cli_result["std_errors"]["time_offset_s"] * 1e3, off_se, "offset standard error (ms)")
+    assert_printed(cli_result["residual_rmse_m"] * 1e3, rmse, "residual RMSE (mm)")
+    assert_printed(cli_result["n_pairs"], pairs, "pairs", exact=True)
+    # every Unity pose was paired (the robot log covers the whole Unity run)
+    assert cli_result["n_pairs"] == cli_result["n_device"]
+    # "X rotation": the extrinsic turns about the device's x axis
+    rv = Rotation.from_matrix(np.array(cli_result["extrinsic"])[:3, :3]).as_rotvec()
+    assert abs(rv[0]) / np.linalg.norm(rv) > 0.999
+    assert np.degrees(np.linalg.norm(rv)) == pytest.approx(cli_result["rotation_deg"], abs=1e-9)
+
+
+def test_readme_residual_autocorrelation(cli_result):
+    text = " ".join(readme_text().split())
+    m = re.search(r"residuals have lag-1 autocorrelation ([\d.]+), so they are optimistic by about ×(\d+)", text)
+    assert m, "README's sentence on the residuals' autocorrelation changed: update this test"
+    stats = cli_result["residual_stats"]
+    assert_printed(stats["lag1_autocorr"], m.group(1), "lag-1 autocorrelation")
+    assert_printed(stats["std_error_inflation_ar1"], m.group(2), "AR(1) standard-error inflation")
+    # the AR(1) inflation is sqrt((1 + rho) / (1 - rho))
+    rho = stats["lag1_autocorr"]
+    assert stats["std_error_inflation_ar1"] == pytest.approx(np.sqrt((1 + rho) / (1 - rho)), rel=1e-9)
+
+
+@pytest.mark.timeout(120)
+def test_python_api_gives_the_cli_result(quest, cli_result):
+    """The README's Python recipe (read, in_frame("arkit"), calibrate) and its command agree."""
     ref, dev = quest
     cal = calibrate(ref, dev, time_offset="estimate")
-    print("\n" + cal.summary())
-    print("std errors:", {k: v for k, v in cal.to_dict()["std_errors"].items()})
-    print("residual stats:", cal.residual_stats)
-    assert cal.n_pairs > 0.95 * cal.n_device
-    # a few mm of position misfit and a fraction of a degree of rotation misfit over 234 s
-    assert cal.residual_rmse_m < 5e-3
-    assert cal.residual_stats["rot_rmse_deg"] < 0.5
-    # the headset sits ~0.29 m from the tool flange, its axes ~90 deg from the tool's
-    assert 0.2 < np.linalg.norm(cal.lever_arm_m) < 0.4
-    assert 80 < cal.rotation_deg < 100
-    # the standard errors are sub-millimetre even after the AR(1) inflation
-    inflated = np.array(cal.std_errors["lever_arm_m"]) * cal.residual_stats["std_error_inflation_ar1"]
-    assert np.all(inflated < 5e-3)
-    # the closed-form start was already close, and the refinement did not worsen the fit
-    assert np.abs(cal.initial["lever_arm_m"] - cal.lever_arm_m).max() < 5e-3
-    assert cal.residual_rmse_m <= cal.initial["residual_rmse_m"] * 1.01
+    np.testing.assert_allclose(cal.lever_arm_m, cli_result["lever_arm_m"], rtol=0, atol=1e-12)
+    assert cal.time_offset_s == pytest.approx(cli_result["time_offset_s"], abs=1e-12)
+    assert cal.residual_rmse_m == pytest.approx(cli_result["residual_rmse_m"], rel=1e-12)
+    assert cal.n_pairs == cli_result["n_pairs"]
+
+
+def test_fit_quality_and_uncertainty(cli_result):
+    stats = cli_result["residual_stats"]
+    # measured: 0.138 deg rotation misfit, 9.9 mm worst pair, 2100 of 16,869 pairs down-weighted by Huber
+    assert stats["rot_rmse_deg"] == pytest.approx(0.1377, abs=0.002)
+    assert stats["max"] == pytest.approx(9.88e-3, abs=0.1e-3)
+    # standard errors: 0.03 / 0.03 / 0.23 mm, sub-millimetre even after the x12 AR(1) inflation
+    se = np.array(cli_result["std_errors"]["lever_arm_m"])
+    np.testing.assert_allclose(se * 1e3, [0.0316, 0.0293, 0.2286], atol=0.002)
+    assert np.all(se * stats["std_error_inflation_ar1"] < 3e-3)
+    # the closed-form start was within 1.3 mm and 0.15 deg, and the refinement lowered the misfit
+    init = cli_result["initial"]
+    assert np.abs(np.array(init["lever_arm_m"]) - cli_result["lever_arm_m"]).max() == pytest.approx(1.27e-3, abs=0.05e-3)
+    assert init["rotation_deg"] == pytest.approx(91.053, abs=0.01)
+    assert cli_result["residual_rmse_m"] < init["residual_rmse_m"] - 5e-5
 
 
 @pytest.mark.timeout(120)
-def test_quest2_translation_only_agrees_on_lever_arm(quest):
+def test_quest2_translation_only_agrees_on_lever_arm(quest, cli_result):
     ref, dev = quest
-    full = calibrate(ref, dev, time_offset="estimate")
     tonly = calibrate(ref, dev, rotation=False, time_offset="estimate")
-    print(f"\ntranslation-only lever arm {tonly.lever_arm_m * 1e3} mm, RMSE {tonly.residual_rmse_m * 1e3:.2f} mm")
+    print(f"\ntranslation-only lever arm {tonly.lever_arm_m * 1e3} mm, RMSE {tonly.residual_rmse_m * 1e3:.3f} mm, "
+          f"offset {tonly.time_offset_s * 1e3:.3f} ms")
     # positions do not depend on the device's axes: both models give the same lever arm
-    assert np.abs(full.lever_arm_m - tonly.lever_arm_m).max() < 1e-3
-    assert abs(full.time_offset_s - tonly.time_offset_s) < 2e-3
+    # (measured: 0.013 mm apart at most, offsets 0.11 ms apart)
+    diff = np.abs(np.array(cli_result["lever_arm_m"]) - tonly.lever_arm_m).max()
+    assert diff < 0.05e-3
+    assert abs(cli_result["time_offset_s"] - tonly.time_offset_s) < 0.3e-3

@@ -1,109 +1,100 @@
-"""Data-driven clock offset on the real Quest 2 / UR5e calibration run (through ``real_dir``).
+"""Data-driven clock offset on the real Quest 2 / UR5e calibration run (through ``real_dir``),
+read with xrlab's own readers and held to the digits the README prints.
 
-Two pairs of the same run: the prepared CSVs (relative clocks, not synchronised) and the raw
-Unity log (.NET ticks) against the ROS bag of the robot's tool pose (Unix seconds).
+Two pairs of the same run: the prepared CSVs (relative clocks, not synchronised; read as
+``csv``, named columns) and the raw Unity log (.NET ticks; ``unity-ticks``) against the ROS bag
+of the robot's tool pose (Unix seconds; ``bag``). Every number of the README's row "same run,
+raw Unity log (.NET ticks) vs the ROS bag" must be what the code gives to its last printed digit
+(0.05 ms), tighter than the +-2 ms a real change would need to be caught.
 """
 
+import re
+
 import numpy as np
-import pandas as pd
 import pytest
 
+from xrlab import io
 from xrlab.sync.offset import estimate_time_offset
-from xrlab.trajectory import Trajectory
+from xrlab.testing.readme import assert_printed, numbers, row_with
 
 pytestmark = pytest.mark.real
 
 QUEST2 = "quest_head_trajectory/data/experiments/quest2"
-DOTNET_UNIX_EPOCH_TICKS = 621355968000000000  # .NET ticks (100 ns since 0001-01-01) at 1970-01-01
-
-
-def _csv_traj(path, suffix, name):
-    df = pd.read_csv(path)  # quoted CSV, header t_<s>,x_<s>,...,qw_<s>
-    cols = [f"{c}_{suffix}" for c in ("t", "x", "y", "z", "qx", "qy", "qz", "qw")]
-    a = df[cols].to_numpy(dtype=np.float64)
-    return Trajectory(a[:, 0], a[:, 1:4], a[:, 4:8], name=name)
 
 
 @pytest.fixture(scope="module")
 def csv_pair(real_dir):
     d = real_dir / QUEST2 / "hand_eye_calib_input_data"
-    return _csv_traj(d / "calib_tool.csv", "tool", "tool1"), _csv_traj(d / "calib_unity.csv", "unity", "quest2")
+    ref, rep_ref = io.read_with_report(d / "calib_tool.csv", name="tool1")
+    dev, rep_dev = io.read_with_report(d / "calib_unity.csv", name="quest2")
+    # auto-detected as named-column CSVs; every data line kept
+    assert (ref.meta["format"], dev.meta["format"]) == ("csv", "csv")
+    assert (rep_ref.data_lines_kept, rep_ref.refused_total) == (7653, 0)
+    assert (rep_dev.data_lines_kept, rep_dev.refused_total) == (16869, 0)
+    return ref, dev
+
+
+@pytest.fixture(scope="module")
+def raw_pair(real_dir):
+    dev, rep_dev = io.read_with_report(real_dir / QUEST2 / "center_eye_data" / "calib.txt", name="quest2")
+    ref, rep_ref = io.read_with_report(real_dir / QUEST2 / "tcp_bags" / "calib.bag", name="tool1")
+    assert (dev.meta["format"], ref.meta["format"]) == ("unity-ticks", "bag")
+    # the Unity log's last line was cut mid-write: refused and counted, nothing else
+    assert (rep_dev.data_lines_kept, rep_dev.refused_total) == (16869, 1)
+    assert rep_dev.refused == {"truncated_last_line": 1}
+    assert (rep_ref.data_lines_kept, rep_ref.refused_total) == (7653, 0)
+    return ref, dev
+
+
+def _claim():
+    """(raw offset, raw +-, CSV offset, CSV +-, first half, second half), as printed (ms)."""
+    text = row_with("On real recordings", "raw Unity log")["result"]
+    m = re.fullmatch(r"clock offset (.+) ms ± (.+) ms \(the CSV pair: (.+) ± (.+) ms; halves (.+) and (.+) ms\)", text)
+    assert m, f"README row changed shape: {text!r}"
+    return [numbers(g)[0] for g in m.groups()]
 
 
 def test_csv_pair_offset_is_stable_across_halves(csv_pair):
+    _, _, off, se, h1, h2 = _claim()
     ref, dev = csv_pair
     full = estimate_time_offset(ref, dev)
     assert full.method == "angular-speed-xcorr+rotation-fit"
-    assert full.correlation_peak > 0.95  # a strong, single peak
-    assert full.details["second_peak"] < 0.7 * full.correlation_peak
-    assert full.uncertainty_s < 3e-3
     half = dev.timestamps[0] + dev.duration / 2
     first = estimate_time_offset(ref, dev.crop(None, half))
     second = estimate_time_offset(ref, dev.crop(half, None))
-    assert abs(first.offset_s - second.offset_s) < 3e-3
-    assert abs(first.offset_s - full.offset_s) < 3e-3
-    assert abs(second.offset_s - full.offset_s) < 3e-3
-    # the clocks are not synchronised: the offset is far from zero compared to its uncertainty
-    assert abs(full.offset_s) > 20 * full.uncertainty_s
-    # without the rotation-fit refinement the estimate is coarser but consistent
+    print(f"\ncalib_tool.csv vs calib_unity.csv: offset {full.offset_s * 1e3:.3f} +- {full.uncertainty_s * 1e3:.3f} ms "
+          f"(halves {first.offset_s * 1e3:.3f}, {second.offset_s * 1e3:.3f} ms; r={full.correlation_peak:.4f})")
+    assert_printed(full.offset_s * 1e3, off, "CSV-pair offset (ms)")
+    assert_printed(full.uncertainty_s * 1e3, se, "CSV-pair offset uncertainty (ms)")
+    assert_printed(first.offset_s * 1e3, h1, "first-half offset (ms)")
+    assert_printed(second.offset_s * 1e3, h2, "second-half offset (ms)")
+    # a strong, single peak (measured r = 0.9926, second peak 0.417)
+    assert full.correlation_peak == pytest.approx(0.9926, abs=0.001)
+    assert full.details["second_peak"] < 0.5 * full.correlation_peak
+    # without the rotation-fit refinement: 257.5 +- 9.7 ms, consistent within its uncertainty
     coarse = estimate_time_offset(ref, dev, refine=False)
-    assert abs(coarse.offset_s - full.offset_s) < 3 * coarse.uncertainty_s + 5e-3
-    print(f"\ncalib_tool.csv vs calib_unity.csv: offset {full.offset_s * 1e3:.2f} +- {full.uncertainty_s * 1e3:.2f} ms "
-          f"(halves {first.offset_s * 1e3:.2f}, {second.offset_s * 1e3:.2f} ms; r={full.correlation_peak:.3f})")
+    assert coarse.offset_s * 1e3 == pytest.approx(257.48, abs=0.05)
+    assert abs(coarse.offset_s - full.offset_s) < coarse.uncertainty_s
 
 
-def _read_unity_ticks_log(path):
-    """Raw Unity log: 16 comma-separated fields, no header; ticks_a is the pose time."""
-    rows = []
-    bad = 0
-    with open(path) as fh:
-        for line in fh:
-            parts = line.strip().split(",")
-            if len(parts) != 16:  # a partially written last line
-                bad += 1
-                continue
-            rows.append(parts)
-    ticks = np.array([int(r[0]) for r in rows], dtype=np.int64)
-    vals = np.array([[float(v) for v in r[9:16]] for r in rows])
-    # subtract in integers first: ticks ~6e17 do not fit a float64 exactly
-    t = (ticks - DOTNET_UNIX_EPOCH_TICKS).astype(np.float64) * 1e-7
-    order = np.argsort(t, kind="stable")
-    t, vals = t[order], vals[order]
-    keep = np.r_[True, np.diff(t) > 0]
-    return Trajectory(t[keep], vals[keep, :3], vals[keep, 3:], name="quest2"), bad, int((~keep).sum())
-
-
-def _read_bag(path, topic="/my_ur5e/endeffpos"):
-    from rosbags.highlevel import AnyReader
-
-    rows = []
-    with AnyReader([path]) as reader:
-        cons = [c for c in reader.connections if c.topic == topic]
-        assert cons, f"{path}: no topic {topic}"
-        for con, _, raw in reader.messages(connections=cons):
-            m = reader.deserialize(raw, con.msgtype)
-            p, q = m.pose.position, m.pose.orientation
-            rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, p.x, p.y, p.z, q.x, q.y, q.z, q.w))
-    a = np.array(rows)
-    return Trajectory(a[:, 0], a[:, 1:4], a[:, 4:8], name="tool1")
-
-
-def test_raw_ticks_log_vs_ros_bag(real_dir, csv_pair):
-    dev, bad, dup = _read_unity_ticks_log(real_dir / QUEST2 / "center_eye_data" / "calib.txt")
-    ref = _read_bag(real_dir / QUEST2 / "tcp_bags" / "calib.bag")
-    assert bad <= 1 and dup == 0
+def test_raw_ticks_log_vs_ros_bag(raw_pair, csv_pair):
+    off, se, csv_off, _, _, _ = _claim()
+    ref, dev = raw_pair
+    assert dev.meta["time_column"] == "ticks_b"  # ticks_a and ticks_b agree to 2 us on this log
     res = estimate_time_offset(ref, dev, max_offset=10.0)
-    assert res.correlation_peak > 0.95
-    assert res.uncertainty_s < 3e-3
-    # both clocks are Unix time, so the offset is small (well under a second) but not zero
-    assert 0.05 < abs(res.offset_s) < 1.0
+    print(f"\ncalib.txt (ticks) vs calib.bag: offset {res.offset_s * 1e3:.3f} +- {res.uncertainty_s * 1e3:.3f} ms "
+          f"(r={res.correlation_peak:.4f})")
+    assert_printed(res.offset_s * 1e3, off, "raw log vs bag offset (ms)")
+    assert_printed(res.uncertainty_s * 1e3, se, "raw log vs bag offset uncertainty (ms)")
+    assert res.correlation_peak == pytest.approx(0.9926, abs=0.001)
     # the search without a bound finds the same peak
     free = estimate_time_offset(ref, dev)
-    assert abs(free.offset_s - res.offset_s) < 1e-3
-    # the prepared CSVs put the tool on the Unity log's first tick: both pairs agree
-    csv = estimate_time_offset(*csv_pair)
-    shift = (ref.timestamps[0] - dev.timestamps[0]) - (csv_pair[0].timestamps[0] - csv_pair[1].timestamps[0])
-    assert abs(shift) < 2e-3
-    assert abs((res.offset_s - shift) - csv.offset_s) < 3e-3
-    print(f"\ncalib.txt (ticks) vs calib.bag: offset {res.offset_s * 1e3:.2f} +- {res.uncertainty_s * 1e3:.2f} ms "
-          f"(r={res.correlation_peak:.3f}); CSV pair {csv.offset_s * 1e3:.2f} ms, start shift {shift * 1e3:.2f} ms")
+    assert free.offset_s == pytest.approx(res.offset_s, abs=1e-9)
+    # the prepared CSVs start the tool on the Unity log's first tick (to 0.30 ms): the raw pair's
+    # offset, moved by that start shift, is the CSV pair's (measured 0.28 ms apart)
+    csv_ref, csv_dev = csv_pair
+    shift = (ref.timestamps[0] - dev.timestamps[0]) - (csv_ref.timestamps[0] - csv_dev.timestamps[0])
+    assert shift * 1e3 == pytest.approx(-0.303, abs=0.01)
+    csv = estimate_time_offset(csv_ref, csv_dev)
+    assert_printed(csv.offset_s * 1e3, csv_off, "CSV-pair offset (ms)")
+    assert abs((res.offset_s - shift) - csv.offset_s) < 0.5e-3

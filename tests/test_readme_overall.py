@@ -1,0 +1,88 @@
+"""The README's overall table ("The paper's overall table, and this run"), held to its digits.
+
+The paper's columns must be :func:`xrlab.paper.overall_table` (fast). The "this run" columns
+are notebook 04's ``study.overall_table(load_or_score(root), way="authors", statistic="mean")``
+on the default dataset, seed 0: generated here once (and again only when the simulator
+changes, :func:`xrlab.sim.generate.marked_current`) into ``build/readme-default`` and scored
+through :func:`xrlab.study.load_or_score`'s cache, so only the first session pays for it (about
+30 s to generate and 25 s to score on an idle 2-core machine; 100 s + 25 s beside other jobs).
+It is generated without image frames and without the case-study recordings: the trajectories
+do not depend on the frames, every recording has its own seed, and the overall table reads the
+scenario recordings only (and the calibration runs, which are generated).
+
+Every cell must round to what the README prints (0.005 cm, 0.05 % of AVP), as must the
+"Pearson r ... over the 96 cells" of the per-scenario agreement (notebook 04's
+``04_per_scenario_agreement``, 0.005).
+"""
+
+import re
+import shutil
+
+import pytest
+
+from xrlab import paper, study
+from xrlab.testing import project_root
+from xrlab.testing.readme import assert_printed, numbers, readme_text, table_rows
+
+SECTION = "The paper's overall table, and this run"
+
+
+def _rows():
+    rows = {r["device"]: r for r in table_rows(SECTION)}
+    assert list(rows) == list(paper.DEVICES), f"README's overall table lists {list(rows)}"
+    return rows
+
+
+def _pct(cell):
+    paper_pct, run_pct = numbers(cell)
+    return paper_pct, run_pct
+
+
+def test_readme_paper_columns_are_the_papers():
+    pap = paper.overall_table().set_index(["device", "metric"])
+    for dev, r in _rows().items():
+        for m in ("RPE", "APE"):
+            assert_printed(pap.loc[(dev, m), "value_cm"], numbers(r[f"{m} paper (cm)"])[0], f"paper {dev} {m} (cm)")
+            assert_printed(pap.loc[(dev, m), "pct_of_avp"], _pct(r[f"{m} % of AVP paper / run"])[0],
+                           f"paper {dev} {m} % of AVP")
+
+
+@pytest.fixture(scope="module")
+def default_scores():
+    from xrlab.sim import generate_dataset
+    from xrlab.sim.generate import mark_complete, marked_current
+
+    root = project_root() / "build" / "readme-default"
+    if marked_current(root) is not True:
+        shutil.rmtree(root, ignore_errors=True)  # calibration.json and the score cache go with it
+        generate_dataset(root, seed=0, frames="none", include_case_study=False, progress=False)
+        mark_complete(root)
+    return study.load_or_score(root, ways=("authors",), progress=False).scores
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_readme_this_run_columns(default_scores):
+    run = study.overall_table(default_scores, way="authors", statistic="mean").set_index(["device", "metric"])
+    for dev, r in _rows().items():
+        for m in ("RPE", "APE"):
+            assert run.loc[(dev, m), "n_scenarios"] == 16
+            assert_printed(run.loc[(dev, m), "value_cm"], numbers(r[f"{m} this run (cm)"])[0], f"this run {dev} {m} (cm)")
+            assert_printed(run.loc[(dev, m), "pct_of_avp"], _pct(r[f"{m} % of AVP paper / run"])[1],
+                           f"this run {dev} {m} % of AVP")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_readme_per_scenario_agreement(default_scores):
+    text = " ".join(readme_text().split())
+    m = re.search(r"Pearson r ([\d.]+) APE / ([\d.]+) RPE over the (\d+) cells", text)
+    assert m, "README's sentence on the per-scenario agreement changed: update this test"
+    sc = study.scenario_table(default_scores, way="authors", statistic="mean")
+    cells = paper.compare_with_paper(sc[["device", "metric", "scenario", "value_cm"]],
+                                     paper.per_scenario_table()[["device", "metric", "scenario", "value_cm"]],
+                                     on=["device", "metric", "scenario"]).dropna(subset=["paper_cm", "run_cm"])
+    for metric, token in (("APE", m.group(1)), ("RPE", m.group(2))):
+        g = cells[cells["metric"] == metric]
+        assert_printed(len(g), m.group(3), f"{metric} cells", exact=True)
+        assert_printed(g["paper_cm"].corr(g["run_cm"]), token, f"per-scenario Pearson r ({metric})")
