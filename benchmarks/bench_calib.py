@@ -58,6 +58,9 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=None, help="run length, seconds (default 60; 30 with --quick)")
     ap.add_argument("--repeat", type=int, default=3, help="repeats of the fast methods (best time kept)")
     ap.add_argument("--out", default=str(HERE / "results" / "bench_calib.md"))
+    ap.add_argument("--check", action="store_true", help="exit 1 when the README's claims fail: least squares >= 100x "
+                    "the grid (CPU), a lower APE than the grid, lever-arm error <= 0.035 mm and rotation error "
+                    "<= 0.00155 deg for the full model (the README prints 0.03 mm, 0.0015 deg)")
     args = ap.parse_args(argv)
     duration = args.duration or (30.0 if args.quick else 60.0)
 
@@ -139,6 +142,16 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     print(f"wrote {out}")
+    if args.check:
+        full = cals[cases[1][0]]
+        la_err = np.abs(full.lever_arm_m - run.lever_arm_m).max()
+        rot_err = np.degrees(rotation_angle(full.extrinsic[:3, :3].T @ X[:3, :3]))
+        fails = [m for ok, m in ((ratio >= 100, f"speed-up {ratio:.0f}x < 100x"),
+                                 (lsq[5] < grid.rmse_m, "least-squares APE not lower than the grid's"),
+                                 (la_err <= 0.035e-3, f"lever-arm error {la_err * 1e3:.4f} mm > 0.035 mm"),
+                                 (rot_err <= 0.00155, f"rotation error {rot_err:.5f} deg > 0.00155 deg")) if not ok]
+        print("check: " + ("; ".join(fails) if fails else "the README's calibration claims hold"))
+        return 1 if fails else 0
     return 0
 
 

@@ -144,6 +144,8 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_features.md"))
+    ap.add_argument("--check", action="store_true", help="exit 1 when a target is missed (>= 300 frames/s per core "
+                    "for the intensity features, ORB counting within 10 %% of the bare loop)")
     args = ap.parse_args(argv)
     rows, frames = run(args.frames, args.repeat)
     kp = [orb_keypoint_count(f) for f in frames[:10]]
@@ -165,6 +167,9 @@ def main(argv=None):
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
+    if args.check and not (int_fps >= 300 and orb_ratio <= 1.10):
+        print("check: a target is missed (see Targets)")
+        return 1
     return 0
 
 

@@ -1,13 +1,16 @@
 """Benchmark: clock offsets, protocol (through an impaired relay) and data-driven.
 
-    python benchmarks/bench_sync.py [--quick] [--out benchmarks/results/bench_sync.md]
+    python benchmarks/bench_sync.py [--quick] [--check] [--out benchmarks/results/bench_sync.md]
 
 Tables:
 
 1. **Protocol accuracy**: the NTP-style exchange (lowest-delay median) against the authors'
    stream (last-half mean, AVP; mean of all, Unity) through :class:`xrlab.sync.relay.UdpRelay`
    on loopback, for several path impairments, over several seeds. Error = estimate - truth
-   (ms; ``t_reference = t_device + offset``).
+   (ms; ``t_reference = t_device + offset``). The README prints this table's loopback figures
+   (measured once: they grow with the machine's load) beside the simulated exchange that
+   ``tests/test_readme_sync_claims.py`` holds. ``--check`` exits 1 when a run contradicts
+   what load cannot change (:func:`check_protocol`).
 2. **Server throughput**: NTP-style requests answered per second on loopback (one client
    sending back-to-back).
 3. **Data-driven offset**: :func:`xrlab.sync.offset.estimate_time_offset` on synthetic
@@ -18,6 +21,7 @@ Tables:
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from pathlib import Path
@@ -31,7 +35,7 @@ from xrlab.sync.relay import PathImpairment, UdpRelay
 from xrlab.trajectory import Trajectory
 
 
-def protocol_table(seeds, n_ntp=300):
+def protocol_table(seeds, n_ntp=300, raw=None):
     cases = [
         ("5 ms each way, +-3 ms, 10 % loss", dict(delay=0.005, jitter=0.003, loss=0.1), dict(delay=0.005, jitter=0.003, loss=0.1)),
         ("5 ms each way, no jitter", dict(delay=0.005), dict(delay=0.005)),
@@ -57,9 +61,34 @@ def protocol_table(seeds, n_ntp=300):
                     errs["avp"].append(a.offset_s - true)
                     diffs = a.details["diffs_s"]
                     errs["unity"].append(float(np.mean(diffs)) - true)
+        if raw is not None:
+            raw[label] = {k: np.array(v) for k, v in errs.items()}
         f = lambda v: f"{np.mean(v) * 1e3:+.3f} (max abs {np.max(np.abs(v)) * 1e3:.3f})"  # noqa: E731
         rows.append((label, f(errs["ntp"]), f(errs["avp"]), f(errs["unity"]), f"{np.median(rtts) * 1e3:.2f}"))
     return rows
+
+
+def check_protocol(raw):
+    """What scheduling latency on a loaded machine does not change; returns the failures.
+
+    On average over the seeds (as the table prints): the NTP-style exchange within 0.5 ms of its
+    theory (0 on the symmetric paths, half the asymmetry, -3 ms, on the 2 / 8 ms path), and the
+    authors' stream off by at least its downlink delay (5 / 8 ms) less 0.5 ms (latency only adds
+    delay). Single seeds on a busy machine stray further (seen: 1.1 ms on the asymmetric path at
+    a load average of 7.5 on 2 CPUs).
+    """
+    fails = []
+    theory = {"5 ms each way, +-3 ms, 10 % loss": (0.0, 5.0), "5 ms each way, no jitter": (0.0, 5.0),
+              "2 ms up / 8 ms down": (-3.0, 8.0)}
+    for label, (ntp_ms, down_ms) in theory.items():
+        mean = raw[label]["ntp"].mean() * 1e3
+        if abs(mean - ntp_ms) > 0.5:
+            fails.append(f"{label}: NTP-style mean error {mean:+.3f} ms, more than 0.5 ms from {ntp_ms:+.1f} ms")
+        for who in ("avp", "unity"):
+            mean = raw[label][who].mean() * 1e3
+            if mean > -(down_ms - 0.5):
+                fails.append(f"{label}: authors' {who} error {mean:+.3f} ms, less than the {down_ms:.0f} ms downlink")
+    return fails
 
 
 def throughput(n=5000):
@@ -112,14 +141,19 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer seeds and shorter runs")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--check", action="store_true", help="exit 1 when the protocol table contradicts the README's "
+                    "claims that load cannot change (see check_protocol)")
     args = ap.parse_args()
     seeds = [1, 2] if args.quick else [1, 2, 3, 4, 5]
     durations = [60, 600] if args.quick else [60, 600, 3600]
+    # the loopback figures grow with the load (thread wake-up latency adds to every delay): say it
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     parts = [f"# bench_sync ({platform.node()}, {platform.processor() or platform.machine()}, "
-             f"Python {platform.python_version()})", ""]
+             f"Python {platform.python_version()}; load average {load} at the start, {os.cpu_count()} CPUs)", ""]
+    raw = {}
     parts += ["## Protocol offset error through the relay (ms; mean over seeds, max abs)", "",
               table(["path", "NTP-style lowest-delay median", "authors' AVP (last half)",
-                     "authors' Unity (all)", "median RTT ms"], protocol_table(seeds)), ""]
+                     "authors' Unity (all)", "median RTT ms"], protocol_table(seeds, raw=raw)), ""]
     n, got, dt, rate = throughput(2000 if args.quick else 5000)
     parts += ["## Server throughput (loopback, one client back-to-back)", "",
               table(["requests", "replies", "seconds", "replies/s"], [(n, got, f"{dt:.2f}", f"{rate:.0f}")]), ""]
@@ -131,7 +165,12 @@ def main():
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text + "\n")
+    if args.check:
+        fails = check_protocol(raw)
+        print("check: " + ("; ".join(fails) if fails else "the protocol table agrees with the README's claims"))
+        return 1 if fails else 0
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -315,6 +315,8 @@ def main(argv=None):
                     help="poses for the 10 deg all-pairs row run by both tools (default 2000; xrlab also on 10x)")
     ap.add_argument("--no-memory", action="store_true", help="skip the tracemalloc pass")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_vs_evo.md"))
+    ap.add_argument("--check", action="store_true", help="exit 1 unless xrlab is faster than evo and uses less peak "
+                    "memory in every row both ran (the README's claims)")
     args = ap.parse_args(argv)
 
     n_ref, n_est = (19_200, 17_280) if args.quick else (192_000, 172_800)
@@ -398,6 +400,22 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(table + "\n")
     print(f"\nwritten to {out}")
+    if args.check:
+        fails = []
+        for key, label in ROWS:
+            src = "se3" if key == "se3_checked" else key
+            tx, te = t_xr.get(key, (None,))[0], t_evo.get(src, (None,))[0]
+            if tx and te and tx >= te:
+                fails.append(f"{label.strip()}: xrlab {tx:.4f} s >= evo {te:.4f} s")
+            if m_xr and m_evo:
+                mx, me = m_xr.get(key, (None,))[0], m_evo.get(src, (None,))[0]
+                if mx is not None and me is not None and mx >= me:
+                    fails.append(f"{label.strip()}: xrlab peak {mx:.1f} MB >= evo {me:.1f} MB")
+        for n, vx, ve, _, _ in ang_t:
+            if ve is not None and vx >= ve:
+                fails.append(f"RPE 10 deg all pairs, {n} poses: xrlab {vx:.4f} s >= evo {ve:.4f} s")
+        print("check: " + ("; ".join(fails) if fails else "xrlab is faster and lighter than evo in every row"))
+        return 1 if fails else 0
     return 0
 
 

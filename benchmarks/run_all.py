@@ -2,8 +2,10 @@
 
 Usage: ``python benchmarks/run_all.py [--quick]`` (``make bench``). Each ``bench_*.py`` script
 prints its own table and writes ``benchmarks/results/<name>.md``; this script runs them in a
-fresh interpreter each (so peak-memory figures are per benchmark) and concatenates the result
-files into ``benchmarks/results/ALL.md``.
+fresh interpreter each (so peak-memory figures are per benchmark), with ``--check`` where the
+script has one (its exit status says whether the README's claims held), concatenates the result
+files into ``benchmarks/results/ALL.md`` and, for a full run, compares the README's Speed table
+with them (``readme_numbers.py``: which README figures to update).
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ def main(argv=None):
         cmd = [sys.executable, str(s)]
         if args.quick and "--quick" in s.read_text():
             cmd.append("--quick")
+        if "--check" in s.read_text():
+            cmd.append("--check")
         print(f"\n=== {s.stem}: {' '.join(cmd[1:])}", flush=True)
         t0 = time.perf_counter()
         rc = subprocess.call(cmd)
@@ -38,6 +42,10 @@ def main(argv=None):
             failed.append(s.stem)
     results = sorted((HERE / "results").glob("bench_*.md"))
     (HERE / "results" / "ALL.md").write_text("\n\n".join(p.read_text() for p in results))
+    if not args.quick and not args.names:
+        print("\n=== readme_numbers: the README's Speed table against these results", flush=True)
+        if subprocess.call([sys.executable, str(HERE / "readme_numbers.py")]):
+            failed.append("readme_numbers")
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0

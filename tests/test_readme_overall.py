@@ -4,15 +4,16 @@ The paper's columns must be :func:`xrlab.paper.overall_table` (fast). The "this 
 are notebook 04's ``study.overall_table(load_or_score(root), way="authors", statistic="mean")``
 on the default dataset, seed 0: generated here once (and again only when the simulator
 changes, :func:`xrlab.sim.generate.marked_current`) into ``build/readme-default`` and scored
-through :func:`xrlab.study.load_or_score`'s cache, so only the first session pays for it (about
-30 s to generate and 25 s to score on an idle 2-core machine; 100 s + 25 s beside other jobs).
+through :func:`xrlab.study.load_or_score`'s cache, so only the first session pays for it
+(measured beside other jobs on this 2-core machine, load average 5: 100 s to generate, 25 s to
+score the authors' way and 45 s the sound way; about half that idle).
 It is generated without image frames and without the case-study recordings: the trajectories
 do not depend on the frames, every recording has its own seed, and the overall table reads the
 scenario recordings only (and the calibration runs, which are generated).
 
 Every cell must round to what the README prints (0.005 cm, 0.05 % of AVP), as must the
 "Pearson r ... over the 96 cells" of the per-scenario agreement (notebook 04's
-``04_per_scenario_agreement``, 0.005).
+``04_per_scenario_agreement``, 0.005) and the sound way's figures quoted below the table.
 """
 
 import re
@@ -47,6 +48,19 @@ def test_readme_paper_columns_are_the_papers():
                            f"paper {dev} {m} % of AVP")
 
 
+def test_readme_settings_are_the_authors_way():
+    text = " ".join(readme_text().split())
+    m = re.search(r"evo `point_distance` RPE over ([\d.]+) m with all pairs, association within ([\d.]+) s, one "
+                  r"SE\(3\) fit per trajectory, piecewise Sim\(3\) for ORB3", text)
+    assert m, "README's description of the authors' settings changed: update this test"
+    a = study.AUTHORS
+    assert (a.rpe_relation, a.association, a.orb_alignment) == ("point_distance", "nearest", "piecewise_sim3")
+    assert_printed(a.rpe_delta_m, m.group(1), "RPE delta (m)")
+    assert_printed(a.max_diff_s, m.group(2), "association tolerance (s)")
+    s = study.SOUND  # "full 6-DoF extrinsic, interpolated truth, relative-pose RPE, SE(3) for all"
+    assert (s.extrinsic, s.association, s.rpe_relation, s.orb_alignment) == ("full", "interpolate", "trans", "se3")
+
+
 @pytest.fixture(scope="module")
 def default_scores():
     from xrlab.sim import generate_dataset
@@ -57,7 +71,8 @@ def default_scores():
         shutil.rmtree(root, ignore_errors=True)  # calibration.json and the score cache go with it
         generate_dataset(root, seed=0, frames="none", include_case_study=False, progress=False)
         mark_complete(root)
-    return study.load_or_score(root, ways=("authors",), progress=False).scores
+    # notebook 04's call (both ways: one cache entry)
+    return study.load_or_score(root, progress=False).scores
 
 
 @pytest.mark.slow
@@ -86,3 +101,17 @@ def test_readme_per_scenario_agreement(default_scores):
         g = cells[cells["metric"] == metric]
         assert_printed(len(g), m.group(3), f"{metric} cells", exact=True)
         assert_printed(g["paper_cm"].corr(g["run_cm"]), token, f"per-scenario Pearson r ({metric})")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_readme_sound_way_sentence(default_scores):
+    text = " ".join(readme_text().split())
+    m = re.search(r"gives a larger RPE \(AVP ([\d.]+) cm\) and an ORB3 APE of ([\d.]+) cm instead of ([\d.]+)", text)
+    assert m, "README's sentence on the sound way changed: update this test"
+    sound = study.overall_table(default_scores, way="sound", statistic="mean").set_index(["device", "metric"])
+    authors = study.overall_table(default_scores, way="authors", statistic="mean").set_index(["device", "metric"])
+    assert_printed(sound.loc[("AVP", "RPE"), "value_cm"], m.group(1), "sound-way AVP RPE (cm)")
+    assert_printed(sound.loc[("ORB3", "APE"), "value_cm"], m.group(2), "sound-way ORB3 APE (cm)")
+    assert_printed(authors.loc[("ORB3", "APE"), "value_cm"], m.group(3), "authors' ORB3 APE (cm)")
+    assert sound.loc[("AVP", "RPE"), "value_cm"] > authors.loc[("AVP", "RPE"), "value_cm"]  # "a larger RPE"

@@ -11,7 +11,7 @@ import re
 
 from . import project_root
 
-__all__ = ["readme_text", "table_rows", "row_with", "numbers", "printed_tolerance", "assert_printed"]
+__all__ = ["readme_text", "tables", "table_rows", "row_with", "numbers", "printed_tolerance", "assert_printed"]
 
 _NUMBER = re.compile(r"[+\-\u2212]?\d[\d,]*(?:\.\d+)?")
 
@@ -21,34 +21,38 @@ def readme_text() -> str:
     return (project_root() / "README.md").read_text(encoding="utf-8")
 
 
-def table_rows(heading: str) -> list[dict]:
-    """The rows of the first Markdown table after the ``## heading`` line, as ``{column: cell}``."""
-    lines = readme_text().splitlines()
-    try:
-        start = next(i for i, ln in enumerate(lines) if ln.strip() == f"## {heading}")
-    except StopIteration:
-        raise AssertionError(f"README.md has no section '## {heading}'") from None
-    table, seen = [], False
-    for ln in lines[start + 1:]:
-        if ln.startswith("## "):
-            break
+def tables(text: str) -> list[list[dict]]:
+    """Every Markdown table in ``text``: a list of rows ``{column: cell}`` per table."""
+    out, block = [], []
+    for ln in [*text.splitlines(), ""]:
         if ln.startswith("|"):
-            table.append(ln)
-            seen = True
-        elif seen:
-            break
-    if len(table) < 3:
+            block.append(ln)
+            continue
+        if len(block) >= 3:
+            cells = [[c.strip() for c in b.strip().strip("|").split("|")] for b in block]
+            out.append([dict(zip(cells[0], r)) for r in cells[2:]])
+        block = []
+    return out
+
+
+def table_rows(heading: str, text: str | None = None) -> list[dict]:
+    """The rows of the first Markdown table in the ``## heading`` section of ``text`` (the README)."""
+    text = readme_text() if text is None else text
+    parts = re.split(r"^## (.*)$", text, flags=re.M)
+    sections = dict(zip(parts[1::2], parts[2::2]))
+    if heading not in sections:
+        raise AssertionError(f"README.md has no section '## {heading}'")
+    found = tables(sections[heading])
+    if not found:
         raise AssertionError(f"README.md section '## {heading}' has no table")
-    cells = [[c.strip() for c in ln.strip().strip("|").split("|")] for ln in table]
-    head = cells[0]
-    return [dict(zip(head, r)) for r in cells[2:]]
+    return found[0]
 
 
-def row_with(heading: str, text: str) -> dict:
-    """The one row of :func:`table_rows` whose first cell contains ``text``."""
-    rows = [r for r in table_rows(heading) if text in next(iter(r.values()))]
+def row_with(heading: str, text: str, rows: list[dict] | None = None) -> dict:
+    """The one row of :func:`table_rows` (or of ``rows``) whose first cell contains ``text``."""
+    rows = [r for r in (table_rows(heading) if rows is None else rows) if text in next(iter(r.values()))]
     if len(rows) != 1:
-        raise AssertionError(f"README.md '## {heading}': {len(rows)} rows whose first cell contains {text!r}")
+        raise AssertionError(f"'## {heading}': {len(rows)} rows whose first cell contains {text!r}")
     return rows[0]
 
 
