@@ -65,6 +65,16 @@ def _max_abs(file, row, column):
     return get
 
 
+def _regex(file, pattern, group=1):
+    """A number a result file states in its text (e.g. its data sizes)."""
+    def get(texts):
+        m = re.search(pattern, texts[file])
+        if not m:
+            raise AssertionError(f"results/{file}: no match for {pattern!r}")
+        return float(m.group(group))
+    return get
+
+
 EVO = "bench_vs_evo.md"
 CAL = "bench_calib.md"
 SYNC = "bench_sync.md"
@@ -77,6 +87,12 @@ AUTHORS = ("authors' AVP (last half)", "authors' Unity (all)")
 
 #: (README row: text in its first cell, README column, which number of the cell (0-based), source)
 CLAIMS = [
+    ("RPE Δ = 0.1 m", "what", 1, _regex(EVO, r"estimate (\d+) poses")),
+    ("nearest-time association", "what", 0, _regex(EVO, r"reference (\d+) poses")),
+    ("nearest-time association", "what", 1, _regex(EVO, r"estimate (\d+) poses")),
+    ("RPE 10° all pairs", "what", 1, _regex(EVO, r"RPE 10 deg all pairs, first (\d+) poses")),
+    ("correlation with a 95 % interval", "what", 1, _regex(STATS, r"n = (\d+), n_boot = (\d+)\)", 1)),
+    ("correlation with a 95 % interval", "what", 2, _regex(STATS, r"n = (\d+), n_boot = (\d+)\)", 2)),
     ("RPE Δ = 0.1 m", "xrlab", 0, _cell(EVO, PAPER_RPE, "xrlab time [s]")),
     ("RPE Δ = 0.1 m", "baseline", 2, _cell(EVO, PAPER_RPE, "evo time [s]")),
     ("RPE Δ = 0.1 m", "ratio", 0, _cell(EVO, PAPER_RPE, "speed-up")),

@@ -7,6 +7,8 @@ tolerance)."""
 import importlib.util
 import re
 
+import pytest
+
 from xrlab.testing import project_root
 from xrlab.testing.readme import assert_printed, numbers, readme_text, row_with
 
@@ -22,7 +24,7 @@ def _script():
 def test_speed_table_is_the_benchmarks_output():
     mod = _script()
     rows = mod.compare()
-    assert len(rows) == len(mod.CLAIMS) >= 50
+    assert len(rows) == len(mod.CLAIMS) >= 56
     bad = [f"{key} / {col}: {problem}" for key, col, _, _, problem in rows if problem]
     assert not bad, "\n".join(bad)
 
@@ -59,3 +61,16 @@ def test_default_dataset_row_describes_the_default_dataset():
     assert m, f"README row changed shape: {first}"
     assert_printed(len(all_specs()), m.group(1), "recordings in the default dataset", exact=True)
     assert_printed(DEFAULT_DURATION_S, m.group(2), "default trial length (s)", exact=True)
+
+
+def test_printed_digit_helpers():
+    from xrlab.testing.readme import printed_tolerance
+
+    assert numbers("(2.38, 86.63, 274.13) mm, +264.9 ms, 16,869 pairs, n = 1800, −3.0 ms") == [
+        "2.38", "86.63", "274.13", "+264.9", "16,869", "1800", "−3.0"]
+    assert (printed_tolerance("86.63"), printed_tolerance("16,869"), printed_tolerance("−3.0")) == (0.005, 0.5, 0.05)
+    assert_printed(86.62637, "86.63", "x")
+    assert_printed(-2.9852, "−3.0", "x")
+    for bad, token in ((86.6249, "86.63"), (16868.0, "16,869"), (-2.94, "−3.0")):
+        with pytest.raises(AssertionError, match="README prints x"):
+            assert_printed(bad, token, "x", exact=token == "16,869")

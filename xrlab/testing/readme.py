@@ -13,7 +13,7 @@ from . import project_root
 
 __all__ = ["readme_text", "tables", "table_rows", "row_with", "numbers", "printed_tolerance", "assert_printed"]
 
-_NUMBER = re.compile(r"[+\-\u2212]?\d[\d,]*(?:\.\d+)?")
+_NUMBER = re.compile(r"[+\-\u2212]?\d(?:[\d,]*\d)?(?:\.\d+)?")  # "16,869" but not "1800," of "1800, 500"
 
 
 def readme_text() -> str:
