@@ -41,6 +41,8 @@ __all__ = [
     "MetricError",
     "MetricResult",
     "ape",
+    "ape_components",
+    "APE_COMPONENTS",
     "rpe",
     "statistics",
     "rpe_pairs",
@@ -111,6 +113,9 @@ class MetricResult:
     timestamps_est: np.ndarray
     pairs: np.ndarray
     info: dict = field(default_factory=dict)
+    #: extra per-error columns (``(K,)`` arrays, e.g. :func:`ape_components`), added by
+    #: :meth:`to_frame` after ``error``
+    columns: dict = field(default_factory=dict)
 
     def __len__(self):
         return len(self.errors)
@@ -140,9 +145,20 @@ class MetricResult:
 
         df = pd.DataFrame({"t_ref": self.timestamps_ref, "t_est": self.timestamps_est,
                            "i": self.i.astype(np.int64), "j": self.j.astype(np.int64),
-                           "error": self.errors})
+                           "error": self.errors, **self.columns})
         df.attrs.update({"kind": self.kind, **self.info})
         return df
+
+    def column_stats(self):
+        """:func:`statistics` of each extra column over its finite values (``{name: stats}``;
+        a column with no finite value is left out)."""
+        out = {}
+        for k, v in self.columns.items():
+            v = np.asarray(v, dtype=np.float64)
+            v = v[np.isfinite(v)]
+            if len(v):
+                out[k] = statistics(v)
+        return out
 
     def to_series(self):
         """The per-pose / per-pair error series as a DataFrame (same as :meth:`to_frame`)."""
@@ -234,8 +250,148 @@ def _errors_from_R_t(relation, R_E, t_norm):
     return np.sqrt(rot2 + t_norm * t_norm)  # full: |E - I|_F of the 4x4 matrix
 
 
+# --------------------------------------------------------------------------- decomposition
+#: the columns :func:`ape_components` returns, in order, with their units
+APE_COMPONENTS = (("ex", "m"), ("ey", "m"), ("ez", "m"), ("along", "m"), ("cross", "m"),
+                  ("vertical", "m"), ("roll_deg", "deg"), ("pitch_deg", "deg"), ("yaw_deg", "deg"),
+                  ("tilt_deg", "deg"))
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def _up_permutation(axis):
+    """Index order that puts the gravity axis last; cyclic, so handedness is kept."""
+    return {"x": [1, 2, 0], "y": [2, 0, 1], "z": [0, 1, 2]}[axis]
+
+
+def _zyx_euler(R):
+    """Intrinsic Z-Y-X Euler angles ``(yaw, pitch, roll)`` with ``R = Rz(yaw) Ry(pitch) Rx(roll)``,
+    radians: Gohlke's ``euler_from_matrix(R, 'rzyx')`` (rpg's convention). ``R`` is ``(K, 3, 3)``."""
+    cy = np.sqrt(R[:, 0, 0] ** 2 + R[:, 1, 0] ** 2)
+    regular = cy > 1e-12
+    yaw = np.where(regular, np.arctan2(R[:, 1, 0], R[:, 0, 0]), np.arctan2(-R[:, 0, 1], R[:, 1, 1]))
+    pitch = np.arctan2(-R[:, 2, 0], cy)
+    roll = np.where(regular, np.arctan2(R[:, 2, 1], R[:, 2, 2]), 0.0)
+    return yaw, pitch, roll
+
+
+def _gravity_axis_of(ref, gravity_axis, *, default=None):
+    """``(axis, why)``: the given axis, else the one of ``ref``'s frame convention
+    (:data:`xrlab.align.GRAVITY_AXES`), else ``default`` (or a MetricError when None)."""
+    from .align import GRAVITY_AXES
+
+    if gravity_axis is not None:
+        if gravity_axis not in _AXES:
+            raise MetricError(f"gravity_axis must be 'x', 'y' or 'z', got {gravity_axis!r}")
+        return gravity_axis, "given"
+    g = GRAVITY_AXES.get(ref.frame)
+    if g is not None:
+        return g, f"from the {ref.frame!r} frame convention"
+    if default is None:
+        raise MetricError(
+            f"the reference {ref.name!r} is in the {ref.frame!r} frame convention, which does not say which "
+            "axis is up: pass gravity_axis='x', 'y' or 'z' (or read the file with frame=...)")
+    return default, f"{default} (default: the frame convention {ref.frame!r} does not define one)"
+
+
+def _velocity(t, p, window):
+    """Central-difference velocity ``(N, 3)`` m/s over about ``window`` seconds (one-sided at the
+    ends; a zero time step gives 0)."""
+    n = len(t)
+    if n < 2:
+        return np.zeros_like(p)
+    dt = np.diff(t)
+    med = float(np.median(dt[dt > 0])) if (dt > 0).any() else 1.0
+    m = max(1, int(round(0.5 * window / med)))
+    k = np.arange(n)
+    lo, hi = np.clip(k - m, 0, n - 1), np.clip(k + m, 0, n - 1)
+    span = t[hi] - t[lo]
+    v = np.zeros_like(p)
+    ok = span > 0
+    v[ok] = (p[hi[ok]] - p[lo[ok]]) / span[ok, None]
+    return v
+
+
+def ape_components(ref, est, *, gravity_axis=None, min_speed=0.05, velocity_window=0.2):
+    """Decomposition of each pose's absolute error (the columns of ``ape(..., decompose=True)``).
+
+    With ``e = p_est - p_ref`` (m, reference world coordinates; trajectopy and rpg report
+    ``p_ref - p_est``, the opposite sign), ``u`` the unit *up* vector (the frame convention's
+    gravity axis: +y for ``arkit``/``openxr``/``unity``, +z for ``vicon``) and
+    ``R_d = R_est R_ref^T`` the world-frame rotation error (rpg's ``e_R``):
+
+    - ``ex, ey, ez``: the components of ``e`` (m);
+    - ``vertical = e . u`` (m, positive: the estimate is above the truth);
+    - ``along = e . a`` and ``cross = e . c`` (m): ``a`` is the horizontal direction of the
+      reference velocity (central difference over ``velocity_window`` s, its component along
+      ``u`` removed), ``c = u x a`` (to the left of travel; the sign is flipped in left-handed
+      conventions such as ``unity`` so that it still points left). Where the reference's
+      horizontal speed is below ``min_speed`` m/s (standing, turning on the spot, moving only
+      vertically) the direction of travel is undefined and ``along``/``cross`` are **NaN**
+      (never carried over from another pose); ``vertical`` is always defined;
+    - ``yaw_deg, pitch_deg, roll_deg``: intrinsic Euler angles of ``R_d`` about (up, then the
+      two horizontal axes in cyclic order): for ``z`` up ``R_d = Rz(yaw) Ry(pitch) Rx(roll)``,
+      rpg's ``euler_from_matrix(e_R, 'rzyx')``; for ``y`` up the same with axes
+      ``(z, x, y) -> (x, y, z)``, i.e. yaw about y, pitch about z, roll about x;
+    - ``tilt_deg``: the angle between the true and the estimated gravity direction in the
+      body, ``angle(R_ref^T u, R_est^T u) = angle(u, R_d u)``: the error of the device's
+      "down", independent of heading (rpg's ``gravity`` error is ``sqrt(pitch^2 + roll^2)``,
+      equal to it to first order).
+
+    Where they differ: trajectopy's along-track follows the 3-D reference polyline to the next
+    point (here: the horizontal velocity, since for XR the split that matters is height vs
+    heading vs lateral), its vertical cross-track is perpendicular to that line (here: along
+    gravity), it assumes z up (here: the frame convention's axis) and, when orientations are
+    present, it expresses the deviation in the reference *body* axes instead; its rotation
+    deviation is ``R_ref R_est^T`` with extrinsic ``xyz`` Euler angles (here the inverse, with
+    yaw about gravity first, as rpg).
+
+    Parameters
+    ----------
+    ref, est : Trajectory
+        Associated (equal length), ``est`` aligned into ``ref``'s world.
+    gravity_axis : {"x", "y", "z"}, optional
+        The up axis; default from ``ref.frame`` (a MetricError when that is ``unknown``).
+    min_speed : float
+        m/s, see above.
+    velocity_window : float
+        Seconds.
+
+    Returns
+    -------
+    dict
+        ``name -> (N,) float array`` in the order of :data:`APE_COMPONENTS`.
+    """
+    _check_pair(ref, est, "APE decomposition")
+    axis, _ = _gravity_axis_of(ref, gravity_axis)
+    u = np.zeros(3)
+    u[_AXES[axis]] = 1.0
+    e = est.positions - ref.positions
+    out = {"ex": e[:, 0].copy(), "ey": e[:, 1].copy(), "ez": e[:, 2].copy()}
+    v = _velocity(ref.timestamps, ref.positions, velocity_window)
+    vh = v - np.outer(v @ u, u)
+    sp = np.linalg.norm(vh, axis=1)
+    moving = sp >= min_speed
+    a = np.full_like(vh, np.nan)
+    a[moving] = vh[moving] / sp[moving, None]
+    from .frames import handedness
+
+    sign = -1.0 if ref.frame != "unknown" and handedness(ref.frame) == "left" else 1.0
+    c = sign * np.cross(u, a)
+    out["along"] = np.einsum("ki,ki->k", e, a)
+    out["cross"] = np.einsum("ki,ki->k", e, c)
+    out["vertical"] = e @ u
+    Rd = np.einsum("kij,klj->kil", est.rotation_matrices(), ref.rotation_matrices())   # R_est R_ref^T
+    perm = _up_permutation(axis)
+    yaw, pitch, roll = _zyx_euler(Rd[:, perm][:, :, perm])
+    out["roll_deg"], out["pitch_deg"], out["yaw_deg"] = np.rad2deg(roll), np.rad2deg(pitch), np.rad2deg(yaw)
+    Ru = Rd @ u
+    out["tilt_deg"] = np.rad2deg(np.arctan2(np.linalg.norm(np.cross(u, Ru), axis=1), Ru @ u))
+    return {k: out[k] for k, _ in APE_COMPONENTS}
+
+
 # --------------------------------------------------------------------------- APE
-def ape(ref, est, relation="trans"):
+def ape(ref, est, relation="trans", *, decompose=False, gravity_axis=None):
     """Absolute pose error of each associated pose pair.
 
     Parameters
@@ -247,6 +403,12 @@ def ape(ref, est, relation="trans"):
         ``E = est^-1 ref``: ``angle_*`` its rotation angle (stable ``atan2`` form), ``full``
         ``|E - I|_F`` of the 4x4 matrix (mixes metres and radians, as evo), ``rot`` the chordal
         ``|R_E - I|_F``.
+    decompose : bool
+        Also compute :func:`ape_components` (per-axis, along/cross/vertical, roll/pitch/yaw,
+        gravity tilt) as extra columns of :meth:`MetricResult.to_frame` (the errors and
+        statistics are unchanged).
+    gravity_axis : {"x", "y", "z"}, optional
+        Up axis for ``decompose`` (default: from ``ref.frame``).
 
     Returns
     -------
@@ -281,7 +443,8 @@ def ape(ref, est, relation="trans"):
         kind="ape", errors=err, stats=statistics(err), timestamps_ref=ref.timestamps,
         timestamps_est=est.timestamps, pairs=np.arange(n, dtype=np.int64),
         info={"relation": relation, "unit": _UNITS[relation], "ref_name": ref.name,
-              "est_name": est.name})
+              "est_name": est.name},
+        columns=ape_components(ref, est, gravity_axis=gravity_axis) if decompose else {})
 
 
 # --------------------------------------------------------------------------- pair selection
