@@ -343,8 +343,11 @@ def segment_drift(ref, est, *, lengths=ROOM_LENGTHS_M, step_frames=10, dtype="fl
     >>> q = np.tile([0, 0, 0, 1.0], (101, 1))
     >>> ref = Trajectory(t, np.column_stack([t, 0 * t, 0 * t]), q)
     >>> est = Trajectory(t, np.column_stack([1.01 * t, 0 * t, 0 * t]), q)   # 1 % scale error
-    >>> round(segment_drift(ref, est, lengths=[1, 2]).stats["t_err_pct"], 6)
-    1.0
+    >>> res = segment_drift(ref, est, lengths=[1, 2])
+    >>> float((res.trans_m / (0.1 * (res.last - res.first))).max().round(9))  # 1 % of its path
+    0.01
+    >>> round(res.stats["t_err_pct"], 2)   # / L: segments end at the first pose *past* L
+    1.08
     """
     lengths = check_lengths(lengths)
     step = _check_step(step_frames)
