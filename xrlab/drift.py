@@ -410,7 +410,7 @@ def subtrajectory_drift(ref, est, *, fractions=RPG_FRACTIONS, lengths=None, tole
             raise MetricError(f"the reference path ({path:.4g} m) is too short for sub-trajectories "
                               f"of {list(fr)} of it at 1 cm resolution")
     lengths = check_lengths(lengths)
-    axis, axis_why = _gravity_axis_of(ref, gravity_axis)
+    axis, axis_why = _gravity_axis_of(ref, gravity_axis, default="z")
     F, Lst, W = [], [], []
     for k, L in enumerate(lengths):
         f, l = rpg_segments(dist, L, tolerance * L)

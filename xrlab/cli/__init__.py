@@ -17,6 +17,7 @@ from ..errors import XrlabError
 #: sub-command modules, in help order (a module not yet present is simply not offered)
 SUBCOMMAND_MODULES = [
     "metrics_cmd",      # xrlab ape, xrlab rpe
+    "drift_cmd",        # xrlab drift
     "calibrate_cmd",    # xrlab calibrate
     "sync_cmd",         # xrlab sync-server
     "simulate_cmd",     # xrlab simulate

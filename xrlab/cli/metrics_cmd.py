@@ -34,6 +34,15 @@ DELTA_UNIT_CHOICES = ("f", "m", "s", "deg", "rad")
 
 
 def _common(p):
+    _inputs(p)
+    p.add_argument("--relation", default="trans", choices=RELATION_CHOICES,
+                   help="pose relation (default: trans)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object with n, rmse, mean, median, std, min, max, sse")
+
+
+def _inputs(p):
+    """REF, EST and the reading, association and alignment options (used by ``xrlab drift`` too)."""
     p.add_argument("ref", metavar="REF", help="reference trajectory file (e.g. motion capture)")
     p.add_argument("est", metavar="EST", help="estimated trajectory file (e.g. the headset)")
     p.add_argument("--ref-format", default="auto", choices=FORMAT_CHOICES, metavar="F",
@@ -49,10 +58,6 @@ def _common(p):
                    help="largest time difference of an associated pair, seconds (default: 0.01)")
     p.add_argument("--offset", type=float, default=0.0, metavar="S",
                    help="seconds added to EST's timestamps for matching, t_ref = t_est + offset (default: 0)")
-    p.add_argument("--relation", default="trans", choices=RELATION_CHOICES,
-                   help="pose relation (default: trans)")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object with n, rmse, mean, median, std, min, max, sse")
 
 
 def register(subparsers):

@@ -1,0 +1,128 @@
+"""``xrlab drift``: drift over path length (the KITTI odometry segment measure) from two files.
+
+Reading, association (nearest timestamp, or by index for KITTI files) and alignment are those
+of ``xrlab ape`` (:mod:`xrlab.cli.metrics_cmd`); then :func:`xrlab.drift.segment_drift`
+(``--method kitti``, the default) or :func:`xrlab.drift.subtrajectory_drift` (``--method rpg``).
+
+Examples
+--------
+    xrlab drift gt.txt est.txt                       # room-scale lengths 0.5,1,2,3,5 m
+    xrlab drift 00_gt.txt 00_est.txt --lengths kitti --float32 --json   # the KITTI devkit
+    xrlab drift gt.txt est.txt --lengths 1,2.5 --step-frames 1 --json
+
+``--json`` prints exactly one JSON object ``{"n", "t_err_pct", "r_err_deg_per_m", "lengths":
+{"<L>": {"n", "t_err_pct", "r_err_deg_per_m"}, ...}}`` on stdout, the lengths keyed as written
+on the command line (``null`` where a length has no segment); everything else goes to stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from ..errors import XrlabError
+from .metrics_cmd import _inputs, _prepare, _say
+
+METHODS = ("kitti", "rpg")
+
+
+def register(subparsers):
+    p = subparsers.add_parser("drift", help="drift over path segments (KITTI t_err %% and r_err deg/m)",
+                              description="Drift over path length: KITTI's segment measure or rpg's "
+                                          "sub-trajectory variant.")
+    _inputs(p)
+    p.add_argument("--lengths", default="room", metavar="L1,L2,...",
+                   help="segment lengths in metres, comma separated; 'room' = 0.5,1,2,3,5 (default), "
+                        "'kitti' = 100,200,...,800; with --method rpg the default is 10-50%% of the path")
+    p.add_argument("--step-frames", default=None, metavar="N",
+                   help="a segment starts every N-th pose (KITTI: 10, the default; --method kitti only)")
+    p.add_argument("--method", default="kitti", choices=METHODS,
+                   help="kitti: the devkit's calcSequenceErrors; rpg: rpg_trajectory_evaluation's "
+                        "sub-trajectories (every start, nearest end within 20%% of L)")
+    p.add_argument("--float32", action="store_true",
+                   help="the devkit's single precision (--method kitti only)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object with n, t_err_pct, r_err_deg_per_m and per-length values")
+    p.set_defaults(func=run_drift)
+
+
+def _parse_lengths(text):
+    """``(lengths, labels)`` from ``--lengths``; labels are the user's own spelling."""
+    from ..drift import KITTI_LENGTHS_M, ROOM_LENGTHS_M
+
+    word = text.strip().lower()
+    if word in ("room", "kitti"):
+        vals = ROOM_LENGTHS_M if word == "room" else KITTI_LENGTHS_M
+        return vals, [f"{v:g}" for v in vals]
+    labels = [s.strip() for s in text.split(",")]
+    vals = []
+    for s in labels:
+        try:
+            v = float(s)
+        except ValueError:
+            raise XrlabError(f"--lengths {text!r}: {s!r} is not a number (metres, e.g. --lengths 0.5,1,2)") from None
+        if not (math.isfinite(v) and v > 0):
+            raise XrlabError(f"--lengths {text!r}: {s!r} must be a positive, finite length in metres")
+        vals.append(v)
+    if len(set(vals)) != len(vals):
+        raise XrlabError(f"--lengths {text!r}: a length is given twice")
+    return tuple(vals), labels
+
+
+def _parse_step(text):
+    try:
+        n = int(text)
+    except ValueError:
+        n = None
+    if n is None or n < 1 or str(n) != text.strip().lstrip("+"):
+        raise XrlabError(f"--step-frames {text!r}: must be a positive integer (KITTI: 10)")
+    return n
+
+
+def _compute(args):
+    """Validate the options, read and associate, and compute; returns (result, labels)."""
+    from ..drift import segment_drift, subtrajectory_drift
+
+    explicit = args.lengths.strip().lower() != "room"
+    if args.method == "rpg":
+        if args.step_frames is not None:
+            raise XrlabError("--step-frames applies to --method kitti only (rpg starts at every pose)")
+        if args.float32:
+            raise XrlabError("--float32 applies to --method kitti only")
+    lengths, labels = _parse_lengths(args.lengths)
+    step = 10 if args.step_frames is None else _parse_step(args.step_frames)
+    r, e = _prepare(args)
+    if args.method == "rpg":
+        res = (subtrajectory_drift(r, e, lengths=lengths, gravity_axis=args.gravity_axis) if explicit
+               else subtrajectory_drift(r, e, gravity_axis=args.gravity_axis))
+        if not explicit:
+            labels = [f"{v:g}" for v in res.lengths]
+    else:
+        res = segment_drift(r, e, lengths=lengths, step_frames=step,
+                            dtype="float32" if args.float32 else "float64")
+    _say(f"segments: {len(res)} ({res.method}; reference path {res.info['path_length_m']:.4g} m)")
+    return res, labels
+
+
+def _emit(res, labels, args):
+    summary = res.summary(labels)
+    # t14-tools: --save-results FILE.zip / --save-plot FILE.png hook in here through the shared
+    # helper (the per-segment values are res.to_frame(); the statistics are `summary`).
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"drift ({res.method}): {summary['n']} segments, t_err {_fmt(summary['t_err_pct'], '%')}, "
+          f"r_err {_fmt(summary['r_err_deg_per_m'], 'deg/m')}")
+    for lab, v in summary["lengths"].items():
+        print(f"  {lab:>8} m  n={v['n']:<6d} t_err {_fmt(v['t_err_pct'], '%'):>12}  "
+              f"r_err {_fmt(v['r_err_deg_per_m'], 'deg/m'):>16}")
+    return 0
+
+
+def _fmt(v, unit):
+    return "n/a" if v is None else f"{v:.6g} {unit}"
+
+
+def run_drift(args):
+    res, labels = _compute(args)
+    return _emit(res, labels, args)
