@@ -129,3 +129,15 @@ def test_bad_inputs():
 class _FakeOffset:
     offset_s = 0.0
     uncertainty_s = 0.0
+
+
+def test_latency_spread_is_robust_to_one_window():
+    from xrlab.xr_measures import LatencyWindows
+
+    off = np.array([0.010, 0.011, 0.009, 0.010, 0.012, 0.008, 0.090, np.nan])
+    unc = np.array([0.001] * 6 + [0.02, np.nan])
+    L = LatencyWindows(np.arange(8.0), off, unc, 0.010, 0.001, None)
+    assert L.usable().sum() == 7 and L.usable(0.005).sum() == 6
+    assert L.spread_s(0.005) == pytest.approx(1.4826 * 0.001, rel=1e-9)
+    assert L.spread_s() < 0.003                       # the 90 ms window barely moves it
+    assert np.isnan(LatencyWindows(np.arange(2.0), off[:2], unc[:2], 0.0, 0.0, None).spread_s())

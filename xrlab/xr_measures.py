@@ -400,6 +400,22 @@ class LatencyWindows:
         """Absolute latency per window, seconds (needs ``clock_offset_s``; else None)."""
         return None if self.clock_offset_s is None else self.clock_offset_s - self.offset_s
 
+    def usable(self, max_uncertainty_s=None):
+        """Windows with an estimate (and an uncertainty ``<= max_uncertainty_s`` if given)."""
+        ok = np.isfinite(self.offset_s)
+        if max_uncertainty_s is not None:
+            ok &= self.uncertainty_s <= max_uncertainty_s
+        return ok
+
+    def spread_s(self, max_uncertainty_s=None):
+        """Robust spread of the varying part over the usable windows, seconds: ``1.4826 x`` the
+        median absolute deviation of :attr:`lag_s` (one outlying window does not dominate it;
+        ``nan`` with fewer than 3 windows)."""
+        v = self.lag_s[self.usable(max_uncertainty_s)]
+        if len(v) < 3:
+            return math.nan
+        return float(1.4826 * np.median(np.abs(v - np.median(v))))
+
 
 def windowed_latency(ref, dev, *, window_s=10.0, step_s=None, max_lag_s=0.1, clock_offset_s=None,
                      constant=None, max_offset=None, **offset_kw):
