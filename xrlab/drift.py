@@ -42,13 +42,15 @@ scripts multiply by 57.3).
   rpg scales the estimate's relative translations by the Sim(3) scale and ignores the rigid part
   of the alignment: pass ``est`` Sim(3)-aligned (:func:`xrlab.align.align`) for the same numbers.
 
-Room-scale lengths (:data:`ROOM_LENGTHS_M`): KITTI's 100-800 m are car drives. A headset in a
-room covers a few metres per segment of motion: the paper's trials walk in a 6 x 6 m room
-(patrol: 3.5 m legs; shift: +-0.8 m; inspect: a 1.3 m-radius semicircle, ~4 m; rotate: a
-standing user, centimetres of translation), about 60 s each, so a trial has some 10-60 m of
-head path. ``0.5, 1, 2, 3, 5`` m spans one side-step to a patrol leg and a bit more, each
-length giving many segments per trial, and stays within a leg or two so the drift is that of
-continuous tracking. Lengths are always a parameter.
+Room-scale lengths (:data:`ROOM_LENGTHS_M`): KITTI's 100-800 m are car drives. The paper's
+trials (§4.1) are walked in a 6 x 6 m mocap room: patrol (side to side with U-turns), lateral
+shift, a semicircle around a table (inspect) and head rotation while standing. xrlab's
+simulator of that protocol (:mod:`xrlab.sim.motion`: 3.5 m patrol legs, +-0.8 m shifts, a
+1.3 m-radius semicircle) gives 31-60 m of head path per 60 s walking trial and under 1 m for
+rotate. ``0.5, 1, 2, 3, 5`` m spans one side-step to a patrol leg and a bit more, so every
+length has many segments per trial and a segment stays within one or two legs (the drift of
+continuous tracking, not of the whole trial). A trial shorter than a length simply gives no
+segment of it; lengths are always a parameter.
 
 Units: metres, radians inside; the summary is in % and deg/m.
 """
