@@ -98,3 +98,9 @@ def test_bad_options_exit_2_with_one_message(capsys, kitti_files, argv, msg):
 def test_missing_file(capsys, kitti_files, tmp_path):
     code, out, err = run(capsys, "drift", tmp_path / "nope.txt", kitti_files[1])
     assert code == 2 and "not found" in err
+
+
+def test_room_word_with_rpg_means_room_lengths(capsys, kitti_files):
+    gt, est = kitti_files
+    code, out, _ = run(capsys, "drift", gt, est, "--method", "rpg", "--gravity-axis", "z", "--lengths", "room", "--json")
+    assert code == 0 and list(json.loads(out)["lengths"]) == ["0.5", "1", "2", "3", "5"]

@@ -42,6 +42,12 @@ scripts multiply by 57.3).
   rpg scales the estimate's relative translations by the Sim(3) scale and ignores the rigid part
   of the alignment: pass ``est`` Sim(3)-aligned (:func:`xrlab.align.align`) for the same numbers.
 
+trajectopy's metre-based RPE is of the same family (KITTI's error formulas on
+``inv(dG) dP``) but divides by each pair's *actual* reference path length, takes as end the
+first pose whose path is ``>=`` the target (``searchsorted``, left) and chains consecutive pairs
+unless all pairs are asked for; rpg and KITTI divide by the nominal ``L``. OpenVINS' ov_eval
+computes relative errors over segment lengths hard-coded in its binaries (8-40 m).
+
 Room-scale lengths (:data:`ROOM_LENGTHS_M`): KITTI's 100-800 m are car drives. The paper's
 trials (§4.1) are walked in a 6 x 6 m mocap room: patrol (side to side with U-turns), lateral
 shift, a semicircle around a table (inspect) and head rotation while standing. xrlab's

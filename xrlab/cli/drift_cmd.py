@@ -31,9 +31,9 @@ def register(subparsers):
                               description="Drift over path length: KITTI's segment measure or rpg's "
                                           "sub-trajectory variant.")
     _inputs(p)
-    p.add_argument("--lengths", default="room", metavar="L1,L2,...",
-                   help="segment lengths in metres, comma separated; 'room' = 0.5,1,2,3,5 (default), "
-                        "'kitti' = 100,200,...,800; with --method rpg the default is 10-50%% of the path")
+    p.add_argument("--lengths", default=None, metavar="L1,L2,...",
+                   help="segment lengths in metres, comma separated; 'room' = 0.5,1,2,3,5 (the default for "
+                        "--method kitti), 'kitti' = 100,200,...,800; --method rpg defaults to 10-50%% of the path")
     p.add_argument("--step-frames", default=None, metavar="N",
                    help="a segment starts every N-th pose (KITTI: 10, the default; --method kitti only)")
     p.add_argument("--method", default="kitti", choices=METHODS,
@@ -83,13 +83,13 @@ def _compute(args):
     """Validate the options, read and associate, and compute; returns (result, labels)."""
     from ..drift import segment_drift, subtrajectory_drift
 
-    explicit = args.lengths.strip().lower() != "room"
+    explicit = args.lengths is not None
     if args.method == "rpg":
         if args.step_frames is not None:
             raise XrlabError("--step-frames applies to --method kitti only (rpg starts at every pose)")
         if args.float32:
             raise XrlabError("--float32 applies to --method kitti only")
-    lengths, labels = _parse_lengths(args.lengths)
+    lengths, labels = _parse_lengths("room" if args.lengths is None else args.lengths)
     step = 10 if args.step_frames is None else _parse_step(args.step_frames)
     r, e = _prepare(args)
     if args.method == "rpg":
