@@ -19,7 +19,10 @@ error pose of the segment's relative motion.
 
 ``dtype="float32"`` reproduces the devkit's single precision (path distances accumulated in
 float, the ``>`` test in float, the error formulas in float on the double-precision error
-pose); the default ``float64`` does everything in double. Differences from the devkit: the
+pose); the default ``float64`` does everything in double. Single precision matters at room
+scale: ``acos`` of a float near 1 resolves angles of about 3.5e-4 rad only, 0.04 deg/m on a
+0.5 m segment (measured: float32 and float64 r_err differ by up to 9e-4 rad/m on 0.5-5 m
+segments), so use float64 for headsets and float32 to reproduce a KITTI table. Differences from the devkit: the
 per-length means are reported for every length with its count ``n`` (the devkit's plots drop
 lengths with fewer than 3 segments), and degrees are ``180 / pi`` (the devkit's gnuplot
 scripts multiply by 57.3).
