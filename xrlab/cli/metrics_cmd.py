@@ -23,6 +23,7 @@ import sys
 
 from ..errors import XrlabError
 from ..io.detect import TRAJECTORY_FORMATS
+from ._outputs import add_output_options, save_outputs
 
 #: trajectory formats the two commands do not offer
 _NOT_SCORED = ("euroc-leica", "orb-log")
@@ -59,10 +60,12 @@ def register(subparsers):
     pa = subparsers.add_parser("ape", help="absolute pose error of EST against REF",
                                description="Absolute pose error (evo_ape semantics).")
     _common(pa)
+    add_output_options(pa)
     pa.set_defaults(func=run_ape)
     pr = subparsers.add_parser("rpe", help="relative pose error of EST against REF",
                                description="Relative pose error (evo_rpe semantics).")
     _common(pr)
+    add_output_options(pr)
     pr.add_argument("--delta", type=float, default=1.0, metavar="D",
                     help="pair spacing in --delta-unit (default: 1)")
     pr.add_argument("--delta-unit", default="f", choices=DELTA_UNIT_CHOICES,
@@ -109,6 +112,7 @@ def _prepare(args):
         _say(f"association: {report.summary()}")
     if args.align != "none":
         e, res = align(e, r, args.align, gravity_axis=args.gravity_axis)
+        args.alignment = res  # for --save-results
         _say(f"alignment: {args.align} from {res.n_used} poses, scale {res.scale:.9g}, "
              f"fit rmse {res.rmse:.6g} m")
     return r, e
@@ -126,7 +130,9 @@ def run_ape(args):
     from ..metrics import ape
 
     r, e = _prepare(args)
-    return _emit(ape(r, e, args.relation), args)
+    res = ape(r, e, args.relation)
+    save_outputs(args, res, ref=r, est=e)
+    return _emit(res, args)
 
 
 def run_rpe(args):
@@ -142,4 +148,5 @@ def run_rpe(args):
               pairs_from_reference=args.pairs_from_reference, rel_delta_tol=args.rel_delta_tol)
     _say(f"pairs: {len(res)} ({'all' if args.all_pairs else 'consecutive'}, delta {delta} "
          f"{args.delta_unit}, chosen on the {'reference' if args.pairs_from_reference else 'estimate'})")
+    save_outputs(args, res, ref=r, est=e)
     return _emit(res, args)

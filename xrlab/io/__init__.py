@@ -33,7 +33,7 @@ from .orb import ORB_LOG_COLUMNS, OrbLog, read_orb_log, write_orb_log
 from .realsense import (camera_file_names, read_camera_list, read_realsense_imu, write_camera_list,
                         write_realsense_imu)
 from .report import LoadReport
-from .rosbag import bag_topics, read_bag
+from .rosbag import bag_topics, read_bag, read_bag_tf, write_bag
 from .tum import read_kitti, read_tum, read_vicon_csv, write_kitti, write_tum, write_vicon_csv
 from .xr_logs import (read_arkit_csv, read_unity_csv, read_unity_ticks, write_arkit_csv, write_unity_csv,
                       write_unity_ticks)
@@ -46,11 +46,11 @@ __all__ = [
     # per-format readers
     "read_tum", "read_vicon_csv", "read_kitti", "read_euroc_gt", "read_euroc_imu", "read_euroc_leica",
     "read_arkit_csv", "read_unity_csv", "read_unity_ticks", "read_named_csv", "read_realsense_imu",
-    "read_bag", "bag_topics",
+    "read_bag", "read_bag_tf", "bag_topics",
     # writers
     "write_tum", "write_vicon_csv", "write_kitti", "write_arkit_csv", "write_unity_csv", "write_unity_ticks",
     "write_euroc_gt", "write_euroc_imu", "write_realsense_imu", "write_camera_list", "camera_file_names",
-    "write_orb_log",
+    "write_orb_log", "write_bag",
     # dataset layout
     "discover", "recordings_table", "Recording",
 ]
