@@ -134,9 +134,9 @@ def trajectories_figure(trajs, *, ref=None, title=None):
         comp = [fig.add_subplot(gs[k, 1]) for k in range(3)]
         for k in (1, 2):
             comp[k].sharex(comp[0])
-        series = [(ref, dict(color="0.45", ls="--", lw=1.2), f"reference: {ref.name or 'reference'}")] if ref is not None else []
+        series = [(ref, dict(color="black", ls="--", lw=1.0, zorder=3), f"reference: {ref.name or 'reference'}")] if ref is not None else []
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-        series += [(tr, dict(color=colors[i % len(colors)], lw=1.0), tr.name or f"trajectory {i + 1}")
+        series += [(tr, dict(color=colors[i % len(colors)], lw=1.0, alpha=0.85), tr.name or f"trajectory {i + 1}")
                    for i, tr in enumerate(trajs)]
         for tr, style, name in series:
             top.plot(tr.positions[:, a], tr.positions[:, b], label=name, **style)
@@ -189,9 +189,12 @@ def results_figure(runs, *, kind="box", bounds=None, ylabel="error", title=None)
         fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(runs) + 2.5), 4.6))
         x = np.arange(1, len(runs) + 1)
         if kind == "box":
-            ax.boxplot(data, positions=x, widths=0.6, showfliers=True, flierprops={"markersize": 2})
+            ax.boxplot(data, positions=x, widths=0.6, showfliers=True, flierprops={"markersize": 2},
+                       medianprops={"color": "tab:orange"})
         else:
-            ax.violinplot(data, positions=x, widths=0.8, showmedians=True)
+            parts = ax.violinplot(data, positions=x, widths=0.8, showmedians=True)
+            parts["cmedians"].set_color("tab:blue")
+        ax.plot([], [], "-", color="tab:orange" if kind == "box" else "tab:blue", label="median (bar)")
         ax.plot(x, [d.mean() for d in data], "D", color="tab:red", ms=5, label="mean")
         ax.plot(x, [np.sqrt(np.mean(d ** 2)) for d in data], "^", color="tab:green", ms=5, label="rmse")
         ax.set_xticks(x, [f"{n}\n(n={d.size})" for n, d in zip(names, data)], fontsize=8)

@@ -22,6 +22,8 @@ SUBCOMMAND_MODULES = [
     "simulate_cmd",     # xrlab simulate
     "study_cmd",        # xrlab study
     "reproduce_cmd",    # xrlab reproduce
+    "traj_cmd",         # xrlab traj
+    "res_cmd",          # xrlab res
 ]
 
 
