@@ -250,6 +250,8 @@ def _json_member(z, path, name):
 
 def _array_member(z, path, name):
     data = z.read(name)
+    if not data.startswith((b"\x93NUMPY", b"PK\x03\x04")):  # np.load would try pickle on anything else
+        _refuse(path, name, "not a numpy .npy/.npz (no magic bytes)")
     try:
         a = np.load(io.BytesIO(data), allow_pickle=False)
     except ValueError as e:  # object arrays need pickle: refused
