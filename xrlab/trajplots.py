@@ -194,7 +194,7 @@ def results_figure(runs, *, kind="box", bounds=None, ylabel="error", title=None)
         else:
             parts = ax.violinplot(data, positions=x, widths=0.8, showmedians=True)
             parts["cmedians"].set_color("tab:blue")
-        ax.plot([], [], "-", color="tab:orange" if kind == "box" else "tab:blue", label="median (bar)")
+        ax.plot([], [], "-", color="tab:orange" if kind == "box" else "tab:blue", label="median")
         ax.plot(x, [d.mean() for d in data], "D", color="tab:red", ms=5, label="mean")
         ax.plot(x, [np.sqrt(np.mean(d ** 2)) for d in data], "^", color="tab:green", ms=5, label="rmse")
         ax.set_xticks(x, [f"{n}\n(n={d.size})" for n, d in zip(names, data)], fontsize=8)
