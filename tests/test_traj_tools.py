@@ -157,7 +157,8 @@ def _pose(rotvec, t):
 
 @pytest.fixture
 def tf_bag(tmp_path):
-    """A ROS 2 bag: /tf world->a and a->b at 20 Hz (one message holds both), /tf_static b->cam."""
+    """A ROS 2 bag: /tf world->a and a->b at 20 Hz (one message holds both), /tf_static b->cam,
+    and /marker (PointStamped)."""
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -176,6 +177,9 @@ def tf_bag(tmp_path):
         for k, s in enumerate(stamps):
             msg = TF(transforms=[_tf_msg(ts, int(s), "/world", "a", Twa[k]), _tf_msg(ts, int(s), "a", "b", Tab[k])])
             w.write(c, int(s), ts.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
+        # a late duplicate of stamp 5 with other values: refused, the first one is kept
+        late = TF(transforms=[_tf_msg(ts, int(stamps[5]), "world", "a", _pose([0, 0, 1], [9, 9, 9]))])
+        w.write(c, int(stamps[-1]) + 1, ts.serialize_cdr(late, "tf2_msgs/msg/TFMessage"))
         p = w.add_connection("/marker", "geometry_msgs/msg/PointStamped", typestore=ts)
         M = ts.types
         for k, s in enumerate(stamps[:5]):
@@ -192,7 +196,8 @@ def tf_bag(tmp_path):
 def test_tf_chain_equals_the_poses_written(tf_bag):
     path, t, Twa, Tab, Tbc = tf_bag
     wb, rep = io.read_with_report(path, parent_frame="world", child_frame="b")
-    assert len(wb) == 40 and rep.lines_total == 40 and rep.refused_total == 0
+    assert len(wb) == 40 and rep.refused == {"duplicate_timestamp": 1}
+    rep.check()  # every pose and refused transform counted once
     np.testing.assert_allclose(wb.timestamps, t, rtol=0, atol=1e-9)
     np.testing.assert_allclose(wb.poses(), Twa @ Tab, rtol=0, atol=1e-12)
     # one edge, the static one chained on, and an inverted chain (b seen from world's child a)

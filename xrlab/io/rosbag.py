@@ -215,12 +215,13 @@ def read_bag_tf(path, *, parent_frame, child_frame, topic="/tf", static_topic="/
     the latest static stamp. evo's ``/tf`` reader (``tf_cache``) instead samples a fixed grid
     (``tf_cache_lookup_frequency``, 10 Hz) between the bag start and the last common time;
     here no pose is invented between messages and none is dropped. Duplicate stamps on an
-    edge keep the first (counted as ``duplicate_stamp``).
+    edge keep the first (counted as ``duplicate_timestamp``).
 
     Returns
     -------
     (Trajectory, LoadReport)
-        Seconds, metres, xyzw; a "line" of the report is a pose of the output (a chain time).
+        Seconds, metres, xyzw; a "line" of the report is a pose of the output (a chain time) or
+        a refused duplicate transform.
     """
     from ..rotations import quat_from_matrix
     from ..trajectory import Trajectory
@@ -258,13 +259,14 @@ def read_bag_tf(path, *, parent_frame, child_frame, topic="/tf", static_topic="/
     path_c = [(parents[f], f) for f in up_c[:up_c.index(common)]]  # child side, child first
     path_p = [(parents[f], f) for f in up_p[:up_p.index(common)]]
     rep = LoadReport(path=str(p), format="bag", lines_total=0)
-    tracks = {}
+    tracks, n_dup = {}, 0
     for e in path_c + path_p:
         a = np.array(edges[e], dtype=np.float64).reshape(-1, 8)
         a = a[np.argsort(a[:, 0], kind="stable")]
         dup = np.concatenate([[False], np.diff(a[:, 0]) == 0])
         if dup.any():
-            rep.refuse("duplicate_stamp", count=int(dup.sum()))
+            n_dup += int(dup.sum())
+            rep.refuse("duplicate_timestamp", count=int(dup.sum()))
         a = a[~dup]
         if not np.isfinite(a).all():
             raise FormatError(p, None, f"edge {e[0]} -> {e[1]} has non-finite values")
@@ -292,10 +294,11 @@ def read_bag_tf(path, *, parent_frame, child_frame, topic="/tf", static_topic="/
         return T
 
     T = np.linalg.inv(down(path_p)) @ down(path_c)
-    rep.lines_total = n
+    rep.lines_total = n + n_dup  # the output poses and the duplicate transforms refused
     rep.notes.append(f"{topic}{' + ' + static_topic if any(e in static for e in tracks) else ''}: "
                      f"{parent_frame} -> {child_frame} through {common!r}, {len(tracks)} edge(s) "
-                     f"({len(dynamic)} dynamic); a 'line' is a pose at a stamp of a dynamic edge")
+                     f"({len(dynamic)} dynamic); a 'line' is a pose at a stamp of a dynamic edge "
+                     "or a refused duplicate transform")
     q = quat_from_matrix(T[:, :3, :3]) if n else np.zeros((0, 4))
     return make_trajectory(p, "bag", times, T[:, :3, 3], q, np.arange(1, n + 1), rep,
                            name=name or f"{parent_frame}->{child_frame}", frame=frame, on_bad_lines=on_bad_lines,
