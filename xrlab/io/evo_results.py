@@ -46,7 +46,7 @@ import numpy as np
 
 from ..errors import FormatError, XrlabError
 from ..rotations import quat_from_matrix
-from ..trajectory import Trajectory
+from ..trajectory import REPEATED_TIMESTAMPS_KEY, Trajectory
 from ._write import fmt_repr, open_for_write
 
 __all__ = ["EvoResult", "save_results", "load_results", "EVO_STAT_KEYS", "evo_title"]
@@ -228,7 +228,7 @@ def _take(traj, ids):
     # an RPE id list may repeat a pose (pose 0 is also an end pose when delta wraps); evo keeps it
     meta = dict(traj.meta)
     if len(ids) > 1 and np.any(np.diff(ids) <= 0):
-        meta["allow_repeated_timestamps"] = True
+        meta[REPEATED_TIMESTAMPS_KEY] = True
     return Trajectory(traj.timestamps[ids], traj.positions[ids], traj.orientations[ids], name=traj.name,
                       frame=traj.frame, meta=meta)
 
@@ -282,7 +282,7 @@ def _traj_member(z, path, name):
         if ncol == 8:
             # evo's RPE trajectories repeat pose 0 when it is also an end pose: allow it
             return Trajectory(a[:, 0], a[:, 1:4], a[:, 4:8], name=stem,
-                              meta={"allow_repeated_timestamps": True, "source": f"{path}:{name}"})
+                              meta={REPEATED_TIMESTAMPS_KEY: True, "source": f"{path}:{name}"})
         M = a.reshape(-1, 3, 4)
         return Trajectory(np.arange(len(a), dtype=np.float64), M[:, :, 3], quat_from_matrix(M[:, :, :3]),
                           name=stem, meta={"time_is_index": True, "source": f"{path}:{name}"})
