@@ -228,6 +228,8 @@ def test_traj_reads_tf_from_the_cli(tf_bag, capsys):
     assert main(["traj", str(tf_bag[0]), "--tf", "world,b", "--json"]) == 0
     f = json.loads(capsys.readouterr().out)
     assert f["n"] == 40 and f["name"] == "world->b"
+    assert main(["traj", str(tf_bag[0]), "--topic", "/marker", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n"] == 5
 
 
 # --------------------------------------------------------------------------- figures
@@ -306,7 +308,8 @@ BAD = [
     (["traj", "{a}", "--align", "se3"], "give --ref"),
     (["traj", "{a}", "--gap-factor", "-1"], "positive"),
     (["traj", "{a}", "--tf", "world"], "PARENT,CHILD"),
-    (["traj", "{a}", "--tf", "world,b"], "reads a bag"),
+    (["traj", "{a}", "--tf", "world,b"], "is for bags"),
+    (["traj", "{a}", "--topic", "/pose"], "is for bags"),
     (["traj", "{tmp}/missing.tum"], "not found"),
     (["traj", "{a}", "--convert", "tum", "--out", "{a}"], "is a file"),
 ]

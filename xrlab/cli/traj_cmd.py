@@ -70,6 +70,8 @@ def register(subparsers):
     p.add_argument("files", metavar="FILE", nargs="+", help="trajectory files (any format xrlab reads)")
     p.add_argument("--format", default="auto", choices=FORMAT_CHOICES, metavar="F",
                    help=f"format of the FILEs and REF: {', '.join(FORMAT_CHOICES)} (default: auto)")
+    p.add_argument("--topic", default=None, metavar="T",
+                   help="for bags: the pose topic (default: the only one), or the /tf topic with --tf")
     p.add_argument("--tf", type=_frames, default=None, metavar="PARENT,CHILD",
                    help="for bags: read the /tf transform of CHILD in PARENT (chained, /tf_static included)")
     p.add_argument("--ref", metavar="REF", default=None, help="reference trajectory drawn with the others")
@@ -128,12 +130,14 @@ def _read(path, args, label):
     opts = {}
     if args.tf is not None:
         opts = {"parent_frame": args.tf[0], "child_frame": args.tf[1]}
+    if args.topic is not None:
+        opts["topic"] = args.topic
     fmt = args.format
     if opts:
         if fmt == "auto":
             fmt = io.detect_format(path)[0]
         if fmt != "bag":
-            raise XrlabError(f"--tf reads a bag's transform tree; {path} is {fmt}")
+            raise XrlabError(f"--{'tf' if args.tf else 'topic'} is for bags; {path} is {fmt}")
     traj, rep = io.read_with_report(path, fmt, **opts)
     _say(f"{label}: {path}: format {traj.meta.get('format')} ({traj.meta.get('format_reason', '')}); "
          f"{len(traj)} poses")
