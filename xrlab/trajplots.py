@@ -78,7 +78,8 @@ def error_figure(ref, est, result, *, bounds=None, title=None):
             ax.plot(est.positions[:, a], est.positions[:, b], "-", color="0.8", lw=0.8, zorder=1)
             pos = est.positions[np.asarray(j, dtype=np.int64)]
             sc = ax.scatter(pos[:, a], pos[:, b], c=err, cmap="viridis", vmin=lo, vmax=hi, s=7 if err.size > 300 else 24, zorder=3,
-                            label=f"estimate: {est.name or 'estimate'}")
+                            label=f"estimate: {est.name or 'estimate'}"
+                                  + (" (pair end poses)" if kind == "RPE" else ""))
             ax.plot(*est.positions[0, [a, b]], "o", color="black", ms=6, label="start", zorder=4)
             cb = fig.colorbar(sc, ax=ax)
             cb.set_label(label)
