@@ -60,7 +60,7 @@ def _say(msg):
     print(msg, file=sys.stderr)
 
 
-def save_outputs(args, result, *, ref=None, est=None, alignment=None):
+def save_outputs(args, result, *, ref=None, est=None, alignment=None, title=None):
     """Write what the output options ask for; says each file on stderr.
 
     Parameters
@@ -74,6 +74,8 @@ def save_outputs(args, result, *, ref=None, est=None, alignment=None):
         The associated (and aligned) trajectories the result was computed on.
     alignment : AlignmentResult, optional
         Default: ``args.alignment`` when the command stored it.
+    title : str, optional
+        The zip's title (default: evo's title of the APE/RPE metric, :func:`~xrlab.io.evo_results.evo_title`).
     """
     zip_path = getattr(args, "save_results", None)
     png = getattr(args, "save_plot", None)
@@ -85,7 +87,10 @@ def save_outputs(args, result, *, ref=None, est=None, alignment=None):
     if zip_path:
         from ..io.evo_results import save_results
 
-        _say(f"results: {save_results(zip_path, result, ref=ref, est=est, alignment=alignment)}")
+        # evo's per-error trajectory members exist for APE (every pose) and RPE (pairs' end
+        # poses); any other result (drift segments) is stored as errors + timestamps only
+        per_pose = getattr(result, "kind", None) in ("ape", "rpe")
+        _say(f"results: {save_results(zip_path, result, ref=ref if per_pose else None, est=est if per_pose else None, alignment=alignment, title=title)}")
     if png:
         import matplotlib
 
@@ -95,7 +100,7 @@ def save_outputs(args, result, *, ref=None, est=None, alignment=None):
         from ..plots import savefig
         from ..trajplots import error_figure
 
-        fig = error_figure(ref, est, result, bounds=bounds)
+        fig = error_figure(ref, est, result, bounds=bounds, title=title)
         try:
             _say(f"plot: {savefig(fig, png)}")
         finally:

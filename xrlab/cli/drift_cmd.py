@@ -20,7 +20,10 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
+
 from ..errors import XrlabError
+from ._outputs import add_output_options, save_outputs
 from .metrics_cmd import _inputs, _prepare, _say
 
 METHODS = ("kitti", "rpg")
@@ -43,6 +46,7 @@ def register(subparsers):
                    help="the devkit's single precision (--method kitti only)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with n, t_err_pct, r_err_deg_per_m and per-length values")
+    add_output_options(p)
     p.set_defaults(func=run_drift)
 
 
@@ -101,13 +105,39 @@ def _compute(args):
         res = segment_drift(r, e, lengths=lengths, step_frames=step,
                             dtype="float32" if args.float32 else "float64")
     _say(f"segments: {len(res)} ({res.method}; reference path {res.info['path_length_m']:.4g} m)")
-    return res, labels
+    return res, labels, r, e
 
 
-def _emit(res, labels, args):
+def as_metric_result(res, ref, est):
+    """The per-segment translational drift ``t_err`` (in %) as a :class:`~xrlab.metrics.MetricResult`.
+
+    What ``--save-results`` (evo's zip: ``error_array`` = t_err % per segment, ``timestamps`` =
+    the segment's end stamp on EST) and ``--save-plot`` (each segment's error at its end pose)
+    write, in time order; ``pairs`` are the segments' ``(first, last)`` pose indices.
+    """
+    from ..metrics import MetricResult, statistics
+
+    # segments in time order (by end pose, then start), not grouped by length: the zip's
+    # timestamps and the plot's over-time panel then run forward
+    order = np.lexsort((np.asarray(res.first), np.asarray(res.last)))
+    err = 100.0 * np.asarray(res.t_err, dtype=np.float64)[order]
+    last = np.asarray(res.last, dtype=np.int64)[order]
+    first = np.asarray(res.first, dtype=np.int64)[order]
+    info = {"relation": "t_err", "unit": "%", "ref_name": ref.name, "est_name": est.name,
+            "method": res.method, "lengths_m": ",".join(f"{v:g}" for v in res.lengths)}
+    return MetricResult("drift", err, statistics(err), ref.timestamps[last], est.timestamps[last],
+                        np.column_stack([first, last]), info)
+
+
+def _emit(res, labels, args, ref, est):
     summary = res.summary(labels)
-    # t14-tools: --save-results FILE.zip / --save-plot FILE.png hook in here through the shared
-    # helper (the per-segment values are res.to_frame(); the statistics are `summary`).
+    if getattr(args, "save_results", None) or getattr(args, "save_plot", None):
+        if len(res) == 0:
+            raise XrlabError("no segment to save or plot: the reference path is shorter than every length "
+                             "(give shorter --lengths)")
+        title = (f"drift t_err (%) over {res.method} segments of "
+                 f"{', '.join(labels)} m\n{args.align} alignment")
+        save_outputs(args, as_metric_result(res, ref, est), ref=ref, est=est, title=title)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -124,5 +154,5 @@ def _fmt(v, unit):
 
 
 def run_drift(args):
-    res, labels = _compute(args)
-    return _emit(res, labels, args)
+    res, labels, ref, est = _compute(args)
+    return _emit(res, labels, args, ref, est)
