@@ -103,7 +103,6 @@ def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
     # over 1-second windows the AVP-derived truth reproduces RPE better than APE (paper: R² 0.830
     # vs 0.387); per timestamp the two are close on short simulated runs (see notebook 09)
     assert t.loc[("RPE", "window"), "r2_regression"] > t.loc[("APE", "window"), "r2_regression"]
-    assert res["closest_granularity"] in {"timestamp", "window", "trajectory"}
     # the rig is rigid: the per-recording mocap estimates of the AVP-to-target transform agree
     for sp in res["rig"]["per_recording"]:
         assert max(sp["translation_std_m"]) < 0.002 and sp["rotation_std_deg"] < 0.5

@@ -15,11 +15,18 @@ transform ``T_avp,target`` comes from a calibration on the rig:
 ``method="devices"``
     from the two device trajectories alone (:func:`xrlab.calib.calibrate_devices`, no motion
     capture: what a lab without one would do), on the case-study recording named by
-    ``calibration_recording`` (default the rotate one).
+    ``calibration_recording`` (default the rotate one);
+``method="authors"``
+    the authors' fixed, translation-only offset (``get_traj_from_avpgt``:
+    :data:`xrlab.extrinsics.AUTHORS_AVP_TO_XR2U_M`, metres in the AVP's right-handed device
+    axes; rotation identity), as their analysis applied it.
 
 The paper reports R^2 = 0.830 (RPE) and 0.387 (APE) without saying at which granularity; we
-compute per timestamp, per 1-second window and per trajectory, and both R^2 definitions of
-:mod:`xrlab.stats` (regression line; identity line).
+compute per timestamp, per 1-second window and per trajectory, both R^2 definitions of
+:mod:`xrlab.stats` (regression line; identity line), and a 95 % interval of the regression R^2
+(the square of :func:`xrlab.stats.correlate`'s block-bootstrap interval of r, blocks within each
+recording; per trajectory, with four independent points, its Fisher interval). No granularity
+is singled out: every one is reported.
 """
 
 from __future__ import annotations
@@ -32,11 +39,16 @@ import pandas as pd
 from . import io as _io
 from . import paper as _paper
 from .errors import XrlabError
-from .extrinsics import ensure_calibration
+from .extrinsics import AUTHORS_AVP_TO_XR2U_M, ensure_calibration
 from .rotations import invert_poses, nearest_rotation
 from .study import AUTHORS, WAYS, _load_device, read_device, score_trajectory
 
-__all__ = ["rig_transform_from_mocap", "avp_derived_truth", "case_study_errors", "agreement_table", "run_case_study"]
+__all__ = ["rig_transform_from_mocap", "avp_derived_truth", "case_study_errors", "agreement_table", "run_case_study",
+           "MAPPINGS", "r2_interval", "per_motion_means"]
+
+#: the two AVP -> target mappings the case-study notebook compares: the mocap rig transform and
+#: the authors' fixed translation
+MAPPINGS = ("mocap", "authors")
 
 
 def _mean_pose(T):
@@ -144,8 +156,13 @@ def case_study_errors(root, *, target="XR2U", settings=AUTHORS, method="mocap", 
         T_rig = np.asarray(cal.extrinsic)
         rig = {"method": "devices", "recording": pick, "T_avp_target": T_rig.tolist(),
                "residual_rmse_m": float(cal.residual_rmse_m)}
+    elif method == "authors":
+        T_rig = np.eye(4)
+        T_rig[:3, 3] = AUTHORS_AVP_TO_XR2U_M
+        rig = {"method": "authors", "T_avp_target": T_rig.tolist(),
+               "note": "get_traj_from_avpgt: fixed translation in the AVP's device axes, rotation identity"}
     else:
-        raise XrlabError(f"method must be 'mocap' or 'devices', got {method!r}")
+        raise XrlabError(f"method must be 'mocap', 'devices' or 'authors', got {method!r}")
     frames = []
     for name, (rec, (_ga, _gt, avp, tgt, truth_mocap)) in sorted(loaded.items()):
         truth_avp = avp_derived_truth(avp, T_rig)
@@ -182,18 +199,46 @@ def _paired(errors, metric, granularity, window_s=1.0, tolerance_s=0.02):
     return pd.concat(rows, ignore_index=True)
 
 
-def agreement_table(errors, *, granularities=("timestamp", "window", "trajectory"), window_s=1.0):
-    """R^2 (regression and identity), Pearson r, Bland-Altman bias and limits, for APE and RPE at
-    each granularity, beside the paper's R^2.
+def r2_interval(x, y, *, groups=None, block_bootstrap=True, n_boot=1000, alpha=0.05, seed=0):
+    """The regression R^2 (= r^2) of paired values with a ``1 - alpha`` interval.
+
+    The interval is the square of :func:`xrlab.stats.correlate`'s interval of Pearson r (block
+    bootstrap-t within ``groups``, or Fisher with the effective sample size when
+    ``block_bootstrap`` is False, for independent points, Fisher with n): r -> r^2 is monotone on each side of 0, so an interval of r that
+    contains 0 gives ``[0, max(lo^2, hi^2)]``. Returns ``(r2, low, high)``; NaN where
+    ``correlate`` gives no interval (fewer than 4 pairs).
+    """
+    from .stats import correlate, fisher_ci
+
+    res = correlate(x, y, block_bootstrap=block_bootstrap, n_boot=n_boot, alpha=alpha, seed=seed, groups=groups)
+    lo, hi = res.ci_low, res.ci_high
+    if not block_bootstrap and np.isfinite(res.r) and res.n >= 4:  # independent points: Fisher with n
+        lo, hi = fisher_ci(res.r, res.n, alpha)
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return res.r ** 2, np.nan, np.nan
+    if lo >= 0:
+        return res.r ** 2, lo ** 2, hi ** 2
+    if hi <= 0:
+        return res.r ** 2, hi ** 2, lo ** 2
+    return res.r ** 2, 0.0, max(lo ** 2, hi ** 2)
+
+
+def agreement_table(errors, *, granularities=("timestamp", "window", "trajectory"), window_s=1.0, n_boot=1000):
+    """R^2 (regression, with its 95 % interval, and identity), Pearson r, Bland-Altman bias and
+    limits, for APE and RPE at each granularity, beside the paper's R^2.
+
+    The interval (:func:`r2_interval`) is a block bootstrap over time within each recording per
+    timestamp and per window; per trajectory (one point per recording, independent) Fisher's.
 
     Returns
     -------
     table : pandas.DataFrame
-        ``metric granularity n r2_regression r2_identity r bias_cm loa_low_cm loa_high_cm paper_r2``.
+        ``metric granularity n r2_regression r2_ci_low r2_ci_high r2_identity r bias_cm
+        loa_low_cm loa_high_cm paper_r2``.
     paired : dict[(metric, granularity), DataFrame]
         The paired values behind each row (for the agreement plots).
     """
-    from .stats import bland_altman, r2_identity, r2_regression
+    from .stats import bland_altman, r2_identity
 
     out, paired = [], {}
     for metric in ("RPE", "APE"):
@@ -202,8 +247,11 @@ def agreement_table(errors, *, granularities=("timestamp", "window", "trajectory
             paired[(metric, gran)] = p
             x, y = p["mocap_m"].to_numpy(), p["avp_m"].to_numpy()
             ba = bland_altman(y, x)
+            r2, lo, hi = r2_interval(x, y, groups=None if gran == "trajectory" else p["recording"].to_numpy(),
+                                     block_bootstrap=gran != "trajectory", n_boot=n_boot)
             out.append({"metric": metric, "granularity": gran, "n": len(p),
-                        "r2_regression": float(r2_regression(y, x)), "r2_identity": float(r2_identity(x, y)),
+                        "r2_regression": float(r2), "r2_ci_low": float(lo), "r2_ci_high": float(hi),
+                        "r2_identity": float(r2_identity(x, y)),
                         "r": float(np.corrcoef(x, y)[0, 1]) if len(p) > 2 else np.nan,
                         "bias_cm": 100 * float(ba["bias"]), "loa_low_cm": 100 * float(ba["loa_low"]),
                         "loa_high_cm": 100 * float(ba["loa_high"]),
@@ -211,11 +259,47 @@ def agreement_table(errors, *, granularities=("timestamp", "window", "trajectory
     return pd.DataFrame(out), paired
 
 
-def run_case_study(root, *, target="XR2U", way="authors", method="mocap"):
-    """Everything the case-study notebook shows: errors, the agreement table, the rig transform,
-    and which granularity reproduces the paper's R^2 more closely (smallest total |delta R^2|)."""
-    errors, rig = case_study_errors(root, target=target, settings=WAYS[way], method=method)
-    table, paired = agreement_table(errors)
-    d = table.assign(delta=(table["r2_regression"] - table["paper_r2"]).abs()).groupby("granularity")["delta"].sum()
-    return {"errors": errors, "table": table, "paired": paired, "rig": rig,
-            "closest_granularity": str(d.idxmin())}
+def per_motion_means(errors):
+    """Mean error per motion, metric and reference (cm), motions in the paper's order:
+    ``motion metric mocap_cm avp_cm avp_minus_mocap_pct`` (negative: the AVP-derived truth
+    understates the error)."""
+    m = errors.groupby(["motion", "metric", "source"])["value_m"].mean().unstack("source") * 100
+    m = m.rename(columns={"avp": "avp_cm", "mocap": "mocap_cm"}).reset_index()
+    m["avp_minus_mocap_pct"] = 100 * (m["avp_cm"] - m["mocap_cm"]) / m["mocap_cm"]
+    order = {mo: i for i, mo in enumerate(_paper.MOTIONS)}
+    m = m.assign(_o=m["motion"].map(order)).sort_values(["metric", "_o"]).drop(columns="_o")
+    return m.reset_index(drop=True)[["motion", "metric", "mocap_cm", "avp_cm", "avp_minus_mocap_pct"]]
+
+
+def run_case_study(root, *, target="XR2U", way="authors", method="mocap", mappings=None, n_boot=1000):
+    """Everything the case-study notebook shows, for each AVP -> target mapping.
+
+    Parameters
+    ----------
+    method : str
+        The mapping whose errors and paired values are returned (``errors``, ``paired``, ``rig``).
+    mappings : sequence of str, optional
+        The mappings whose agreement tables are stacked in ``table`` (column ``mapping``);
+        default ``method`` first, then the others of :data:`MAPPINGS`.
+
+    Returns
+    -------
+    dict
+        ``errors, table, paired, rig`` for ``method`` (``table`` with a ``mapping`` column);
+        ``tables`` (mapping -> agreement table), ``rigs`` (mapping -> rig dict), ``all_tables``
+        (every mapping's, stacked), ``per_motion`` (per mapping, :func:`per_motion_means`,
+        stacked with ``mapping``).
+    """
+    order = list(dict.fromkeys([method] + list(mappings if mappings is not None else MAPPINGS)))
+    out = {"tables": {}, "rigs": {}}
+    per_motion = []
+    for mapping in order:
+        errors, rig = case_study_errors(root, target=target, settings=WAYS[way], method=mapping)
+        table, paired = agreement_table(errors, n_boot=n_boot)
+        out["tables"][mapping], out["rigs"][mapping] = table.assign(mapping=mapping), rig
+        per_motion.append(per_motion_means(errors).assign(mapping=mapping))
+        if mapping == method:
+            out.update(errors=errors, paired=paired, rig=rig, table=out["tables"][mapping])
+    out["all_tables"] = pd.concat(list(out["tables"].values()), ignore_index=True)
+    out["per_motion"] = pd.concat(per_motion, ignore_index=True)
+    return out
