@@ -32,6 +32,7 @@ constant / accessor                     source
 :data:`DEVICE_NAMES`,                   paper sec. 4.4 (abbreviations); the authors' file names:
 :data:`AUTHOR_NAMES`                    reference-testbed sec. 1.7, 1.8, 3.6
 :data:`PROTOCOL`                        paper sec. 3 - 4 and reference-testbed sec. 4
+:data:`SDK_API`, :func:`sdk_api`        paper Table ``tab: XR-SDK-API-for-estimated-pose`` (sec. 3.2)
 ======================================  ================================================================
 
 Units
@@ -75,7 +76,7 @@ __all__ = [
     # numbers
     "OVERALL_CM", "OVERALL_NOTEBOOK_CM", "PER_SCENARIO_CM", "QuotedChange", "QUOTED_CHANGES",
     "QUOTED_COUNTS", "CORRELATION_FEATURES", "AVP_POOLED_R", "CASE_STUDY", "AR_TOLERANCE_M",
-    "VR_TOLERANCE_M", "TOLERANCES", "DEVICE_SPECS", "PROTOCOL",
+    "VR_TOLERANCE_M", "TOLERANCES", "DEVICE_SPECS", "PROTOCOL", "SDK_API", "sdk_api",
     # accessors
     "overall_table", "per_scenario_table", "quoted_changes", "quoted_counts", "correlation_signs",
     "tolerances", "device_specs", "experiment_settings",
@@ -837,3 +838,25 @@ def compare_with_paper(run, paper=None, *, on=None, value="value_cm") -> pd.Data
     with np.errstate(divide="ignore", invalid="ignore"):
         merged["ratio"] = merged["run_cm"] / merged["paper_cm"]
     return merged
+
+
+#: paper Table ``tab: XR-SDK-API-for-estimated-pose``: per headset, the SDK and the pose-anchor
+#: call its logging app makes at the display rate (sec. 3.2), and the log convention that follows
+#: (visionOS/ARKit: right-handed, y up; Unity: left-handed, y up). MQ3: the centre eye anchor,
+#: between the left and right eye anchors (the table's footnote).
+SDK_API = {
+    "AVP": {"sdk": "visionOS on Xcode",
+            "api": "worldTracking.queryDeviceAnchor(atTimestamp: CACurrentMediaTime()).originFromAnchorTransform",
+            "log_frame": "arkit"},
+    "HL2": {"sdk": "Win10 SDK on Unity", "api": "Camera.main.transform.position / .rotation", "log_frame": "unity"},
+    "ML2": {"sdk": "OpenXR on Unity", "api": "InputAction(binding: \"/devicePosition\"), (\"/deviceRotation\")",
+            "log_frame": "unity"},
+    "MQ3": {"sdk": "Oculus XR Plugin on Unity", "api": "OVRCameraRig.centerEyeAnchor.position / .rotation",
+            "log_frame": "unity"},
+    "XR2U": {"sdk": "NRSDK on Unity", "api": "NRFrame.HeadPose.position / .rotation", "log_frame": "unity"},
+}
+
+
+def sdk_api() -> pd.DataFrame:
+    """Table ``tab: XR-SDK-API-for-estimated-pose``: ``device, device_name, sdk, api, log_frame``."""
+    return pd.DataFrame([{"device": d, "device_name": DEVICE_NAMES[d], **v} for d, v in SDK_API.items()])

@@ -54,6 +54,8 @@ __all__ = [
     "trajectory_error_plot",
     "tolerance_plot",
     "savefig",
+    "frame_pair",
+    "r2_intervals",
 ]
 
 _PALETTE = sns.color_palette("colorblind", 10)
@@ -666,3 +668,75 @@ def savefig(fig, path, *, dpi=150):
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi, bbox_inches="tight", format="png")
     return path
+
+
+def frame_pair(images, titles, *, title=None):
+    """Camera frames side by side (paper Fig. ``fig:VisualPattern``: a featureless and a
+    feature-rich frame).
+
+    Parameters
+    ----------
+    images : sequence of array_like (H, W) or paths to PNG files
+        Grey-level frames (0-255 or 0-1); paths are read with ``matplotlib.image.imread``.
+    titles : sequence of str
+        One per frame (e.g. the environment, the recording and the frame's time).
+    """
+    import matplotlib.image as mpimg
+
+    _style()
+    frames = [mpimg.imread(str(im)) if not hasattr(im, "shape") else np.asarray(im) for im in images]
+    if not frames:
+        raise XrlabError("frame_pair: no frame")
+    fig, axes = plt.subplots(1, len(frames), figsize=(4.6 * len(frames), 3.9), squeeze=False)
+    for ax, im, t in zip(axes[0], frames, titles):
+        h, w = im.shape[:2]
+        vmax = 255 if im.max() > 1.0 else 1.0
+        ax.imshow(im, cmap="gray", vmin=0, vmax=vmax, extent=(0, w, h, 0))
+        ax.set_xlabel("x (px)")
+        ax.set_ylabel("y (px)")
+        ax.set_title(t, fontsize=9)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def r2_intervals(table, *, paper_r2=None, title=None):
+    """The case study's R² per granularity and mapping with their 95 % intervals, beside the
+    paper's R² (dashed lines).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        ``mapping metric granularity r2_regression r2_ci_low r2_ci_high`` (rows of
+        :func:`xrlab.casestudy.agreement_table` with a ``mapping`` column).
+    paper_r2 : dict, optional
+        ``metric -> R²`` (default :data:`xrlab.paper.CASE_STUDY` ``["r2"]``).
+    """
+    _style()
+    _require(table, ["mapping", "metric", "granularity", "r2_regression", "r2_ci_low", "r2_ci_high"], "r2_intervals")
+    paper_r2 = _paper.CASE_STUDY["r2"] if paper_r2 is None else paper_r2
+    metrics = [m for m in ("RPE", "APE") if m in set(table["metric"])]
+    grans = list(dict.fromkeys(table["granularity"]))
+    mappings = list(dict.fromkeys(table["mapping"]))
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.8), sharey=True, squeeze=False)
+    width = 0.8 / max(len(mappings), 1)
+    for ax, metric in zip(axes[0], metrics):
+        for i, mp in enumerate(mappings):
+            g = table[(table["metric"] == metric) & (table["mapping"] == mp)].set_index("granularity").reindex(grans)
+            x = np.arange(len(grans)) + (i - (len(mappings) - 1) / 2) * width
+            y = g["r2_regression"].to_numpy(float)
+            lo = np.nan_to_num(y - g["r2_ci_low"].to_numpy(float), nan=0.0)
+            hi = np.nan_to_num(g["r2_ci_high"].to_numpy(float) - y, nan=0.0)
+            ax.errorbar(x, y, yerr=[lo, hi], fmt="o", capsize=4, label=f"{mp} mapping")
+        if metric in paper_r2:
+            ax.axhline(paper_r2[metric], color="0.3", linestyle="--", label=f"paper ({paper_r2[metric]:.3f})")
+        ax.set_xticks(np.arange(len(grans)), [f"per {g}" for g in grans])
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel("R² (regression), 95 % interval")
+        ax.set_title(metric)
+        ax.legend(fontsize=8, loc="lower left")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
