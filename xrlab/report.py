@@ -15,9 +15,16 @@ separately running kernels reach the summary.
 
 :func:`run_notebooks` executes every ``NN_*.ipynb`` in order in a fresh ``python3`` kernel of
 the running interpreter (nbconvert's ExecutePreprocessor), with ``XRLAB_DATA``,
-``XRLAB_REPORTS`` and ``XRLAB_NOTEBOOK`` set, writes ``<reports>/<name>.html``, and then
-``<reports>/summary.md``: one line per notebook (status, time, the failing cell), every
-``paper_vs_run`` table as Markdown, and the list of figures.
+``XRLAB_REPORTS`` and ``XRLAB_NOTEBOOK`` set, writes ``<reports>/<name>.html``, collects the
+notebooks' claims-ledger rows (``tables/NN_claims.csv``, :mod:`xrlab.claims`) into
+``<reports>/claims.csv``, and then writes ``<reports>/summary.md``: the ledger's counts (verdict x
+by construction) and every claim that disagrees, one line per notebook (status, time, the failing
+cell), every ``paper_vs_run`` table as Markdown, and the list of figures.
+
+The kernels are started with ``KernelManager.transport_encryption = "auto"`` (:data:`KERNEL_CONFIG`):
+the local TCP channels get CurveZMQ keys where pyzmq and the kernelspec support them, which is
+also what keeps ipykernel (7.x) from warning "Kernel is running over TCP without encryption" at
+every start.
 
 Examples
 --------
@@ -66,6 +73,10 @@ _NOTEBOOK = re.compile(r"^\d\d_.*\.ipynb$")
 #: the matplotlib backend notebooks get under run_notebooks (figures appear in the HTML);
 #: not a GUI backend
 INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
+#: traitlets configuration of the kernels run_notebooks starts: CurveZMQ keys for the kernel's
+#: TCP sockets when the kernelspec declares support (ipykernel >= 7 warns at every start over
+#: plain TCP; "auto" falls back to plain TCP, silently, where encryption is not available)
+KERNEL_CONFIG = {"KernelManager": {"transport_encryption": "auto"}}
 
 
 # ------------------------------------------------------------------------------------------
@@ -262,6 +273,21 @@ def _inject_parameters(nb, parameters):
     return at
 
 
+def _kernel_config():
+    """:data:`KERNEL_CONFIG` as a traitlets ``Config``; "auto" is only offered by jupyter_client
+    versions that have the trait and when pyzmq has CurveZMQ (else an empty config)."""
+    from traitlets.config import Config
+
+    try:
+        import zmq
+        from jupyter_client.manager import KernelManager
+    except ImportError:  # pragma: no cover - nbconvert brings both
+        return Config()
+    if "transport_encryption" not in KernelManager.class_trait_names() or not zmq.has("curve"):
+        return Config()
+    return Config(KERNEL_CONFIG)
+
+
 def _kernel_env(data, out, name):
     env = {config.DATA_ENV: str(data), config.REPORTS_ENV: str(out), config.NOTEBOOK_ENV: name,
            "MPLBACKEND": INLINE_BACKEND}
@@ -339,7 +365,7 @@ def run_notebooks(notebook_dir=None, out_dir=None, data_root=None, parameters=No
         nb = nbformat.read(path, as_version=4)
         injected = _inject_parameters(nb, parameters)
         current = {"index": None}
-        ep = ExecutePreprocessor(timeout=timeout, kernel_name=kernel_name, allow_errors=False,
+        ep = ExecutePreprocessor(timeout=timeout, kernel_name=kernel_name, allow_errors=False, config=_kernel_config(),
                                  on_cell_start=lambda cell, cell_index: current.update(index=cell_index))
         t0 = time.perf_counter()
         try:
@@ -369,6 +395,9 @@ def run_notebooks(notebook_dir=None, out_dir=None, data_root=None, parameters=No
         res.tables = [m["name"] for m in _registered(out / "tables") if m.get("notebook") == name]
         say(res.describe())
         results.append(res)
+    from .claims import write_ledger
+
+    write_ledger(out, notebooks=[r.name for r in results])
     write_summary(out, results, data_root=data, started=started)
     return results
 
@@ -415,6 +444,34 @@ def markdown_table(df, *, max_rows=60):
     return "\n".join(lines)
 
 
+def _ledger_lines(out):
+    """The summary's opening: the claims ledger's counts and every claim that disagrees."""
+    from .claims import LEDGER_FILE, counts_markdown, read_ledger
+
+    path = Path(out) / LEDGER_FILE
+    lines = ["## The paper's claims against this run", ""]
+    if not path.is_file():
+        return lines + ["*No claims ledger (`claims.csv`) was written.*", ""]
+    try:
+        ledger, tol = read_ledger(path)
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        return lines + [f"*could not read `{LEDGER_FILE}`: {exc}*", ""]
+    tol_text = f"±{100 * tol:g} %" if tol is not None else "see its header"
+    lines += [f"[`{LEDGER_FILE}`]({LEDGER_FILE}): {len(ledger)} claims of the paper checked by the notebooks "
+              f"(numbers agree within {tol_text} of the paper's; rankings, signs and yes/no must be the same). "
+              "`by construction`: yes where the simulator was fitted or built to make the claim hold, partly "
+              "where hand-set ingredients push it that way.", "", counts_markdown(ledger), ""]
+    bad = ledger[ledger["verdict"] == "disagrees"]
+    lines += [f"### Disagrees ({len(bad)})", ""]
+    if bad.empty:
+        lines.append("*No claim disagrees.*")
+    for r in bad.itertuples(index=False):
+        built = f"; by construction: {r.by_construction}" if r.by_construction != "no" else ""
+        lines.append(f"- §{_fmt(r.section)} {_fmt(r.claim)}: paper {_fmt(r.paper)}, this run {_fmt(r.run)} "
+                     f"({_fmt(r.where)}{built})")
+    return lines + [""]
+
+
 def write_summary(out_dir, results, *, data_root=None, started=None):
     """Write ``<out_dir>/summary.md`` from the results and the registered tables and figures.
 
@@ -441,7 +498,9 @@ def write_summary(out_dir, results, *, data_root=None, started=None):
     if data_root is not None:
         lines += [f"- data: `{data_root}`"]
     status = "all notebooks ran" if n_fail == 0 else f"**{n_fail} of {len(results)} notebooks FAILED**"
-    lines += [f"- {status}; total {sum(r.seconds for r in results):.1f} s", "", "## Notebooks", "",
+    lines += [f"- {status}; total {sum(r.seconds for r in results):.1f} s", ""]
+    lines += _ledger_lines(out)
+    lines += ["## Notebooks", "",
               "| notebook | status | time (s) | report | figures | tables |", "|---|---|---:|---|---:|---:|"]
     for r in results:
         html = f"[{r.html.name}]({r.html.name})" if r.html else ""

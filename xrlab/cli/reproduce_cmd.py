@@ -4,7 +4,8 @@ Steps: (1) if the data root holds no dataset, generate the default simulated one
 :func:`xrlab.sim.generate_dataset` (skip with ``--skip-generate``; a dataset this command
 generated with another version of the simulator is regenerated); (2) execute every
 numbered notebook with :func:`xrlab.report.run_notebooks`; (3) print one timing line per
-notebook and where ``summary.md`` is. Exit status 0 when every notebook ran, 1 when one failed
+notebook, where ``summary.md`` is, and the claims ledger's counts (``claims.csv``, collected from
+the notebooks' rows by :func:`xrlab.report.run_notebooks`). Exit status 0 when every notebook ran, 1 when one failed
 (the summary names the failing cell), 2 on bad input.
 """
 
@@ -99,7 +100,22 @@ def run(args):
     failed = [r for r in results if not r.ok]
     print(f"report: {out / 'summary.md'}  ({len(results)} notebooks, {len(failed)} failed, "
           f"{sum(r.seconds for r in results):.1f} s)")
+    _print_ledger(out)
     return 1 if failed else 0
+
+
+def _print_ledger(out):
+    """One line: the claims ledger's verdict counts (and how many are by construction)."""
+    from ..claims import LEDGER_FILE, read_ledger
+
+    path = Path(out) / LEDGER_FILE
+    if not path.is_file():
+        return
+    ledger, _tol = read_ledger(path)
+    verdicts = ledger["verdict"].value_counts()
+    built = int((ledger["by_construction"] == "yes").sum())
+    print(f"ledger: {path}  ({len(ledger)} claims: " + ", ".join(f"{n} {v}" for v, n in verdicts.items())
+          + f"; {built} by construction)")
 
 
 def register(subparsers):
