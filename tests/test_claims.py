@@ -212,3 +212,22 @@ def test_ledger_saved_collected_and_read_back(tmp_path):
 def test_fmt_ci():
     assert claims.fmt_ci(0.805, 0.712, 0.871, digits=2) == "0.81 [0.71, 0.87]"
     assert claims.fmt_ci(0.99, np.nan, np.nan) == "0.99 [no interval]"
+
+
+def test_summary_opens_with_the_ledger_counts_and_lists_every_disagreement(tmp_path):
+    from xrlab import report
+
+    led = _rows_of_every_kind()
+    led.save(out_dir=tmp_path)
+    claims.write_ledger(tmp_path)
+    text = report.write_summary(tmp_path, []).read_text()
+    head = text.split("## Notebooks")[0]
+    assert "## The paper's claims against this run" in head
+    assert claims.counts_markdown(led.rows) in head
+    bad = [r for r in led.rows if r.verdict == "disagrees"]
+    assert f"### Disagrees ({len(bad)})" in head
+    for r in bad:
+        assert r.claim in head
+    for r in led.rows:
+        if r.verdict != "disagrees":
+            assert f"§{r.section} {r.claim}" not in head

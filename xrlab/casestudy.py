@@ -203,9 +203,9 @@ def r2_interval(x, y, *, groups=None, block_bootstrap=True, n_boot=1000, alpha=0
     """The regression R^2 (= r^2) of paired values with a ``1 - alpha`` interval.
 
     The interval is the square of :func:`xrlab.stats.correlate`'s interval of Pearson r (block
-    bootstrap-t within ``groups``, or Fisher with the effective sample size when
-    ``block_bootstrap`` is False, for independent points, Fisher with n): r -> r^2 is monotone on each side of 0, so an interval of r that
-    contains 0 gives ``[0, max(lo^2, hi^2)]``. Returns ``(r2, low, high)``; NaN where
+    bootstrap-t within ``groups``; when ``block_bootstrap`` is False, for independent points,
+    Fisher's with n): r -> r^2 is monotone on each side of 0, so an interval of r that contains 0
+    gives ``[0, max(lo^2, hi^2)]``. Returns ``(r2, low, high)``; NaN where
     ``correlate`` gives no interval (fewer than 4 pairs).
     """
     from .stats import correlate, fisher_ci

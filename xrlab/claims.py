@@ -169,10 +169,11 @@ def simulator_injections(root=None, *, profiles=None, simulated=None):
     -------
     dict
         ``kind -> Injection`` for the kinds ``overall, per_scenario, cameras, speed, environment,
-        hl2, view, case_study, case_study_rpe, motion, calibration, rates, layout, link, none``.
+        hl2, hl2_motion, view, case_study, case_study_rpe, motion, calibration, rates, layout, link,
+        none``.
     """
     sim = (True if root is None else is_simulated(root)) if simulated is None else bool(simulated)
-    kinds = ("overall", "per_scenario", "cameras", "speed", "environment", "hl2", "view", "case_study",
+    kinds = ("overall", "per_scenario", "cameras", "speed", "environment", "hl2", "hl2_motion", "view", "case_study",
              "case_study_rpe", "motion", "calibration", "rates", "layout", "link", "none")
     if not sim:
         out = {k: Injection("no", "") for k in kinds}
@@ -200,6 +201,8 @@ def simulator_injections(root=None, *, profiles=None, simulated=None):
         "environment": Injection("partly", f"{blur}; camera cones from tab:XRdeivceSpecs ({cams})"),
         "hl2": Injection("yes", f"HL2 pose latency {lat.get('HL2', float('nan')):.0f} ms set by hand from section 5.1 "
                                 f"(others, ms: {others})"),
+        "hl2_motion": Injection("partly", f"HL2 pose latency {lat.get('HL2', float('nan')):.0f} ms set by hand "
+                                          "from section 5.1; errors grow with the angular rate (hand-set)"),
         "view": Injection("partly", "jitter coupled by hand to the forward view's texture (view_weight) and "
                                     "errors to the angular rate; image features fall with the rendered blur"),
         "case_study": Injection("yes", f"case-study rig: share of the XR2U's drift common with the AVP "
@@ -342,8 +345,8 @@ class Ledger:
         """Write ``<reports>/tables/<NN>_claims.csv`` (:func:`xrlab.report.save_table`)."""
         from .report import save_table
 
-        return save_table(self.frame(), f"{self.number}_claims", caption=f"Claims ledger rows of notebook {self.number}",
-                          out_dir=out_dir)
+        return save_table(self.frame(), f"{self.number}_claims",
+                          caption=f"Claims ledger rows of notebook {self.number}", out_dir=out_dir)
 
     def markdown(self):
         """:func:`summary_markdown` of the rows."""
@@ -570,7 +573,8 @@ def add_per_scenario(ledger, run_scenarios, *, where="04_per_scenario_cells"):
                    verdict_same(n, k), built="none", where="paper's per-scenario table")
         rk, rn, rlosers = _avp_best_cells(run_scenarios, devs)
         rwho = ", ".join(f"{d} below AVP in {v}" for d, v in rlosers.items())
-        ledger.add("5.1", f"AVP below all other {label} in every scenario x metric cell", f"{n} of {n} ('consistently')",
+        ledger.add("5.1", f"AVP below all other {label} in every scenario x metric cell",
+                   f"{n} of {n} ('consistently')",
                    (f"{rk} of {rn}" + (f" ({rwho})" if rwho else "")) if rn else "no cell",
                    verdict_same(rn, rk) if rn else "not testable here", built="per_scenario", where=where)
     cells = paper.compare_with_paper(run_scenarios[["device", "metric", "scenario", "value_cm"]],
@@ -583,8 +587,8 @@ def add_per_scenario(ledger, run_scenarios, *, where="04_per_scenario_cells"):
         r = g["paper_cm"].corr(g["run_cm"]) if len(g) > 2 else np.nan
         row = ledger.share("5", f"per-scenario mean {metric} (Fig. BarChartofAllDevice) within tolerance, cell by cell",
                            n_paper, n_paper, within, len(g), built="per_scenario", where=where)
-        ledger.add(row.section, row.claim, row.paper, f"{row.run} (Pearson r {r:.2f})", row.verdict,
-                   built="per_scenario", where=where)
+        ledger.add(row.section, row.claim, f"the paper's {n_paper} cells", f"{row.run} (Pearson r {r:.2f})",
+                   row.verdict, built="per_scenario", where=where)
     return ledger
 
 
@@ -686,7 +690,8 @@ def add_camera_claims(ledger, run_overall, *, where="05_rank_correlations"):
 
     cams = paper.device_specs().set_index("device")["cameras"]
     for metric in paper.METRICS:
-        p_sign, p_r = _spearman_sign(cams, paper.overall_table().query("metric == @metric").set_index("device")["value_cm"])
+        pap = paper.overall_table().query("metric == @metric").set_index("device")["value_cm"]
+        p_sign, p_r = _spearman_sign(cams, pap)
         r_sign, r_r = _spearman_sign(cams, run_overall.query("metric == @metric").set_index("device")["value_cm"])
         ledger.same("5.1", f"more tracking cameras, lower overall {metric} (Spearman sign, 6 devices)", p_sign, r_sign,
                     built="cameras", where=where, paper_text=f"{p_sign} (its table: rho {p_r:.2f})",
@@ -744,7 +749,7 @@ def add_hl2_claims(ledger, run_scenarios, offsets, *, where="05_device_lag"):
                            where="paper's per-scenario table")
             else:
                 ledger.add("5.1", f"HL2 has the highest {metric} of the headsets in head rotation", "rank 1", text,
-                           verdict_same(1, rank) if rank else "not testable here", built="hl2",
+                           verdict_same(1, rank) if rank else "not testable here", built="hl2_motion",
                            where="06_motion_means")
     return ledger
 
@@ -830,9 +835,9 @@ def add_case_study(ledger, table, per_motion, *, where="09_agreement"):
                          run_text=fmt_ci(r["r2_regression"], r["r2_ci_low"], r["r2_ci_high"], digits=3))
         if {"RPE", "APE"} <= set(r2.index):
             a, b = float(r2.loc["RPE", "r2_regression"]), float(r2.loc["APE", "r2_regression"])
-            ledger.same("6.3", f"R² RPE > R² APE, {mapping} mapping, per {gran}", True, bool(a > b), built="case_study",
-                        where=where, paper_text="yes (0.830 > 0.387)", run_text=f"{'yes' if a > b else 'no'} "
-                                                                               f"({a:.3f} vs {b:.3f})")
+            ledger.same("6.3", f"R² RPE > R² APE, {mapping} mapping, per {gran}", True, bool(a > b),
+                        built="case_study", where=where, paper_text="yes (0.830 > 0.387)",
+                        run_text=f"{'yes' if a > b else 'no'} ({a:.3f} vs {b:.3f})")
     ape = per_motion[per_motion["metric"] == "APE"].set_index("motion")
     rel = (ape["avp_cm"] - ape["mocap_cm"]) / ape["mocap_cm"]
     for motion in ("Inspect", "Patrol"):
