@@ -469,3 +469,81 @@ def test_real_quest_head_trajectory_mirrored_is_refused(real_dir):
     assert res.mirror_check.verdict == "proper" and res.rmse < 0.05
     with pytest.raises(AlignmentError, match="MIRRORED"):
         align(mirrored(est), ref, "se3")
+
+
+# ------------------------------------------------------------------------------ handedness mismatch
+def half_mirrored(tr, W, part):
+    """Only the positions (part='positions') or only the orientations ('orientations') mirrored by W."""
+    m = mirrored(tr, W)
+    return tr.replace(positions=m.positions) if part == "positions" else tr.replace(orientations=m.orientations)
+
+
+AXIS_MIRRORS = {a: np.diag([-1.0 if i == k else 1.0 for i in range(3)]) for k, a in enumerate("xyz")}
+
+
+@pytest.mark.parametrize("part", ["positions", "orientations"])
+@pytest.mark.parametrize("axis", "xyz")
+def test_positions_and_orientations_of_opposite_handedness_are_refused(axis, part):
+    # y is the head's up axis, +-5 cm: mirroring only the positions there scores a plausible APE
+    ref = head_traj(11)
+    est = half_mirrored(noisy_copy(ref, 11, 0.005, 0.005), AXIS_MIRRORS[axis], part)
+    mc = check_mirror(est, ref)
+    assert mc.verdict == "mismatched", mc.reason
+    assert mc.used_orientations and mc.residual_separate < 0.01
+    with pytest.raises(AlignmentError, match="OPPOSITE HANDEDNESS") as ei:
+        align(est, ref, "se3")
+    msg = str(ei.value)
+    assert "in_frame('arkit')" in msg and "(-qx, -qy, qz, qw)" in msg and "check_handedness=False" in msg
+    # without the noisy world change the est axis is the mirrored one, and the message names it
+    mc = check_mirror(half_mirrored(ref, AXIS_MIRRORS[axis], part), ref)
+    assert mc.verdict == "mismatched"
+    np.testing.assert_allclose(np.abs(mc.mirror_axis), np.abs(np.diag(AXIS_MIRRORS[axis]) - 1) / 2, atol=0.01)
+    with pytest.raises(AlignmentError, match=f"along est's {axis} axis"):
+        align(half_mirrored(ref, AXIS_MIRRORS[axis], part), ref, "sim3")
+
+
+@pytest.mark.parametrize("part", ["positions", "orientations"])
+@pytest.mark.parametrize("seed", [3, 11])
+def test_negated_head_height_is_refused(seed, part):
+    # the head's up axis (y) moves +-5 cm against +-1 m horizontally: with only the positions'
+    # height negated, the positions alone look proper and se3 scores a plausible APE of a few cm
+    ref = head_traj(seed)
+    est = noisy_copy(half_mirrored(ref, AXIS_MIRRORS["y"], part), seed, 0.002, 0.002)
+    if part == "positions":
+        _, res = align(est, ref, "sim3", check_handedness=False)
+        assert 0.02 < res.rmse < 0.12
+    mc = check_mirror(est, ref)
+    assert mc.verdict == "mismatched", mc.reason
+    with pytest.raises(AlignmentError, match="OPPOSITE HANDEDNESS"):
+        align(est, ref, "se3")
+
+
+@pytest.mark.parametrize("axis", "xyz")
+def test_mirrored_positions_and_orientations_together_stay_a_mirror(axis):
+    ref = head_traj(12)
+    mc = check_mirror(mirrored(noisy_copy(ref, 12, 0.005, 0.005), AXIS_MIRRORS[axis]), ref)
+    assert mc.verdict == "mirrored", mc.reason
+
+
+def test_no_mismatch_on_noisy_proper_trajectories():
+    for seed in range(4):
+        ref = head_traj(seed, n=600)
+        for pos_sigma, rot_sigma in ((0.002, 0.002), (0.05, 0.05), (0.3, 0.2)):
+            mc = check_mirror(noisy_copy(ref, seed, pos_sigma, rot_sigma), ref)
+            assert mc.verdict not in ("mirrored", "mismatched"), mc.reason
+
+
+@pytest.mark.real
+@pytest.mark.parametrize("part", ["positions", "orientations"])
+def test_real_quest_half_mirrored_is_refused(real_dir, part):
+    from xrlab import io
+    from xrlab.sync.associate import associate_with_report
+
+    d = real_dir / "quest_head_trajectory/data/experiments/linked_tum_paper_manual/traj1_cut"
+    ref, est, _ = associate_with_report(io.read(d / "traj1_tool1_gt_cut.txt"),
+                                        io.read(d / "traj1_quest2_to_tool1_cut.txt"), 0.01, 0.0)
+    assert check_mirror(est, ref).verdict == "proper"
+    for axis, W in AXIS_MIRRORS.items():
+        bad = half_mirrored(est, W, part).replace(frame="unknown")
+        with pytest.raises(AlignmentError, match="OPPOSITE HANDEDNESS"):
+            align(bad, ref.replace(frame="unknown"), "se3")

@@ -53,6 +53,13 @@ _MIRROR_RATIO = 0.25
 _MIRROR_MARGIN = 0.02
 _ROT_PAIR_MIN, _ROT_PAIR_MAX = 0.1, 2.6  # rad: relative rotations used as orientation evidence
 _ROT_FIT_MAX = 0.5  # orientation block dropped when no rotation maps est's onto ref's this well
+# positions and orientations of opposite handedness (check_mirror's "mismatched"): fitting both with
+# one map costs at least this much more than fitting each with its own (of 4), and the separate
+# fits are at most _MIRROR_RATIO times the joint one. Real Quest/EuRoC pairs: gap <= 2e-4.
+_MISMATCH_MARGIN = 0.01
+# ... or, along the reference's principal axes, est positions (rotated by the orientation fit)
+# correlate with ref's with coefficients of both signs beyond +-_MISMATCH_CORR (see _axis_sign_mismatch)
+_MISMATCH_CORR = 0.5
 
 _UNITY_MIRROR_HINT = (
     "if the estimate comes from a left-handed system (Unity: MQ3, HL2, ML2, XR2U apps), convert it "
@@ -69,8 +76,11 @@ class MirrorCheck:
     Attributes
     ----------
     verdict : str
-        ``"proper"`` (a rotation explains the data), ``"mirrored"`` (only a reflection does) or
-        ``"inconclusive"`` (too little motion or rotation to tell, e.g. planar motion with pure yaw).
+        ``"proper"`` (a rotation explains the data), ``"mirrored"`` (only a reflection does),
+        ``"mismatched"`` (positions and orientations have opposite handedness: one map fits the
+        positions, another of the other handedness the orientations, e.g. positions with one axis
+        negated and quaternions left as they were) or ``"inconclusive"`` (too little motion or
+        rotation to tell, e.g. planar motion with pure yaw).
     residual_proper, residual_mirrored : float
         Normalised residuals, in [0, 4], of the best fit under each hypothesis (0 = perfect).
     used_orientations : bool
@@ -79,6 +89,13 @@ class MirrorCheck:
         How much evidence was used.
     reason : str
         One line for humans.
+    residual_separate : float
+        Residual, in [0, 4], when positions and orientations each get their own map (positions a
+        rotation or a reflection, orientations a rotation); NaN without orientation evidence. A
+        joint residual well above it is the ``"mismatched"`` verdict.
+    mirror_axis : ndarray (3,) or None
+        For ``"mismatched"``: the unit axis, in the estimate's coordinates, along which its
+        positions and its orientations disagree (the axis one of them has negated).
     """
 
     verdict: str
@@ -88,6 +105,8 @@ class MirrorCheck:
     n_positions: int
     n_rotation_pairs: int
     reason: str
+    residual_separate: float = np.nan
+    mirror_axis: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -264,6 +283,14 @@ def _proper_trace(C):
     return float(D[0] + D[1] + s * D[2])
 
 
+def _orthogonal_fit(C, proper):
+    """argmax over rotations (``proper``) or reflections Q of trace(Q^T C)."""
+    U, _, Vt = np.linalg.svd(C)
+    d = np.linalg.det(U) * np.linalg.det(Vt)
+    flip = (d < 0) if proper else (d > 0)
+    return U @ np.diag([1.0, 1.0, -1.0 if flip else 1.0]) @ Vt
+
+
 def _relative_rotvecs(Re, Rr, max_pairs):
     """World-frame relative rotations ``R_j R_i^T`` at log-spaced lags, as rotation vectors.
 
@@ -293,6 +320,27 @@ def _relative_rotvecs(Re, Rr, max_pairs):
     return ve[keep], vr[keep]
 
 
+def _axis_sign_mismatch(pe, pr, Q):
+    """Per principal axis of the reference positions, the correlation of the estimate's (centred,
+    sign-corrected) positions brought into the reference's axes by the joint-fit rotation ``Q``.
+    Consistent handedness gives a positive sign on every axis that moves; an axis of the other sign
+    is a position/orientation mismatch, even along an axis of little motion (head height), which
+    the residuals weigh too little. Returns (est-frame axis, why) or (None, None)."""
+    w, U = np.linalg.eigh(pr.T @ pr)
+    A, B = (pe @ Q) @ U, pr @ U
+    na, nb = np.linalg.norm(A, axis=0), np.linalg.norm(B, axis=0)
+    moving = (na > 1e-9 * np.sqrt(len(pr))) & (nb > 1e-9 * np.sqrt(len(pr)))
+    rho = np.where(moving, (A * B).sum(axis=0) / np.where(moving, na * nb, 1.0), 0.0)
+    pos, neg = rho >= _MISMATCH_CORR, rho <= -_MISMATCH_CORR
+    if not (pos.any() and neg.any()):
+        return None, None
+    k = int(np.flatnonzero(neg)[0]) if neg.sum() <= pos.sum() else int(np.flatnonzero(pos)[0])
+    why = (f"after the rotation that best fits positions and orientations together, the positions correlate with the reference's "
+           f"along its principal axes with coefficients ({', '.join(f'{r:.2f}' for r in rho)}): "
+           f"opposite signs (axis std {', '.join(f'{np.sqrt(v / len(pr)):.3g}' for v in w)} m")
+    return Q @ U[:, k], why
+
+
 def check_mirror(est, ref, *, max_pairs=4000):
     """Test from the data whether ``est`` is a mirror image of ``ref`` (a reflection, det -1).
 
@@ -310,6 +358,17 @@ def check_mirror(est, ref, *, max_pairs=4000):
     otherwise the verdict is ``"inconclusive"``. The orientation block is used only when some
     rotation maps est's relative rotations onto ref's well (residual <= ``_ROT_FIT_MAX`` (0.5) of
     2); inconsistent orientations (e.g. inverted quaternions) are ignored rather than trusted.
+
+    Positions and orientations are also fitted *separately* (positions by the better of a rotation
+    and a reflection, orientations by a rotation). When the joint fit is worse than the separate
+    one by at least ``_MISMATCH_MARGIN`` (0.01) and by a factor ``1 / _MIRROR_RATIO``, or when,
+    after the rotation that fits the orientations, the positions correlate with the reference's
+    positive along one principal axis and negative along another (coefficients beyond +-0.5,
+    ``_MISMATCH_CORR``; this catches a negated axis of little motion, e.g. head height), the two
+    have opposite handedness relative to the reference: ``"mismatched"`` (e.g. a Unity log whose
+    positions were converted, ``z -> -z``, but not its quaternions; a file written with the
+    positions of one convention and the orientations of another). No frame conversion fixes that
+    (one mirrors both); the file's writer must.
 
     Without orientation evidence this is Umeyama's question "is the best orthogonal fit a
     reflection, and does it explain the positions much better than the best rotation?". Planar
@@ -353,6 +412,31 @@ def check_mirror(est, ref, *, max_pairs=4000):
     r1 = 2.0 * n_blocks - 2.0 * _proper_trace(-Cp + Cv)
     r0, r1 = max(r0, 0.0), max(r1, 0.0)
     evidence = "positions and relative rotations" if used_rot else "positions only"
+    r_sep = np.nan
+    if used_rot:
+        pos_proper = _proper_trace(Cp) >= _proper_trace(-Cp)
+        r_sep = max(4.0 - 2.0 * (max(_proper_trace(Cp), _proper_trace(-Cp)) + _proper_trace(Cv)), 0.0)
+        joint = min(r0, r1)
+        axis, why = None, None
+        if joint - r_sep >= _MISMATCH_MARGIN and r_sep <= _MIRROR_RATIO * joint:
+            # est-frame reflection between what the positions and the orientations say:
+            # W_pos W_rot^T, sign-corrected so that it is the reflection (det -1) either way
+            M = _orthogonal_fit(Cp, pos_proper) @ _orthogonal_fit(Cv, True).T * (-1.0 if pos_proper else 1.0)
+            w, V = np.linalg.eigh((M + M.T) / 2.0)
+            axis = V[:, int(np.argmin(w))]
+            why = (f"the positions match the reference through a {'rotation' if pos_proper else 'reflection'} "
+                   f"and the orientations through a {'reflection' if pos_proper else 'rotation'} (residual "
+                   f"{r_sep:.3g} fitted separately vs {joint:.3g} with one map, of 4")
+        else:
+            # the joint fit of the better hypothesis: for a mismatch along an axis of little motion it
+            # is the true rotation (that axis weighs little); positions fix what the orientations leave
+            # free (single-axis rotation)
+            sign = 1.0 if r0 <= r1 else -1.0
+            axis, why = _axis_sign_mismatch(sign * pe, pr, _orthogonal_fit(sign * Cp + Cv, True))
+        if axis is not None:
+            axis = axis * np.sign(axis[np.argmax(np.abs(axis))])
+            reason = f"mismatched from positions and relative rotations: {why}; {n} poses, {n_pairs} rotation pairs)"
+            return MirrorCheck("mismatched", r0, r1, used_rot, n, n_pairs, reason, r_sep, axis)
     if r1 <= _MIRROR_RATIO * r0 and r0 - r1 >= _MIRROR_MARGIN:
         verdict = "mirrored"
     elif r0 <= _MIRROR_RATIO * r1 and r1 - r0 >= _MIRROR_MARGIN:
@@ -361,15 +445,43 @@ def check_mirror(est, ref, *, max_pairs=4000):
         verdict = "inconclusive"
     reason = (f"{verdict} from {evidence}: residual {r0:.3g} for the best rotation vs {r1:.3g} "
               f"for the best reflection (of {2 * n_blocks}; {n} poses, {n_pairs} rotation pairs)")
-    return MirrorCheck(verdict, r0, r1, used_rot, n, n_pairs, reason)
+    return MirrorCheck(verdict, r0, r1, used_rot, n, n_pairs, reason, r_sep)
 
 
-def _refuse_mirror(est, ref, mc):
-    raise AlignmentError(
+#: the verdicts of check_mirror that align refuses
+REFUSED_VERDICTS = ("mirrored", "mismatched")
+
+
+def _axis_name(axis):
+    """'z' (or '-z'...) when a unit axis is within ~8 deg of a coordinate axis, else the vector."""
+    k = int(np.argmax(np.abs(axis)))
+    if abs(axis[k]) >= 0.99:
+        return "xyz"[k]
+    return "(" + ", ".join(f"{v:.2f}" for v in axis) + ")"
+
+
+def mirror_message(est, ref, mc):
+    """What is wrong and what to do, for a :func:`check_mirror` verdict in :data:`REFUSED_VERDICTS`."""
+    if mc.verdict == "mismatched":
+        return (
+            f"est {est.name!r}: its positions and its orientations have OPPOSITE HANDEDNESS relative to ref "
+            f"{ref.name!r} ({mc.reason}); the two disagree along est's {_axis_name(mc.mirror_axis)} axis. "
+            "A frame conversion cannot fix this (it mirrors both): the file was written with the positions "
+            "of one convention and the orientations of another, e.g. z negated in the positions but the "
+            "quaternions left unconverted (Unity -> ARKit also needs (qx, qy, qz, qw) -> (-qx, -qy, qz, qw)). "
+            "Fix the export, or convert the positions and orientations together with "
+            "est.replace(frame='unity').in_frame('arkit') (CLI: convert the file first); "
+            "check_handedness=False skips this check"
+        )
+    return (
         f"est {est.name!r} looks MIRRORED relative to ref {ref.name!r} ({mc.reason}); no rotation "
         f"aligns a reflection. {_UNITY_MIRROR_HINT}; for other conventions set frame= when reading "
         "and use est.in_frame(ref.frame). check_handedness=False skips this check"
     )
+
+
+def _refuse_mirror(est, ref, mc):
+    raise AlignmentError(mirror_message(est, ref, mc))
 
 
 # ------------------------------------------------------------------------------------ align
@@ -445,7 +557,7 @@ def align(est, ref, method="se3", *, n_to_align=None, gravity_axis=None, check_h
     mc = None
     if check_handedness:
         mc = check_mirror(est, ref)
-        if mc.verdict == "mirrored":
+        if mc.verdict in REFUSED_VERDICTS:
             _refuse_mirror(est, ref, mc)
     result = AlignmentResult(method, R, np.asarray(t, dtype=float), float(c), int(n_used), np.nan, mc)
     aligned = result.apply(est)
@@ -647,7 +759,7 @@ def align_piecewise(est, ref, method="sim3", *, segments=None, min_poses=10, gra
             continue
         if check_handedness:
             mc = check_mirror(est[sl], ref[sl])
-            if mc.verdict == "mirrored":
+            if mc.verdict in REFUSED_VERDICTS:
                 _refuse_mirror(est, ref, mc)
         status.append("aligned")
         scales[k], rmses[k] = res.scale, res.rmse

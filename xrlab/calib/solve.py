@@ -341,9 +341,11 @@ def _check_frames(ref, dev):
 def _check_not_mirrored(ref_pairs, dev_pairs):
     """Refuse a device that is a mirror image of the reference (:func:`xrlab.align.check_mirror`:
     positions and world-frame relative rotations, which a lever arm does not change)."""
-    from ..align import check_mirror
+    from ..align import check_mirror, mirror_message
 
     mc = check_mirror(dev_pairs, ref_pairs, max_pairs=1000)
+    if mc.verdict == "mismatched":  # positions and orientations of opposite handedness
+        raise FrameError(mirror_message(dev_pairs, ref_pairs, mc))
     if mc.verdict == "mirrored":
         raise FrameError(
             f"the device trajectory matches the reference only through a reflection ({mc.reason}): one of them "
