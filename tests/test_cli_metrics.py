@@ -147,7 +147,5 @@ def test_bad_input_exits_2(capsys, pair, tmp_path):
     assert code == 2 and "integer" in err
     code, _, err = run(capsys, "rpe", gt, est, "--delta", "1000", "--delta-unit", "m")
     assert code == 2 and "no pose pairs" in err
-    with pytest.raises(SystemExit) as ei:
-        main(["ape", gt, est, "--align", "bogus"])
-    assert ei.value.code == 2
+    assert main(["ape", gt, est, "--align", "bogus"]) == 2  # argparse's message, the status returned
     capsys.readouterr()

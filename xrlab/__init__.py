@@ -15,6 +15,7 @@ The short list of names a notebook needs; everything else lives in the submodule
 from .align import align  # noqa: F401
 from .errors import (  # noqa: F401
     AlignmentError,
+    ArgumentError,
     AssociationError,
     CalibrationError,
     FormatError,
@@ -31,6 +32,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Trajectory", "read", "read_with_report", "associate", "align", "ape", "rpe",
-    "XrlabError", "FormatError", "AlignmentError", "AssociationError", "FrameError",
+    "XrlabError", "ArgumentError", "FormatError", "AlignmentError", "AssociationError", "FrameError",
     "CalibrationError", "SyncError",
 ]

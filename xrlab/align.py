@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import checks
 from . import frames as _frames
 from .errors import AlignmentError
 from .rotations import invert_poses, pose_matrix, umeyama
@@ -387,6 +388,7 @@ def check_mirror(est, ref, *, max_pairs=4000):
     MirrorCheck
     """
     _check_pair(est, ref)
+    max_pairs = checks.integer(max_pairs, "max_pairs", low=10, error=AlignmentError)
     n = len(est)
     pe = est.positions - est.positions.mean(axis=0)
     pr = ref.positions - ref.positions.mean(axis=0)

@@ -1,13 +1,16 @@
 """The exceptions xrlab raises.
 
 Every error a user can cause derives from :class:`XrlabError`, so a notebook or a CLI can catch
-one type. :class:`FormatError` names the file and the line (1-based) and says what to do.
+one type; it is a ``ValueError`` (bad input, not a bug), so code written against plain Python
+conventions catches it too. :class:`FormatError` names the file and the line (1-based) and says
+what to do; :class:`ArgumentError` names the function argument (or CLI option) that is wrong.
 """
 
 from __future__ import annotations
 
 __all__ = [
     "XrlabError",
+    "ArgumentError",
     "FormatError",
     "AlignmentError",
     "AssociationError",
@@ -17,8 +20,28 @@ __all__ = [
 ]
 
 
-class XrlabError(Exception):
+class XrlabError(ValueError):
     """Base class of every error xrlab raises on bad input or an impossible request."""
+
+
+class ArgumentError(XrlabError, ValueError):
+    """A bad argument to a public function: wrong type, NaN/inf, out of range, wrong shape.
+
+    Parameters
+    ----------
+    argument : str
+        The argument's name (``"max_diff"``) or the CLI option (``"--max-diff"``).
+    message : str
+        What is wrong with it and what is accepted; the full message is ``"<argument>: <message>"``.
+    """
+
+    def __init__(self, argument, message):
+        self.argument = str(argument)
+        self.message = message
+        super().__init__(f"{self.argument}: {message}")
+
+    def __reduce__(self):
+        return (type(self), (self.argument, self.message), self.__dict__)
 
 
 class FormatError(XrlabError, ValueError):

@@ -100,7 +100,9 @@ def read_calibration(path_or_root):
     Raises
     ------
     FormatError
-        Missing file, bad JSON, or an entry without a 4x4 ``extrinsic``.
+        Missing or unreadable file, not UTF-8, bad JSON, not the schema (an object whose ``devices``
+        maps names to entries with a finite 4x4 ``extrinsic``, a 3-vector
+        ``lever_arm_translation_only_m`` and numeric ``time_offset_s`` where given).
     """
     p = Path(path_or_root)
     if p.is_dir():
@@ -108,21 +110,35 @@ def read_calibration(path_or_root):
     if not p.exists():
         raise FormatError(p, None, "no calibration file; run xrlab.extrinsics.calibrate_dataset(root) on a "
                                    "simulated dataset, or write_authors_calibration(root) for the authors' one")
+    fix = "fix it or delete it to have it recomputed"
     try:
-        doc = json.loads(p.read_text())
+        doc = json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
-        raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}") from None
+        raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}; {fix}") from None
+    except UnicodeDecodeError as exc:
+        raise FormatError(p, None, f"not UTF-8 text (byte {exc.start}): not a calibration file; {fix}") from None
+    except OSError as exc:
+        raise FormatError(p, None, f"cannot read: {exc.strerror or exc}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("devices", {}), dict):
+        got = type(doc).__name__ if not isinstance(doc, dict) else f"'devices' a JSON {type(doc['devices']).__name__}"
+        raise FormatError(p, None, 'expected a JSON object {"source": ..., "devices": {NAME: {"extrinsic": 4x4, ...}}}, '
+                                   f"got {got}; {fix}")
     out = {}
     for dev, entry in (doc.get("devices") or {}).items():
         try:
             X = np.asarray(entry["extrinsic"], dtype=float)
-            assert X.shape == (4, 4)
-        except (KeyError, AssertionError, TypeError, ValueError):
-            raise FormatError(p, None, f"device {dev!r}: 'extrinsic' must be a 4x4 list of lists") from None
-        t_only = np.asarray(entry.get("lever_arm_translation_only_m", X[:3, 3]), dtype=float)
+            t_only = np.asarray(entry.get("lever_arm_translation_only_m", X[:3, 3]), dtype=float)
+            offset = entry.get("time_offset_s", 0.0)
+            ok = (X.shape == (4, 4) and np.isfinite(X).all() and t_only.shape == (3,) and np.isfinite(t_only).all()
+                  and isinstance(offset, (int, float)) and not isinstance(offset, bool) and np.isfinite(offset))
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+            ok = False
+        if not ok:
+            raise FormatError(p, None, f"device {dev!r}: needs 'extrinsic' (a finite 4x4 list of lists), optional "
+                                       f"'lever_arm_translation_only_m' (3 numbers) and 'time_offset_s' (seconds); {fix}")
         info = {k: v for k, v in entry.items()
                 if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s")}
-        out[dev] = DeviceExtrinsics(dev, X, t_only, float(entry.get("time_offset_s", 0.0)), info)
+        out[dev] = DeviceExtrinsics(dev, X, t_only, float(offset), info)
     return out, doc.get("source", "")
 
 

@@ -30,10 +30,12 @@ in evo.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import checks
 from .errors import XrlabError
 from .rotations import matrix_from_quat, rotation_angle
 
@@ -211,6 +213,8 @@ def _delta_unit(unit):
 
 
 def _check_pair(ref, est, what):
+    checks.trajectory(ref, "ref", error=MetricError)
+    checks.trajectory(est, "est", error=MetricError)
     if len(ref) != len(est):
         raise MetricError(
             f"{what} needs associated trajectories of equal length: reference {ref.name!r} has "
@@ -297,6 +301,8 @@ def pairs_by_index(n, delta, all_pairs=False):
     d = int(delta)
     if d != delta or d < 1:
         raise MetricError(f"a delta in frames must be a positive integer, got {delta!r}")
+    if d >= n:  # no pair (and no overflow in arange for a huge delta)
+        return _as_pairs([], [])
     if all_pairs:
         i = np.arange(max(n - d, 0))
         return _as_pairs(i, i + d)
@@ -585,8 +591,11 @@ def rpe_pairs(traj, delta, delta_unit="f", all_pairs=False, rel_delta_tol=0.1):
     ndarray (K, 2) of int64
     """
     unit = _delta_unit(delta_unit)
-    if not np.isfinite(delta) or delta < 0:
+    delta = delta if isinstance(delta, numbers.Integral) and not isinstance(delta, bool) else \
+        checks.number(delta, "delta", low=0, error=MetricError)
+    if delta < 0:
         raise MetricError(f"delta must be a non-negative number, got {delta!r}")
+    rel_delta_tol = checks.number(rel_delta_tol, "rel_delta_tol", low=0, error=MetricError)
     if unit == "f":
         return pairs_by_index(len(traj), delta, all_pairs)
     tol = delta * rel_delta_tol

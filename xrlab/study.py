@@ -30,11 +30,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from . import checks
 from . import io as _io
 from . import paper as _paper
 from ._parallel import map_jobs
 from .align import align, align_piecewise
-from .errors import XrlabError
+from .errors import ArgumentError, XrlabError
 from .extrinsics import ensure_calibration
 from .metrics import ape, rpe
 from .sync.associate import associate
@@ -312,7 +313,11 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     -------
     StudyResult
     """
-    root = Path(root)
+    root = Path(checks.path(root, "root"))
+    if isinstance(ways, str) or not ways:  # checked before any work
+        raise ArgumentError("ways", f"must be a non-empty sequence of {tuple(WAYS)}, e.g. ('authors',); got {ways!r}")
+    for w in ways:
+        checks.choice(w, "ways", tuple(WAYS))
     recs = [r for r in _io.discover(root) if r.kind in kinds]
     if not recs:
         raise XrlabError(f"{root}: no {'/'.join(kinds)} recordings found (expected folders like "

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import frames as _frames
-from .errors import XrlabError
+from . import checks
+from .errors import ArgumentError, XrlabError
 from .rotations import (
     matrix_from_quat,
     poses_from_pq,
@@ -84,9 +85,13 @@ class Trajectory:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        t = np.asarray(self.timestamps, dtype=np.float64).reshape(-1)
-        p = np.asarray(self.positions, dtype=np.float64)
-        q = np.asarray(self.orientations, dtype=np.float64)
+        try:
+            t = np.asarray(self.timestamps, dtype=np.float64).reshape(-1)
+            p = np.asarray(self.positions, dtype=np.float64)
+            q = np.asarray(self.orientations, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ArgumentError(f"Trajectory {self.name!r}", "timestamps (N,), positions (N, 3) and orientations "
+                                                             f"(N, 4) must be numeric arrays ({exc})") from None
         n = len(t)
         if p.shape != (n, 3):
             raise XrlabError(f"trajectory {self.name!r}: positions must be ({n}, 3), got {p.shape}")
@@ -165,8 +170,12 @@ class Trajectory:
             if not -n <= index < n:
                 raise IndexError(f"pose index {index} out of range for {n} poses")
             index = slice(index % n, index % n + 1)
-        return self.replace(timestamps=self.timestamps[index], positions=self.positions[index],
-                            orientations=self.orientations[index])
+        try:
+            t, p, q = self.timestamps[index], self.positions[index], self.orientations[index]
+        except (IndexError, TypeError) as exc:
+            raise ArgumentError("index", f"a Trajectory takes an int, a slice, an integer array or a boolean "
+                                         f"mask of {len(self)}; got {index!r} ({exc})") from None
+        return self.replace(timestamps=t, positions=p, orientations=q)
 
     def __repr__(self):
         span = f"{self.timestamps[0]:.3f}..{self.timestamps[-1]:.3f} s" if len(self) else "empty"
@@ -243,7 +252,13 @@ class Trajectory:
         """
         from .rotations import quat_multiply
 
-        T = np.asarray(T, dtype=np.float64)
+        try:
+            T = np.asarray(T, dtype=np.float64)
+        except (TypeError, ValueError):
+            T = np.zeros(0)
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            raise ArgumentError("T", f"must be a finite 4x4 homogeneous transform, got shape {T.shape}")
+        scale = checks.number(scale, "scale", low=0, low_open=True)
         R, t = T[:3, :3], T[:3, 3]
         if not len(self):
             return self.replace()

@@ -1,8 +1,12 @@
 """The ``xrlab`` command line: one sub-command per module in this package.
 
 Each sub-command module defines ``register(subparsers)``, which adds its parser and sets
-``func`` (a callable taking the parsed ``args`` and returning an exit code). Bad input raises
-an :class:`~xrlab.errors.XrlabError`; this dispatcher prints its message and exits with 2.
+``func`` (a callable taking the parsed ``args`` and returning an exit code). Options are
+validated by their argparse ``type=`` (:mod:`xrlab.cli._args`): a bad value is reported by argparse
+(``xrlab CMD: error: argument --opt: ...``, exit 2). Bad input found later raises an
+:class:`~xrlab.errors.XrlabError`; this dispatcher prints its message and exits with 2. As a last
+resort an ``OSError`` (a file that vanished or cannot be written) or a ``UnicodeDecodeError`` is
+reported the same way, naming the path, never as a traceback.
 """
 
 from __future__ import annotations
@@ -39,16 +43,32 @@ def build_parser():
 
 
 def main(argv=None):
+    """Run one command line (``argv`` without the program name; default ``sys.argv[1:]``) and return
+    its exit status: 0 success, 1 a command's own failure (e.g. a notebook failed), 2 bad input
+    (a bad option too: argparse's message, then 2; ``--help`` and ``--version`` return 0)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
         return int(args.func(args) or 0)
     except XrlabError as exc:
-        print(f"xrlab {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(args, exc)
+    except UnicodeDecodeError as exc:
+        return _fail(args, f"a file is not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                           "give a text file in one of the supported formats")
+    except OSError as exc:
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        return _fail(args, f"{where + ': ' if where else ''}{exc.strerror or exc}")
+
+
+def _fail(args, message):
+    print(f"xrlab {args.command}: error: {message}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,30 +6,28 @@ errors (or, with ``--json``, one JSON object). See :func:`xrlab.calib.calibrate`
 
 from __future__ import annotations
 
+import argparse
 import json
-import math
 import sys
 
 import numpy as np
 
-from ..errors import XrlabError
 from ..frames import FRAMES, UNKNOWN, describe_conversion, handedness
+from ..io.detect import TRAJECTORY_FORMATS
+from ._args import existing_path, finite_float
 
 DEV_FRAMES = (*FRAMES, UNKNOWN)
+FORMAT_CHOICES = ("auto", *TRAJECTORY_FORMATS)
 
 
-def _time_offset(value):
-    if value is None:
-        return None
-    if value == "estimate":
+def _time_offset(text):
+    """argparse type of --time-offset: 'estimate' or finite seconds."""
+    if text == "estimate":
         return "estimate"
     try:
-        v = float(value)
-    except ValueError:
-        raise XrlabError(f"--time-offset must be 'estimate' or seconds, got {value!r}") from None
-    if not math.isfinite(v):
-        raise XrlabError(f"--time-offset must be finite, got {value!r}")
-    return v
+        return finite_float(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"must be 'estimate' or seconds; {exc}") from None
 
 
 def _right_handed(traj, label, notes):
@@ -45,7 +43,7 @@ def run(args):
     from ..calib import calibrate
     from ..io import read
 
-    offset = _time_offset(args.time_offset)
+    offset = args.time_offset
     ref = read(args.ref, format=args.ref_format)
     dev = read(args.dev, format=args.dev_format)
     notes = []
@@ -90,14 +88,16 @@ def register(subparsers):
                      "reference body frame; its translation is the lever arm), the world transform Y and, "
                      "optionally, the clock offset (t_reference = t_device + offset)."),
     )
-    p.add_argument("ref", metavar="REF", help="reference trajectory file (motion capture rigid body, robot tool)")
-    p.add_argument("dev", metavar="DEV", help="device trajectory file (the headset's own poses)")
-    p.add_argument("--ref-format", default="auto", metavar="F", help="reference file format (default: auto)")
-    p.add_argument("--dev-format", default="auto", metavar="F", help="device file format (default: auto)")
+    p.add_argument("ref", metavar="REF", type=existing_path, help="reference trajectory file (motion capture rigid body, robot tool)")
+    p.add_argument("dev", metavar="DEV", type=existing_path, help="device trajectory file (the headset's own poses)")
+    p.add_argument("--ref-format", default="auto", metavar="F", choices=FORMAT_CHOICES,
+                   help=f"reference file format: {', '.join(FORMAT_CHOICES)} (default: auto)")
+    p.add_argument("--dev-format", default="auto", metavar="F", choices=FORMAT_CHOICES,
+                   help="device file format (same choices; default: auto)")
     p.add_argument("--dev-frame", choices=DEV_FRAMES, default=None,
                    help="the device's frame convention; a left-handed one (unity) is converted to the "
                         "right-handed arkit convention first (default: what the reader says)")
-    p.add_argument("--time-offset", default=None, metavar="{estimate,SECONDS}",
+    p.add_argument("--time-offset", default=None, metavar="{estimate,SECONDS}", type=_time_offset,
                    help="'estimate' (from the data, then refined), or a known offset in seconds with "
                         "t_reference = t_device + offset (default: 0, clocks already synchronised)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -21,8 +21,9 @@ import json
 import os
 import sys
 
-from ..errors import XrlabError
+from ..errors import ArgumentError, XrlabError
 from ..io.detect import TRAJECTORY_FORMATS
+from ._args import existing_path, finite_float, nonneg_float, positive_float
 
 #: trajectory formats the two commands do not offer
 _NOT_SCORED = ("euroc-leica", "orb-log")
@@ -34,8 +35,8 @@ DELTA_UNIT_CHOICES = ("f", "m", "s", "deg", "rad")
 
 
 def _common(p):
-    p.add_argument("ref", metavar="REF", help="reference trajectory file (e.g. motion capture)")
-    p.add_argument("est", metavar="EST", help="estimated trajectory file (e.g. the headset)")
+    p.add_argument("ref", metavar="REF", type=existing_path, help="reference trajectory file (e.g. motion capture)")
+    p.add_argument("est", metavar="EST", type=existing_path, help="estimated trajectory file (e.g. the headset)")
     p.add_argument("--ref-format", default="auto", choices=FORMAT_CHOICES, metavar="F",
                    help=f"format of REF: {', '.join(FORMAT_CHOICES)} (default: auto, detected and said on stderr)")
     p.add_argument("--est-format", default="auto", choices=FORMAT_CHOICES, metavar="F",
@@ -45,9 +46,9 @@ def _common(p):
                         "(4-DoF), or origin (default: none, as evo)")
     p.add_argument("--gravity-axis", choices=("x", "y", "z"), default=None,
                    help="up axis for --align yaw when the files' frame convention does not say it")
-    p.add_argument("--max-diff", type=float, default=0.01, metavar="S",
+    p.add_argument("--max-diff", type=nonneg_float, default=0.01, metavar="S",
                    help="largest time difference of an associated pair, seconds (default: 0.01)")
-    p.add_argument("--offset", type=float, default=0.0, metavar="S",
+    p.add_argument("--offset", type=finite_float, default=0.0, metavar="S",
                    help="seconds added to EST's timestamps for matching, t_ref = t_est + offset (default: 0)")
     p.add_argument("--relation", default="trans", choices=RELATION_CHOICES,
                    help="pose relation (default: trans)")
@@ -63,15 +64,15 @@ def register(subparsers):
     pr = subparsers.add_parser("rpe", help="relative pose error of EST against REF",
                                description="Relative pose error (evo_rpe semantics).")
     _common(pr)
-    pr.add_argument("--delta", type=float, default=1.0, metavar="D",
-                    help="pair spacing in --delta-unit (default: 1)")
+    pr.add_argument("--delta", type=positive_float, default=1.0, metavar="D",
+                    help="pair spacing in --delta-unit, > 0; a whole number of frames for f (default: 1)")
     pr.add_argument("--delta-unit", default="f", choices=DELTA_UNIT_CHOICES,
                     help="f frames, m metres of path, s seconds, deg/rad rotation (default: f)")
     pr.add_argument("--all-pairs", action="store_true",
                     help="use all pairs instead of consecutive ones (see xrlab.metrics.rpe_pairs)")
     pr.add_argument("--pairs-from-reference", action="store_true",
                     help="choose the pairs on REF instead of EST")
-    pr.add_argument("--rel-delta-tol", type=float, default=0.1, metavar="X",
+    pr.add_argument("--rel-delta-tol", type=nonneg_float, default=0.1, metavar="X",
                     help="all-pairs tolerance as a fraction of delta (default: 0.1)")
     pr.set_defaults(func=run_rpe)
 
@@ -132,12 +133,12 @@ def run_ape(args):
 def run_rpe(args):
     from ..metrics import rpe
 
-    r, e = _prepare(args)
     delta = args.delta
-    if args.delta_unit == "f":
+    if args.delta_unit == "f":  # checked before reading the files
         if delta != int(delta):
-            raise XrlabError(f"--delta {delta}: a delta in frames must be an integer")
+            raise ArgumentError("argument --delta", f"a delta in frames (--delta-unit f) must be a whole number (an integer), got {delta:g}")
         delta = int(delta)
+    r, e = _prepare(args)
     res = rpe(r, e, delta, args.delta_unit, all_pairs=args.all_pairs, relation=args.relation,
               pairs_from_reference=args.pairs_from_reference, rel_delta_tol=args.rel_delta_tol)
     _say(f"pairs: {len(res)} ({'all' if args.all_pairs else 'consecutive'}, delta {delta} "

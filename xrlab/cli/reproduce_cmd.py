@@ -10,11 +10,13 @@ notebook and where ``summary.md`` is. Exit status 0 when every notebook ran, 1 w
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
 from .. import config
 from ..errors import XrlabError
+from ._args import existing_dir, nonneg_int, output_dir, positive_float
 
 #: written into the data root after a successful generation (also by xrlab.testing); the same
 #: name as xrlab.sim.generate.COMPLETE_MARKER, kept here so that this module imports no simulator
@@ -94,7 +96,7 @@ def run(args):
             print(f"[ok]     dataset  {time.perf_counter() - t0:.1f} s", flush=True)
     else:
         print(f"dataset: {data}")
-    results = run_notebooks(notebooks, out, data_root=data, timeout=args.timeout,
+    results = run_notebooks(notebooks, out, data_root=data, timeout=math.ceil(args.timeout),  # whole seconds (nbclient)
                             progress=lambda line: print(line, flush=True))
     failed = [r for r in results if not r.ok]
     print(f"report: {out / 'summary.md'}  ({len(results)} notebooks, {len(failed)} failed, "
@@ -106,12 +108,12 @@ def register(subparsers):
     p = subparsers.add_parser(
         "reproduce", help="run the numbered notebooks and write reports/ (HTML + summary.md)",
         description=__doc__.splitlines()[0])
-    p.add_argument("--data", metavar="DIR", help="dataset root (default $XRLAB_DATA or data/default)")
-    p.add_argument("--out", metavar="DIR", help="report folder (default $XRLAB_REPORTS or reports)")
-    p.add_argument("--notebooks", metavar="DIR", help="folder of NN_*.ipynb (default notebooks)")
-    p.add_argument("--seed", type=int, default=None, help="seed for generating the default dataset")
+    p.add_argument("--data", metavar="DIR", type=output_dir, help="dataset root (default $XRLAB_DATA or data/default)")
+    p.add_argument("--out", metavar="DIR", type=output_dir, help="report folder (default $XRLAB_REPORTS or reports)")
+    p.add_argument("--notebooks", metavar="DIR", type=existing_dir, help="folder of NN_*.ipynb (default notebooks)")
+    p.add_argument("--seed", type=nonneg_int, default=None, help="seed for generating the default dataset")
     p.add_argument("--skip-generate", action="store_true",
                    help="never generate a dataset, even when the data root is empty")
-    p.add_argument("--timeout", type=float, default=600, help="seconds allowed per notebook cell (default 600)")
+    p.add_argument("--timeout", type=positive_float, default=600, help="seconds allowed per notebook cell (default 600)")
     p.set_defaults(func=run)
     return p

@@ -8,19 +8,8 @@ overall table beside the simulated one.
 
 from __future__ import annotations
 
-import math
-
 from ..errors import XrlabError
-
-
-def _positive(value):
-    try:
-        v = float(value)
-    except ValueError:
-        raise XrlabError(f"--duration must be a number of seconds, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise XrlabError(f"--duration must be a positive number of seconds, got {value!r}")
-    return v
+from ._args import nonneg_int, output_dir, positive_float, positive_int
 
 
 def run(args):
@@ -28,7 +17,7 @@ def run(args):
 
     kw = dict(REDUCED) if args.reduced else {}
     if args.duration is not None:
-        kw["duration_s"] = _positive(args.duration)
+        kw["duration_s"] = args.duration
     if args.frames is not None:
         kw["frames"] = args.frames
     if args.scenario:
@@ -59,9 +48,10 @@ def register(subparsers):
                      "clocks and tracking errors, RealSense IMU and stereo frames, ORB-SLAM3 baseline) and "
                      "write it in the authors' dataset layout, with truth.json per recording."),
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write (created)")
-    p.add_argument("--seed", type=int, default=0, help="master seed (default 0); the dataset is a function of it")
-    p.add_argument("--duration", default=None, metavar="S", help="trial length in seconds (default 60)")
+    p.add_argument("--out", required=True, metavar="DIR", type=output_dir,
+                   help="dataset folder to write (created; an existing folder must be writable)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="master seed (default 0); the dataset is a function of it")
+    p.add_argument("--duration", default=None, metavar="S", type=positive_float, help="trial length in seconds (default 60)")
     p.add_argument("--frames", choices=("none", "sample", "full"), default=None,
                    help="stereo PNGs: none, a pair every 5 s (default), or all at 30 FPS")
     p.add_argument("--scenario", action="append", metavar="NAME",
@@ -71,7 +61,7 @@ def register(subparsers):
     p.add_argument("--no-calibration", action="store_true", help="skip the Calib_* recordings")
     p.add_argument("--reduced", action="store_true",
                    help="the small dataset the notebook tests use (xrlab.sim.REDUCED); other options override it")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all CPUs)")
+    p.add_argument("--workers", type=positive_int, default=None, help="processes (default: all CPUs)")
     p.add_argument("--compare", action="store_true", help="score the result and print paper vs simulation")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

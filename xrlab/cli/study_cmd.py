@@ -5,12 +5,18 @@ from __future__ import annotations
 import json
 import sys
 
+from ._args import comma_choices, existing_dir
+
+#: the scoring ways `--ways` takes (the keys of xrlab.study.WAYS, kept here so that --help imports no pandas)
+WAY_CHOICES = ("authors", "sound")
+
 
 def register(sub):
     p = sub.add_parser("study", help="score a whole testbed dataset; the paper's overall table, both ways")
-    p.add_argument("root", metavar="DIR", help="dataset root (S1_Rotation_Featurerich_50/data0/... folders)")
+    p.add_argument("root", metavar="DIR", type=existing_dir, help="dataset root (S1_Rotation_Featurerich_50/data0/... folders)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
-    p.add_argument("--ways", default="authors,sound", help="comma-separated: authors, sound (default both)")
+    p.add_argument("--ways", default=list(WAY_CHOICES), type=comma_choices(WAY_CHOICES),
+                   help="comma-separated: authors, sound (default both)")
     p.add_argument("--inline", action="store_true", help="run in this process (no process pool)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -31,7 +37,7 @@ def _by_device(table, metrics):
 def run(args):
     from .. import study
 
-    ways = [w.strip() for w in args.ways.split(",") if w.strip()]
+    ways = args.ways
     res = study.score_dataset(args.root, ways=ways, executor="inline" if args.inline else None,
                               progress=not args.no_progress and not args.json)
     doc, tables = {}, {}

@@ -10,7 +10,6 @@ summary of its counters.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import signal
@@ -20,15 +19,10 @@ import time
 
 from ..errors import SyncError
 from ..sync import protocol as P
+from ._args import host_port as _hostport
+from ._args import nonneg_float, port, positive_float, positive_int
 
 CLOCKS = {"system": time.time, "monotonic": time.monotonic}
-
-
-def _hostport(text):
-    host, sep, port = text.rpartition(":")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host or "127.0.0.1", int(port)
 
 
 def register(subparsers):
@@ -37,26 +31,26 @@ def register(subparsers):
         description=__doc__.splitlines()[0],
     )
     p.add_argument("--bind", default="127.0.0.1", help="address to bind (default loopback; 0.0.0.0 for a LAN)")
-    p.add_argument("--port", type=int, default=P.DEFAULT_SERVER_PORT, help="UDP port (default %(default)s; 0 = any free)")
-    p.add_argument("--device-port", type=int, default=P.DEFAULT_DEVICE_PORT,
+    p.add_argument("--port", type=port, default=P.DEFAULT_SERVER_PORT, help="UDP port (default %(default)s; 0 = any free)")
+    p.add_argument("--device-port", type=port, default=P.DEFAULT_DEVICE_PORT,
                    help="devices' port for the authors' stream with --reply-to message (default %(default)s)")
     p.add_argument("--reply-to", choices=["message", "source"], default="message",
                    help="stream to the ip in the registration at --device-port (the authors'), or to the "
                         "datagram's source address (default %(default)s)")
     p.add_argument("--allow-foreign-ip", action="store_true",
                    help="accept registrations naming an ip other than their source (off: no reflection)")
-    p.add_argument("--duration", type=float, default=P.AUTHORS_STREAM_DURATION_S,
+    p.add_argument("--duration", type=positive_float, default=P.AUTHORS_STREAM_DURATION_S,
                    help="length of the timestamp stream per device, s (default %(default)s)")
-    p.add_argument("--interval", type=float, default=P.AUTHORS_STREAM_INTERVAL_S,
+    p.add_argument("--interval", type=positive_float, default=P.AUTHORS_STREAM_INTERVAL_S,
                    help="period of the timestamp stream, s (default %(default)s)")
-    p.add_argument("--stop-repeats", type=int, default=1, help="times 'Stop Sync' is sent (default 1, as the authors)")
+    p.add_argument("--stop-repeats", type=positive_int, default=1, help="times 'Stop Sync' is sent (default 1, as the authors)")
     p.add_argument("--clock", choices=sorted(CLOCKS), default="system", help="the clock served (default system)")
     p.add_argument("--logger", type=_hostport, default=("127.0.0.1", P.DEFAULT_LOGGER_PORT), metavar="HOST:PORT",
                    help="where Start/End Collection go (default 127.0.0.1:%d)" % P.DEFAULT_LOGGER_PORT)
     p.add_argument("--no-logger", action="store_true", help="send no Start/End Collection messages")
-    p.add_argument("--max-clients", type=int, default=256, help="bound of the registration table")
-    p.add_argument("--client-ttl", type=float, default=60.0, help="forget finished/idle clients after this many s")
-    p.add_argument("--run-for", type=float, default=None, metavar="SECONDS", help="stop after this long")
+    p.add_argument("--max-clients", type=positive_int, default=256, help="bound of the registration table")
+    p.add_argument("--client-ttl", type=positive_float, default=60.0, help="forget finished/idle clients after this many s")
+    p.add_argument("--run-for", type=nonneg_float, default=None, metavar="SECONDS", help="stop after this long")
     p.add_argument("--console", action="store_true",
                    help="read commands on stdin: begin, end, status, quit (the authors' server console)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -70,24 +64,28 @@ def register(subparsers):
     c.add_argument("--name", default="xrlab", help="device name (default %(default)s)")
     c.add_argument("--bind", type=_hostport, default=("127.0.0.1", 0), metavar="HOST:PORT",
                    help="local address (the authors' devices use port 8888)")
-    c.add_argument("-n", type=int, default=32, help="NTP-style exchanges (default %(default)s)")
-    c.add_argument("--interval", type=float, default=0.05, help="s between NTP-style requests")
-    c.add_argument("-k", type=int, default=8, help="lowest-delay samples kept (default %(default)s)")
+    c.add_argument("-n", type=positive_int, default=32, help="NTP-style exchanges (default %(default)s)")
+    c.add_argument("--interval", type=nonneg_float, default=0.05, help="s between NTP-style requests")
+    c.add_argument("-k", type=positive_int, default=8, help="lowest-delay samples kept (default %(default)s)")
     c.add_argument("--averaging", choices=["last_half", "all", "median", "trimmed_mean"], default="last_half",
                    help="authors' method: last_half (AVP) or all (Unity)")
-    c.add_argument("--timeout", type=float, default=30.0)
+    c.add_argument("--timeout", type=positive_float, default=30.0, help="seconds to wait for the server")
     c.set_defaults(func=_client)
 
 
 def _serve(args):
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    server = P.SyncServer(
-        args.bind, args.port, clock=CLOCKS[args.clock], device_port=args.device_port, reply_to=args.reply_to,
-        allow_foreign_ip=args.allow_foreign_ip, stream_duration=args.duration, stream_interval=args.interval,
-        stop_repeats=args.stop_repeats, logger_address=None if args.no_logger else args.logger,
-        max_clients=args.max_clients, client_ttl=args.client_ttl,
-    )
+    try:
+        server = P.SyncServer(
+            args.bind, args.port, clock=CLOCKS[args.clock], device_port=args.device_port, reply_to=args.reply_to,
+            allow_foreign_ip=args.allow_foreign_ip, stream_duration=args.duration, stream_interval=args.interval,
+            stop_repeats=args.stop_repeats, logger_address=None if args.no_logger else args.logger,
+            max_clients=args.max_clients, client_ttl=args.client_ttl,
+        )
+    except OSError as exc:  # address in use, not this host's, unresolvable name
+        raise SyncError(f"cannot listen on {args.bind}:{args.port}: {exc.strerror or exc}; pick another "
+                        "--bind/--port (--port 0 takes any free port)") from None
     host, port = server.address
     print(f"xrlab sync-server: listening on {host}:{port}", flush=True)
 

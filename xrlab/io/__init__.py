@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import inspect
 
+from .. import checks
 from ..errors import XrlabError
 from .dataset import Recording, discover, recordings_table  # noqa: F401
 from .detect import FORMATS, TRAJECTORY_FORMATS, detect_format
@@ -108,6 +109,7 @@ def read_with_report(path, format="auto", **options):
     (Trajectory, LoadReport)
         ``meta`` holds ``"load_report"``, ``"source"``, ``"format"`` and ``"format_reason"``.
     """
+    checks.path(path, "path")
     fmt, reason = _resolve(path, format, _TRAJ_READERS, "trajectory")
     fn = _TRAJ_READERS[fmt]
     fn, sig = fn if isinstance(fn, tuple) else (fn, fn)

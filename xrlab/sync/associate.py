@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .. import checks
 from ..errors import AssociationError
 from ..trajectory import REPEATED_TIMESTAMPS_KEY, Trajectory
 
@@ -253,12 +254,15 @@ def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest",
     ref_matched, est_matched : Trajectory
     report : Association
     """
+    checks.trajectory(ref, "ref", error=AssociationError)
+    checks.trajectory(est, "est", error=AssociationError)
     if method not in _METHODS:
         raise AssociationError(f"unknown association method {method!r}; use one of {_METHODS}")
+    max_gap = checks.number(max_gap, "max_gap (seconds)", none=True, error=AssociationError)
     if max_gap is not None and not max_gap > 0:
         raise AssociationError(f"max_gap must be a positive number of seconds or None, got {max_gap}")
-    max_diff = float(max_diff)
-    offset = float(offset)
+    max_diff = checks.number(max_diff, "max_diff (seconds)", error=AssociationError)
+    offset = checks.number(offset, "offset (seconds, t_ref = t_est + offset)", error=AssociationError)
     if len(ref) == 0 or len(est) == 0:
         raise AssociationError(f"cannot associate an empty trajectory (reference {len(ref)} poses, "
                                f"estimate {len(est)} poses)")

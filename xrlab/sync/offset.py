@@ -38,10 +38,13 @@ so ``dev.shifted(result.offset_s)`` puts the device trajectory on the reference 
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import checks
 from ..errors import SyncError
 from ..rotations import quat_angle_between, quat_conjugate, quat_multiply, quat_slerp
 from ..trajectory import Trajectory
@@ -417,8 +420,22 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     """
     if not isinstance(ref, Trajectory) or not isinstance(dev, Trajectory):
         raise SyncError("estimate_time_offset needs two Trajectory objects (reference, device)")
-    if not (grid_dt > 0):
+    if not (isinstance(grid_dt, numbers.Real) and grid_dt > 0 and math.isfinite(grid_dt)):
         raise SyncError(f"grid_dt must be positive seconds, got {grid_dt!r}")
+    if isinstance(max_offset, (tuple, list)):
+        if len(max_offset) != 2:
+            raise SyncError(f"max_offset must be seconds or a (lo, hi) pair of seconds, got {max_offset!r}")
+        for v in max_offset:
+            checks.number(v, "max_offset (lo, hi) (seconds)", error=SyncError)
+    else:
+        checks.number(max_offset, "max_offset (seconds)", low=0.0, none=True, error=SyncError)
+    for name, value in (("max_gap", max_gap), ("refine_window", refine_window), ("block_s", block_s),
+                        ("rate_window", rate_window)):
+        checks.number(value, f"{name} (seconds)", low=0.0, none=True, error=SyncError)
+    for name, value in (("min_overlap", min_overlap), ("min_correlation", min_correlation),
+                        ("ambiguity_ratio", ambiguity_ratio), ("min_rotation_rate", min_rotation_rate)):
+        checks.number(value, name, error=SyncError)
+    checks.integer(n_boot, "n_boot", low=0, error=SyncError)
     for tr, label in ((ref, "reference"), (dev, "device")):
         if len(tr) < 10:
             raise SyncError(f"{label} trajectory {tr.name!r} has {len(tr)} poses; at least 10 are needed")

@@ -1,0 +1,136 @@
+"""The public Python API refuses bad arguments with xrlab's own errors (``XrlabError``, a
+``ValueError``) whose message names the argument, never a raw ``TypeError``/``IndexError`` from
+numpy or a silently accepted NaN.
+
+One row per bad call: ``(id, call, expected substring)``, where ``call(traj)`` receives a valid
+50-pose trajectory to misuse. Add rows for new public functions or arguments.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import xrlab
+from xrlab import Trajectory
+from xrlab.align import align_piecewise, check_mirror
+from xrlab.calib import calibrate
+from xrlab.errors import ArgumentError, XrlabError
+from xrlab.metrics import rpe_pairs
+from xrlab.study import score_dataset
+from xrlab.sync.associate import associate_with_report
+from xrlab.sync.offset import estimate_time_offset
+
+Q1 = [0.0, 0.0, 0.0, 1.0]
+
+
+def _traj(n=50):
+    rng = np.random.default_rng(0)
+    return Trajectory(np.arange(n) * 0.1, rng.normal(size=(n, 3)).cumsum(axis=0), np.tile(Q1, (n, 1)), name="t")
+
+
+ROWS = [
+    # Trajectory
+    ("Trajectory strings", lambda T: Trajectory("abc", "def", "ghi"), "must be numeric arrays"),
+    ("Trajectory shape", lambda T: Trajectory(T.timestamps, np.zeros((3, 3)), T.orientations), "positions must be (50, 3)"),
+    ("Trajectory nan time", lambda T: Trajectory(T.timestamps * np.nan, T.positions, T.orientations), "non-finite timestamps"),
+    ("Trajectory[str]", lambda T: T["x"], "index"),
+    ("Trajectory.transform 3x3", lambda T: T.transform(np.eye(3)), "4x4"),
+    ("Trajectory.transform nan", lambda T: T.transform(np.full((4, 4), np.nan)), "4x4"),
+    ("Trajectory.transform scale nan", lambda T: T.transform(np.eye(4), scale=np.nan), "scale"),
+    ("Trajectory.transform scale str", lambda T: T.transform(np.eye(4), scale="2"), "scale"),
+    ("Trajectory.in_frame", lambda T: T.in_frame("lefty"), "unknown frame convention"),
+    # read
+    ("read None", lambda T: xrlab.read(None), "path"),
+    ("read int", lambda T: xrlab.read(3), "path"),
+    ("read missing", lambda T: xrlab.read("/nonexistent/x.txt"), "/nonexistent/x.txt"),
+    ("read format", lambda T: xrlab.read(__file__, format="bogus"), "format"),
+    ("read_with_report None", lambda T: xrlab.read_with_report(None), "path"),
+    # associate
+    ("associate str", lambda T: xrlab.associate("a", T), "ref"),
+    ("associate est None", lambda T: xrlab.associate(T, None), "est"),
+    ("associate max_diff nan", lambda T: xrlab.associate(T, T, max_diff=np.nan), "max_diff"),
+    ("associate max_diff str", lambda T: xrlab.associate(T, T, max_diff="0.01"), "max_diff"),
+    ("associate max_diff <0", lambda T: xrlab.associate(T, T, max_diff=-1), "max_diff"),
+    ("associate offset nan", lambda T: xrlab.associate(T, T, offset=np.nan), "offset"),
+    ("associate offset inf", lambda T: xrlab.associate(T, T, offset=np.inf), "offset"),
+    ("associate offset str", lambda T: xrlab.associate(T, T, offset="1"), "offset"),
+    ("associate method", lambda T: xrlab.associate(T, T, method="bogus"), "method"),
+    ("associate max_gap nan", lambda T: associate_with_report(T, T, max_gap=np.nan), "max_gap"),
+    # align / check_mirror
+    ("align str", lambda T: xrlab.align("a", T), "est"),
+    ("align method", lambda T: xrlab.align(T, T, 3), "alignment method"),
+    ("align n_to_align", lambda T: xrlab.align(T, T, n_to_align=0), "n_to_align"),
+    ("align n_to_align float", lambda T: xrlab.align(T, T, n_to_align=2.5), "n_to_align"),
+    ("align gravity_axis", lambda T: xrlab.align(T, T, "yaw", gravity_axis="up"), "gravity_axis"),
+    ("align unequal", lambda T: xrlab.align(T, T[:10]), "equal length"),
+    ("align_piecewise str", lambda T: align_piecewise("a", T), "est"),
+    ("check_mirror str", lambda T: check_mirror(T, "a"), "ref"),
+    ("check_mirror max_pairs", lambda T: check_mirror(T, T, max_pairs=-1), "max_pairs"),
+    ("check_mirror max_pairs nan", lambda T: check_mirror(T, T, max_pairs=np.nan), "max_pairs"),
+    # ape / rpe
+    ("ape str", lambda T: xrlab.ape("a", T), "ref"),
+    ("ape None", lambda T: xrlab.ape(T, None), "est"),
+    ("ape relation", lambda T: xrlab.ape(T, T, "bogus"), "relation"),
+    ("ape unequal", lambda T: xrlab.ape(T, T[:10]), "equal length"),
+    ("rpe delta nan", lambda T: xrlab.rpe(T, T, np.nan), "delta"),
+    ("rpe delta inf", lambda T: xrlab.rpe(T, T, np.inf), "delta"),
+    ("rpe delta 1e30", lambda T: xrlab.rpe(T, T, 1e30), "delta"),
+    ("rpe delta str", lambda T: xrlab.rpe(T, T, "1"), "delta"),
+    ("rpe delta -1", lambda T: xrlab.rpe(T, T, -1, "m"), "delta"),
+    ("rpe delta 1.5 frames", lambda T: xrlab.rpe(T, T, 1.5), "delta"),
+    ("rpe delta inf s", lambda T: xrlab.rpe(T, T, np.inf, "s"), "delta"),
+    ("rpe delta_unit", lambda T: xrlab.rpe(T, T, 1, "furlong"), "delta unit"),
+    ("rpe rel_delta_tol nan", lambda T: xrlab.rpe(T, T, 0.5, "m", all_pairs=True, rel_delta_tol=np.nan), "rel_delta_tol"),
+    ("rpe rel_delta_tol <0", lambda T: xrlab.rpe(T, T, 0.5, "m", all_pairs=True, rel_delta_tol=-1), "rel_delta_tol"),
+    ("rpe rel_delta_tol str", lambda T: xrlab.rpe(T, T, 0.5, "m", rel_delta_tol="x"), "rel_delta_tol"),
+    ("rpe relation", lambda T: xrlab.rpe(T, T, relation="bogus"), "relation"),
+    ("rpe_pairs delta nan", lambda T: rpe_pairs(T, np.nan), "delta"),
+    # calibrate / estimate_time_offset
+    ("calibrate str", lambda T: calibrate("a", T), "Trajectory"),
+    ("calibrate time_offset nan", lambda T: calibrate(T, T, time_offset=np.nan), "time_offset"),
+    ("calibrate time_offset str", lambda T: calibrate(T, T, time_offset="soon"), "time_offset"),
+    ("calibrate robust_loss", lambda T: calibrate(T, T, robust_loss="bogus"), "robust_loss"),
+    ("estimate_time_offset str", lambda T: estimate_time_offset("a", T), "Trajectory"),
+    ("estimate_time_offset grid_dt nan", lambda T: estimate_time_offset(T, T, grid_dt=np.nan), "grid_dt"),
+    ("estimate_time_offset grid_dt 0", lambda T: estimate_time_offset(T, T, grid_dt=0), "grid_dt"),
+    ("estimate_time_offset max_offset nan", lambda T: estimate_time_offset(T, T, max_offset=np.nan), "max_offset"),
+    ("estimate_time_offset max_offset str", lambda T: estimate_time_offset(T, T, max_offset="1"), "max_offset"),
+    ("estimate_time_offset max_offset pair", lambda T: estimate_time_offset(T, T, max_offset=(1, np.inf)), "max_offset"),
+    ("estimate_time_offset n_boot", lambda T: estimate_time_offset(T, T, n_boot=-1), "n_boot"),
+    # score_dataset
+    ("score_dataset None", lambda T: score_dataset(None), "root"),
+    ("score_dataset missing", lambda T: score_dataset("/nonexistent"), "/nonexistent"),
+    ("score_dataset ways", lambda T: score_dataset("/nonexistent", ways=["bogus"]), "ways"),
+    ("score_dataset ways str", lambda T: score_dataset("/nonexistent", ways="authors"), "ways"),
+]
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[r[0] for r in ROWS])
+def test_bad_argument_raises_a_typed_xrlab_error(row):
+    _, call, expected = row
+    with pytest.raises(XrlabError) as ei:
+        call(_traj())
+    assert isinstance(ei.value, ValueError)
+    assert expected.lower() in str(ei.value).lower(), str(ei.value)
+
+
+def test_every_xrlab_error_is_a_value_error_and_argument_error_names_the_argument():
+    for name in xrlab.errors.__all__:
+        assert issubclass(getattr(xrlab.errors, name), ValueError), name
+    err = ArgumentError("max_diff", "must be >= 0, got -1")
+    assert err.argument == "max_diff" and str(err) == "max_diff: must be >= 0, got -1"
+    import pickle
+
+    back = pickle.loads(pickle.dumps(err))  # crosses a process pool intact
+    assert type(back) is ArgumentError and back.argument == "max_diff" and str(back) == str(err)
+
+
+def test_valid_edge_values_are_still_accepted():
+    T = _traj()
+    assert len(xrlab.rpe(T, T, np.int64(2)).pairs) > 0
+    assert len(xrlab.rpe(T, T, 2.0).pairs) > 0  # a whole float is a frame count
+    assert xrlab.associate(T, T, max_diff=0, offset=np.float32(0.0))[0] is not None
+    assert len(T[np.arange(3)]) == 3 and len(T[T.timestamps > 1.0]) > 0
+    with pytest.raises(IndexError):  # an int out of range stays an IndexError (iteration protocol)
+        T[len(T)]

@@ -1,0 +1,299 @@
+"""Every ``xrlab`` sub-command refuses bad options and bad files with exit status 2, one message
+naming the problem (``xrlab CMD: error: ...``) and no traceback.
+
+The table is the test: one row ``("argv with {placeholders}", "expected substring")`` per bad
+input. Placeholders name the files of the ``files`` fixture (good and bad ones, made once per
+module). To cover a new sub-command or option, add rows to ``ROWS`` (in-process, fast),
+``NO_DAC_ROWS`` (cases that need a file this process may not read or write: run in a child
+process without root's DAC override) or ``SUBPROCESS_ROWS`` (run through ``python -m xrlab``, to
+show that no traceback reaches a real terminal). ``test_every_subcommand_has_rows`` fails until
+every sub-command that ``xrlab --help`` lists has at least one row.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from xrlab.cli import build_parser, main
+
+TUM = "".join(f"{t:.1f} {t % 3:.1f} {t % 2:.1f} {t % 5:.1f} 0 0 0 1\n" for t in range(1, 30))
+EYE = [[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]]
+
+# ------------------------------------------------------------------------------------- the table
+ROWS = [
+    # --- ape / rpe: options
+    ("ape {good} {good} --max-diff nan", "argument --max-diff"),
+    ("ape {good} {good} --max-diff -1", "argument --max-diff: must be >= 0"),
+    ("ape {good} {good} --max-diff 0.0l", "argument --max-diff"),
+    ("ape {good} {good} --offset nan", "argument --offset: must be a finite"),
+    ("ape {good} {good} --offset inf", "argument --offset: must be a finite"),
+    ("ape {good} {good} --offset 0_5", "argument --offset"),
+    ("ape {good} {good} --align bogus", "argument --align: invalid choice"),
+    ("ape {good} {good} --relation bogus", "argument --relation: invalid choice"),
+    ("ape {good} {good} --ref-format bogus", "argument --ref-format: invalid choice"),
+    ("ape {good} {good} --gravity-axis up", "argument --gravity-axis: invalid choice"),
+    ("ape {good}", "required: EST"),
+    ("rpe {good} {good} --delta inf", "argument --delta: must be a finite"),
+    ("rpe {good} {good} --delta nan", "argument --delta: must be a finite"),
+    ("rpe {good} {good} --delta 1e30", "no pose pairs"),
+    ("rpe {good} {good} --delta -1", "argument --delta: must be > 0"),
+    ("rpe {good} {good} --delta 0", "argument --delta: must be > 0"),
+    ("rpe {good} {good} --delta 1.5", "argument --delta: a delta in frames"),
+    ("rpe {good} {good} --delta one", "argument --delta"),
+    ("rpe {good} {good} --delta 1 --delta-unit s --all-pairs --rel-delta-tol nan", "argument --rel-delta-tol"),
+    ("rpe {good} {good} --rel-delta-tol -0.1", "argument --rel-delta-tol: must be >= 0"),
+    ("rpe {good} {good} --delta-unit furlong", "argument --delta-unit: invalid choice"),
+    ("rpe {good} {good} --delta 200 --delta-unit deg", "an angle delta must be within [0, 180"),
+    # --- ape / rpe: files
+    ("ape {good} {missing}", "argument EST: {missing}: not found"),
+    ("ape {missing} {good}", "argument REF: {missing}: not found"),
+    ("ape {good} {folder}", "folder"),
+    ("ape {good} {empty}", "empty.txt: empty file"),
+    ("ape {good} {binary}", "binary.txt"),
+    ("ape {good} {nonutf8}", "nonutf8.txt"),
+    ("ape {good} {truncated}", "truncated.txt"),
+    ("ape {good} {header_only}", "header_only.txt"),
+    ("rpe {empty} {good}", "empty.txt: empty file"),
+    ("rpe {good} {binary}", "binary.txt"),
+    # --- calibrate
+    ("calibrate {good} {good} --time-offset nan", "argument --time-offset"),
+    ("calibrate {good} {good} --time-offset inf", "argument --time-offset"),
+    ("calibrate {good} {good} --time-offset soon", "argument --time-offset: must be 'estimate' or seconds"),
+    ("calibrate {good} {good} --dev-frame lefty", "argument --dev-frame: invalid choice"),
+    ("calibrate {good} {good} --ref-format bogus", "argument --ref-format: invalid choice"),
+    ("calibrate {good} {missing}", "argument DEV: {missing}: not found"),
+    ("calibrate {good} {folder}", "folder"),
+    ("calibrate {good} {empty}", "empty.txt: empty file"),
+    ("calibrate {binary} {good}", "binary.txt"),
+    # --- sync-server / sync-client
+    ("sync-server --port 99999", "argument --port: must be >= 0 and <= 65535, got 99999"),
+    ("sync-server --port -1", "argument --port"),
+    ("sync-server --port http", "argument --port: must be an integer"),
+    ("sync-server --device-port 70000", "argument --device-port"),
+    ("sync-server --duration 0", "argument --duration: must be > 0"),
+    ("sync-server --duration nan", "argument --duration"),
+    ("sync-server --interval -0.1", "argument --interval"),
+    ("sync-server --stop-repeats 0", "argument --stop-repeats: must be >= 1"),
+    ("sync-server --max-clients 0", "argument --max-clients"),
+    ("sync-server --client-ttl inf", "argument --client-ttl"),
+    ("sync-server --run-for -1", "argument --run-for"),
+    ("sync-server --logger 127.0.0.1:99999", "argument --logger: port"),
+    ("sync-server --logger nowhere", "argument --logger: expected HOST:PORT"),
+    ("sync-server --clock sundial", "argument --clock: invalid choice"),
+    ("sync-server --bind 192.0.2.1 --port 0 --no-logger", "192.0.2.1"),  # TEST-NET-1: never this host's
+    ("sync-client --server 127.0.0.1:99999", "argument --server: port"),
+    ("sync-client --server localhost", "argument --server: expected HOST:PORT"),
+    ("sync-client -n 0", "argument -n: must be >= 1"),
+    ("sync-client -k -2", "argument -k"),
+    ("sync-client --interval nan", "argument --interval"),
+    ("sync-client --timeout 0", "argument --timeout: must be > 0"),
+    ("sync-client --method sundial", "argument --method: invalid choice"),
+    ("sync-client --bind 127.0.0.1:65536", "argument --bind: port"),
+    # --- simulate
+    ("simulate", "required: --out"),
+    ("simulate --out {good}", "argument --out: {good}: exists and is not a folder"),
+    ("simulate --out {good}/sub", "is a file"),
+    ("simulate --out {tmp}/sim --duration 0", "argument --duration: must be > 0"),
+    ("simulate --out {tmp}/sim --duration nan", "argument --duration"),
+    ("simulate --out {tmp}/sim --duration 1e400", "argument --duration"),
+    ("simulate --out {tmp}/sim --seed -1", "argument --seed: must be >= 0"),
+    ("simulate --out {tmp}/sim --seed 1.5", "argument --seed: must be an integer"),
+    ("simulate --out {tmp}/sim --workers 0", "argument --workers"),
+    ("simulate --out {tmp}/sim --frames all", "argument --frames: invalid choice"),
+    ("simulate --out {tmp}/sim --group S3", "argument --group: invalid choice"),
+    ("simulate --out {tmp}/sim --scenario Bogus --quiet", "scenario 'Bogus'"),
+    # --- study
+    ("study {dataset} --ways bogus", "argument --ways: unknown 'bogus'"),
+    ("study {dataset} --ways ,", "argument --ways: empty"),
+    ("study {missing}", "argument DIR: {missing}: not found"),
+    ("study {good}", "argument DIR: {good}: is not a folder"),
+    ("study {cal_list} --inline --no-progress", "calibration.json: expected a JSON object"),
+    ("study {cal_bytes} --inline --no-progress", "calibration.json: not UTF-8"),
+    ("study {cal_schema} --inline --no-progress", "calibration.json: device 'MetaQuest3': needs 'extrinsic'"),
+    ("study {cal_offset} --inline --no-progress", "'time_offset_s'"),
+    ("study {cal_json} --inline --no-progress", "calibration.json:1: not valid JSON"),
+    ("study {cal_empty} --inline --no-progress", "calibration.json:1: not valid JSON"),
+    ("study {cal_devices} --inline --no-progress", "got 'devices' a JSON list"),
+    # --- reproduce (all refused before any notebook runs)
+    ("reproduce --timeout nan", "argument --timeout"),
+    ("reproduce --timeout 0", "argument --timeout: must be > 0"),
+    ("reproduce --seed -3", "argument --seed"),
+    ("reproduce --notebooks {missing}", "argument --notebooks: {missing}: not found"),
+    ("reproduce --notebooks {good}", "argument --notebooks: {good}: is not a folder"),
+    ("reproduce --out {good}", "argument --out: {good}: exists and is not a folder"),
+    ("reproduce --data {good}", "argument --data: {good}: exists and is not a folder"),
+    # --- the top level
+    ("no-such-command", "invalid choice"),
+]
+
+#: rows that need a file this process may not read or a folder it may not write: as root they run
+#: in a child without CAP_DAC_OVERRIDE/CAP_DAC_READ_SEARCH (setpriv), else in-process
+NO_DAC_ROWS = [
+    ("ape {good} {secret}", "argument EST: {secret}: permission denied"),
+    ("calibrate {secret} {good}", "argument REF: {secret}: permission denied"),
+    ("rpe {good} {secret}", "permission denied"),
+    ("study {locked_dir}", "permission denied"),
+    ("simulate --out {readonly}/new --reduced --quiet", "argument --out: {readonly}/new: cannot write into"),
+    ("simulate --out {readonly} --reduced --quiet", "cannot write into"),
+]
+
+#: through `python -m xrlab`, as a user's terminal sees it
+SUBPROCESS_ROWS = [
+    ("rpe {good} {good} --delta inf", "argument --delta"),
+    ("sync-server --port 99999", "argument --port"),
+    ("study {cal_list} --inline --no-progress", "calibration.json"),
+    ("ape {good} {binary}", "binary.txt"),
+    ("simulate --out {good}", "not a folder"),
+    ("calibrate {good} {folder}", "folder"),
+]
+
+
+# ------------------------------------------------------------------------------------- fixtures
+def _recording_root(path, calibration=None):
+    """A dataset root that discovery accepts (one recording folder), with a calibration.json."""
+    for sub in ("gt", "xr", "sensor"):
+        (path / "S1_Rotation_Featurerich_50" / "data0" / sub).mkdir(parents=True)
+    if calibration is not None:
+        data = calibration if isinstance(calibration, bytes) else calibration.encode()
+        (path / "calibration.json").write_bytes(data)
+    return path
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad_input")
+    f = {"tmp": str(d)}
+
+    def put(name, data):
+        p = d / name
+        p.write_bytes(data if isinstance(data, bytes) else data.encode())
+        f[name.split(".")[0]] = str(p)
+        return p
+
+    put("good.txt", TUM)
+    put("empty.txt", b"")
+    put("binary.txt", b"\x00\x01\x02\xff\xfe\x00 not text\n" * 4)
+    first, _, rest = TUM.partition("\n")
+    put("nonutf8.txt", (first + "\n").encode() + b"2.0 \xe9\xff 0 0 0 0 0 1\n" + rest.encode())  # latin-1 bytes
+    put("truncated.txt", "1.0 0 0 0")  # cut inside its first line
+    put("header_only.txt", "timestamp tx ty tz qx qy qz qw\n")
+    (d / "folder").mkdir()
+    f["folder"] = str(d / "folder")
+    f["missing"] = str(d / "does_not_exist.txt")
+    secret = put("secret.txt", TUM)
+    secret.chmod(0)
+    (d / "locked_dir").mkdir()
+    (d / "locked_dir").chmod(0)
+    f["locked_dir"] = str(d / "locked_dir")
+    (d / "readonly").mkdir()
+    (d / "readonly").chmod(stat.S_IRUSR | stat.S_IXUSR | stat.S_IRGRP | stat.S_IXGRP)
+    f["readonly"] = str(d / "readonly")
+    entry = {"extrinsic": EYE, "time_offset_s": 0.0}
+    roots = {
+        "dataset": None,
+        "cal_list": "[]",
+        "cal_bytes": b"\xff\xfe\x00\x01\x89PNG\r\n",
+        "cal_schema": json.dumps({"devices": {"MetaQuest3": {"extrinsic": [[1, 2], [3, 4]]}}}),
+        "cal_offset": json.dumps({"devices": {"MetaQuest3": dict(entry, time_offset_s="soon")}}),
+        "cal_json": "{devices: }",
+        "cal_empty": "",
+        "cal_devices": json.dumps({"devices": [entry]}),
+    }
+    for name, cal in roots.items():
+        f[name] = str(_recording_root(d / name, cal))
+    yield f
+    for p in (secret, d / "locked_dir", d / "readonly"):
+        p.chmod(0o700)
+
+
+def _argv(row, files):
+    argv, expected = row
+    return shlex.split(argv.format(**files)), expected.format(**files)
+
+
+def _ids(rows):
+    return [r[0] for r in rows]
+
+
+def _check(code, err, expected, argv):
+    assert code == 2, f"{argv}: exit {code}\n{err}"
+    assert "Traceback" not in err, err
+    assert "error:" in err, err
+    assert expected.lower() in err.lower(), f"{argv}: expected {expected!r} in:\n{err}"
+
+
+# ------------------------------------------------------------------------------------- tests
+@pytest.mark.parametrize("row", ROWS, ids=_ids(ROWS))
+def test_bad_input_is_refused_in_process(row, files, capsys):
+    argv, expected = _argv(row, files)
+    code = main(argv)
+    _check(code, capsys.readouterr().err, expected, argv)
+
+
+def _python_m_xrlab(argv, *, drop_dac=False, timeout=120):
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "xrlab", *argv]
+    if drop_dac:
+        cmd = ["setpriv", "--bounding-set=-dac_override,-dac_read_search", *cmd]
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
+    return p.returncode, p.stderr
+
+
+@pytest.mark.parametrize("row", NO_DAC_ROWS, ids=_ids(NO_DAC_ROWS))
+def test_unreadable_and_unwritable_paths_are_refused(row, files, capsys):
+    argv, expected = _argv(row, files)
+    if os.geteuid() != 0:
+        code, err = main(argv), capsys.readouterr().err
+    else:
+        if shutil.which("setpriv") is None:
+            pytest.skip("running as root and setpriv is absent: cannot make a file this process may not read")
+        code, err = _python_m_xrlab(argv, drop_dac=True)
+        if "Operation not permitted" in err and "setpriv" in err:
+            pytest.skip(f"setpriv may not drop capabilities here: {err.strip()}")
+    _check(code, err, expected, argv)
+
+
+@pytest.mark.parametrize("row", SUBPROCESS_ROWS, ids=_ids(SUBPROCESS_ROWS))
+def test_no_traceback_reaches_a_terminal(row, files):
+    argv, expected = _argv(row, files)
+    code, err = _python_m_xrlab(argv)
+    _check(code, err, expected, argv)
+    assert err.strip().splitlines()[-1].startswith(f"xrlab {argv[0]}: error:"), err
+
+
+def _subcommands():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    return sorted(sub.choices)
+
+
+@pytest.mark.parametrize("command", _subcommands())
+def test_every_subcommand_refuses_an_unknown_option(command, capsys):
+    code = main([command, "--no-such-option"])
+    err = capsys.readouterr().err
+    # argparse names the unknown option, or first the required arguments that are missing
+    _check(code, err, "unrecognized arguments: --no-such-option" if "required" not in err else "required", command)
+
+
+def test_every_subcommand_has_rows():
+    covered = {shlex.split(r[0])[0] for r in ROWS + NO_DAC_ROWS + SUBPROCESS_ROWS}
+    missing = [c for c in _subcommands() if c not in covered]
+    assert not missing, f"add rows for {missing} to ROWS in {__file__}"
+
+
+def test_help_and_version_exit_0(capsys):
+    assert main(["--version"]) == 0
+    for command in [None, *_subcommands()]:
+        assert main([command, "--help"] if command else ["--help"]) == 0
+    assert "Traceback" not in capsys.readouterr().err

@@ -1,0 +1,164 @@
+"""Validating argparse ``type=`` callables shared by the sub-commands.
+
+argparse reports a bad value as ``xrlab CMD: error: argument --opt: <message>`` and exits with 2,
+before any work is done. Every option of every sub-command takes one of these (or ``choices=``).
+Numbers are parsed with a plain decimal grammar (Python's ``float()`` also takes ``0_5``, ``inf``,
+``nan`` and ``infinity``; these refuse all of them), then checked by :mod:`xrlab.checks`.
+
+Files are checked where the path is given: a path that does not exist, a folder where a file is
+needed (or the reverse), or one this process may not read gives one message naming it. What is
+*in* a file (empty, truncated, not UTF-8, wrong schema) is the reader's to report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+
+from .. import checks
+from ..errors import ArgumentError
+
+__all__ = [
+    "finite_float", "nonneg_float", "positive_float", "positive_int", "nonneg_int", "port",
+    "host_port", "comma_choices", "existing_path", "existing_file", "existing_dir", "output_dir",
+    "parse_number",
+]
+
+# decimal numbers only: no underscores, no inf/nan words, no hex
+_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+_INT = re.compile(r"[+-]?\d+")
+
+
+def parse_number(text, *, integer=False):
+    """``text`` as a float (or int); argparse.ArgumentTypeError when it is not a decimal number."""
+    s = str(text).strip()
+    if not (_INT if integer else _NUMBER).fullmatch(s):
+        what = "an integer" if integer else "a finite decimal number (e.g. 0.5, 1e-3)"
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+    return int(s) if integer else float(s)
+
+
+def _checked(fn, text, **kw):
+    try:
+        return fn(text, "value", **kw)
+    except ArgumentError as exc:
+        raise argparse.ArgumentTypeError(f"{exc.message} (got {text!r})" if "got" not in exc.message
+                                         else exc.message) from None
+
+
+def _typed(name, parse, **kw):
+    def f(text):
+        return _checked(checks.integer if parse == "int" else checks.number,
+                        parse_number(text, integer=parse == "int"), **kw)
+
+    f.__name__ = name  # argparse names the type in some messages
+    return f
+
+
+finite_float = _typed("finite_float", "float")
+nonneg_float = _typed("nonneg_float", "float", low=0.0)
+positive_float = _typed("positive_float", "float", low=0.0, low_open=True)
+positive_int = _typed("positive_int", "int", low=1)
+nonneg_int = _typed("nonneg_int", "int", low=0)
+port = _typed("port", "int", low=0, high=65535)
+
+
+def host_port(text):
+    """``HOST:PORT`` (HOST may be empty: 127.0.0.1) -> ``(host, port)`` with a port in 0..65535."""
+    host, sep, p = str(text).rpartition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT (e.g. 127.0.0.1:5005), got {text!r}")
+    try:
+        return host or "127.0.0.1", port(p)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"port {exc}") from None
+
+
+def comma_choices(choices):
+    """A type for ``a,b,...`` where each item is one of ``choices``; returns the list (no empty)."""
+    def f(text):
+        items = [w.strip() for w in str(text).split(",") if w.strip()]
+        bad = [w for w in items if w not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(
+                f"{'unknown ' + ', '.join(map(repr, bad)) if bad else 'empty'}; give a comma-separated list "
+                f"of {', '.join(choices)}")
+        return items
+
+    f.__name__ = "comma_choices"
+    return f
+
+
+def _readable_problem(p):
+    """Why ``p`` (an existing path) cannot be read by this process, or None."""
+    try:
+        if os.path.isdir(p):
+            os.listdir(p)
+        else:
+            with open(p, "rb") as fh:
+                fh.read(1)
+    except PermissionError:
+        return f"{p}: permission denied (this process may not read it)"
+    except OSError as exc:
+        return f"{p}: cannot read: {exc.strerror or exc}"
+    return None
+
+
+def existing_path(text):
+    """A file or a folder (a ROS 2 bag is a folder) that exists and can be read."""
+    p = str(text)
+    if not p:
+        raise argparse.ArgumentTypeError("empty path")
+    if not os.path.exists(p):
+        raise argparse.ArgumentTypeError(f"{p}: not found (no such file or folder)")
+    why = _readable_problem(p)
+    if why:
+        raise argparse.ArgumentTypeError(why)
+    return p
+
+
+def existing_file(text):
+    """A regular file that exists and can be read."""
+    p = existing_path(text)
+    if os.path.isdir(p):
+        raise argparse.ArgumentTypeError(f"{p}: is a folder, expected a file")
+    return p
+
+
+def existing_dir(text):
+    """A folder that exists and can be listed."""
+    p = existing_path(text)
+    if not os.path.isdir(p):
+        raise argparse.ArgumentTypeError(f"{p}: is not a folder")
+    return p
+
+
+def output_dir(text):
+    """A folder to write into: an existing writable folder, or a new one whose nearest existing
+    parent is a writable folder."""
+    p = str(text)
+    if not p:
+        raise argparse.ArgumentTypeError("empty path")
+    if os.path.exists(p) and not os.path.isdir(p):
+        raise argparse.ArgumentTypeError(f"{p}: exists and is not a folder; give a folder to write into")
+    parent = os.path.abspath(p)
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise argparse.ArgumentTypeError(f"{p}: {parent} is a file, so the folder cannot be created")
+    if not os.access(parent, os.W_OK | os.X_OK) or _not_writable(parent):
+        raise argparse.ArgumentTypeError(f"{p}: cannot write into {parent} (read-only or permission denied)")
+    return p
+
+
+def _not_writable(folder):
+    """True when creating a file in ``folder`` fails (os.access says yes to root on a read-only mount)."""
+    import tempfile
+
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError:
+        return True
+    return False
