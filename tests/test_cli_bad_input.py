@@ -21,7 +21,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from xrlab.cli import build_parser, main
 
@@ -64,6 +66,13 @@ ROWS = [
     ("ape {good} {header_only}", "header_only.txt"),
     ("rpe {empty} {good}", "empty.txt: empty file"),
     ("rpe {good} {binary}", "binary.txt"),
+    # --- ape / rpe: handedness (positions and orientations mirrored together, or only one of them)
+    ("ape {head} {head_mirrored}", "MIRRORED"),
+    ("ape {head} {head_mirrored} --align se3", "--est-frame unity"),
+    ("ape {head} {head_pos_mirrored}", "OPPOSITE HANDEDNESS"),
+    ("ape {head} {head_pos_mirrored} --align se3", "OPPOSITE HANDEDNESS"),
+    ("rpe {head} {head_rot_mirrored} --align sim3", "OPPOSITE HANDEDNESS"),
+    ("ape {head} {head_pos_mirrored} --est-frame lefty", "argument --est-frame: invalid choice"),
     # --- calibrate
     ("calibrate {good} {good} --time-offset nan", "argument --time-offset"),
     ("calibrate {good} {good} --time-offset inf", "argument --time-offset"),
@@ -110,7 +119,8 @@ ROWS = [
     ("simulate --out {tmp}/sim --workers 0", "argument --workers"),
     ("simulate --out {tmp}/sim --frames all", "argument --frames: invalid choice"),
     ("simulate --out {tmp}/sim --group S3", "argument --group: invalid choice"),
-    ("simulate --out {tmp}/sim --scenario Bogus --quiet", "scenario 'Bogus'"),
+    ("simulate --out {tmp}/sim --scenario Bogus --quiet", "argument --scenario: scenario 'Bogus'"),
+    ("simulate --out {tmp}/sim --scenario Rotation_Nowhere_50", "argument --scenario"),
     # --- study
     ("study {dataset} --ways bogus", "argument --ways: unknown 'bogus'"),
     ("study {dataset} --ways ,", "argument --ways: empty"),
@@ -168,6 +178,16 @@ def _recording_root(path, calibration=None):
     return path
 
 
+def _head_motion(n=900, rate=60.0):
+    """t x y z qx qy qz qw of a head-like motion: +-0.8 m about a room, +-5 cm height (y up),
+    yaw +-45 deg, pitch and roll a few degrees."""
+    t = np.arange(n) / rate
+    s = lambda f, ph, a: a * np.sin(2 * np.pi * f * t + ph)  # noqa: E731
+    p = np.column_stack([s(0.11, 0, 0.8) + s(0.27, 1, 0.3), 1.6 + s(0.4, 2, 0.05), s(0.09, 3, 0.8) + s(0.2, 4, 0.2)])
+    ypr = np.column_stack([s(0.13, 5, 0.8), s(0.31, 6, 0.2), s(0.23, 7, 0.08)])
+    return np.column_stack([t, p, Rotation.from_euler("YXZ", ypr).as_quat()])
+
+
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad_input")
@@ -197,6 +217,15 @@ def files(tmp_path_factory):
     (d / "readonly").mkdir()
     (d / "readonly").chmod(stat.S_IRUSR | stat.S_IXUSR | stat.S_IRGRP | stat.S_IXGRP)
     f["readonly"] = str(d / "readonly")
+    head, M = _head_motion(), np.diag([1.0, 1.0, -1.0])
+    R = Rotation.from_quat(head[:, 4:]).as_matrix()
+    q_mirrored = Rotation.from_matrix(M @ R @ M).as_quat()
+    for name, p, q in (("head", head[:, 1:4], head[:, 4:]), ("head_mirrored", head[:, 1:4] @ M, q_mirrored),
+                       ("head_pos_mirrored", head[:, 1:4] @ M, head[:, 4:]),
+                       ("head_rot_mirrored", head[:, 1:4], q_mirrored)):
+        out = d / f"{name}.txt"
+        np.savetxt(out, np.column_stack([head[:, 0], p, q]), fmt="%.9f")
+        f[name] = str(out)
     entry = {"extrinsic": EYE, "time_offset_s": 0.0}
     roots = {
         "dataset": None,
@@ -297,3 +326,24 @@ def test_help_and_version_exit_0(capsys):
     for command in [None, *_subcommands()]:
         assert main([command, "--help"] if command else ["--help"]) == 0
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_refused_simulate_creates_no_folder(files, capsys):
+    out = Path(files["tmp"]) / "never_created"
+    assert main(["simulate", "--out", str(out), "--scenario", "Bogus", "--quiet"]) == 2  # made it empty before
+    assert not out.exists()
+
+
+def test_handedness_fixes_named_in_the_refusals_work(files, capsys):
+    # --est-frame unity converts a left-handed log (positions and orientations together): APE 0
+    assert main(["ape", files["head"], files["head_mirrored"], "--est-frame", "unity", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["rmse"] < 1e-6 and "unity -> arkit" in err
+    # evo's behaviour on request: scored as it is, a plausible-looking few centimetres
+    assert main(["ape", files["head"], files["head_pos_mirrored"], "--align", "se3", "--no-handedness-check",
+                 "--json"]) == 0
+    assert 0.01 < json.loads(capsys.readouterr().out)["rmse"] < 0.2
+    # the proper pair passes the check, aligned or not
+    for extra in ([], ["--align", "sim3"]):
+        assert main(["ape", files["head"], files["head"], "--json", *extra]) == 0
+        assert json.loads(capsys.readouterr().out)["rmse"] < 1e-9

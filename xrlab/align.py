@@ -65,7 +65,8 @@ _MISMATCH_CORR = 0.5
 _UNITY_MIRROR_HINT = (
     "if the estimate comes from a left-handed system (Unity: MQ3, HL2, ML2, XR2U apps), convert it "
     "first: (x, y, z) -> (x, y, -z) and (qx, qy, qz, qw) -> (-qx, -qy, qz, qw), i.e. "
-    "est.replace(frame='unity').in_frame('arkit') [" + _frames.describe_conversion("unity", "arkit") + "]"
+    "est.replace(frame='unity').in_frame('arkit') [" + _frames.describe_conversion("unity", "arkit") + "] "
+    "(xrlab ape/rpe: --est-frame unity)"
 )
 
 
@@ -336,9 +337,10 @@ def _axis_sign_mismatch(pe, pr, Q):
     if not (pos.any() and neg.any()):
         return None, None
     k = int(np.flatnonzero(neg)[0]) if neg.sum() <= pos.sum() else int(np.flatnonzero(pos)[0])
-    why = (f"after the rotation that best fits positions and orientations together, the positions correlate with the reference's "
-           f"along its principal axes with coefficients ({', '.join(f'{r:.2f}' for r in rho)}): "
-           f"opposite signs (axis std {', '.join(f'{np.sqrt(v / len(pr)):.3g}' for v in w)} m")
+    why = (f"after the rotation that best fits positions and orientations together, the positions correlate "
+           f"with the reference's along its principal axes with coefficients "
+           f"({', '.join(f'{r:.2f}' for r in rho)}): opposite signs (axis std "
+           f"{', '.join(f'{np.sqrt(v / len(pr)):.3g}' for v in w)} m")
     return Q @ U[:, k], why
 
 
@@ -363,8 +365,9 @@ def check_mirror(est, ref, *, max_pairs=4000):
     Positions and orientations are also fitted *separately* (positions by the better of a rotation
     and a reflection, orientations by a rotation). When the joint fit is worse than the separate
     one by at least ``_MISMATCH_MARGIN`` (0.01) and by a factor ``1 / _MIRROR_RATIO``, or when,
-    after the rotation that fits the orientations, the positions correlate with the reference's
-    positive along one principal axis and negative along another (coefficients beyond +-0.5,
+    after the rotation that best fits positions and orientations together (under the better
+    hypothesis), the positions correlate with the reference's positive along one of its principal
+    axes and negative along another (coefficients beyond +-0.5,
     ``_MISMATCH_CORR``; this catches a negated axis of little motion, e.g. head height), the two
     have opposite handedness relative to the reference: ``"mismatched"`` (e.g. a Unity log whose
     positions were converted, ``z -> -z``, but not its quaternions; a file written with the
@@ -455,7 +458,7 @@ REFUSED_VERDICTS = ("mirrored", "mismatched")
 
 
 def _axis_name(axis):
-    """'z' (or '-z'...) when a unit axis is within ~8 deg of a coordinate axis, else the vector."""
+    """'x', 'y' or 'z' when a unit axis is within ~8 deg of that coordinate axis, else the vector."""
     k = int(np.argmax(np.abs(axis)))
     if abs(axis[k]) >= 0.99:
         return "xyz"[k]
@@ -471,14 +474,14 @@ def mirror_message(est, ref, mc):
             "A frame conversion cannot fix this (it mirrors both): the file was written with the positions "
             "of one convention and the orientations of another, e.g. z negated in the positions but the "
             "quaternions left unconverted (Unity -> ARKit also needs (qx, qy, qz, qw) -> (-qx, -qy, qz, qw)). "
-            "Fix the export, or convert the positions and orientations together with "
-            "est.replace(frame='unity').in_frame('arkit') (CLI: convert the file first); "
-            "check_handedness=False skips this check"
+            "Fix the export, then convert positions and orientations together where the conventions differ "
+            "(est.replace(frame='unity').in_frame('arkit'); xrlab ape/rpe: --est-frame unity); "
+            "check_handedness=False (--no-handedness-check) skips this check"
         )
     return (
         f"est {est.name!r} looks MIRRORED relative to ref {ref.name!r} ({mc.reason}); no rotation "
         f"aligns a reflection. {_UNITY_MIRROR_HINT}; for other conventions set frame= when reading "
-        "and use est.in_frame(ref.frame). check_handedness=False skips this check"
+        "and use est.in_frame(ref.frame). check_handedness=False (--no-handedness-check) skips this check"
     )
 
 

@@ -30,8 +30,8 @@ def _time_offset(text):
         raise argparse.ArgumentTypeError(f"must be 'estimate' or seconds; {exc}") from None
 
 
-def _right_handed(traj, label, notes):
-    """Convert a left-handed trajectory to the right-handed ARKit convention, saying so."""
+def to_right_handed(traj, label, notes):
+    """Convert a left-handed trajectory to the right-handed ARKit convention, saying so in ``notes``."""
     if traj.frame != UNKNOWN and handedness(traj.frame) == "left":
         notes.append(f"{label}: {describe_conversion(traj.frame, 'arkit')} before calibrating "
                      "(a rigid transform cannot absorb a mirror)")
@@ -51,8 +51,8 @@ def run(args):
         if dev.frame != UNKNOWN:
             notes.append(f"device: frame {dev.frame!r} from the reader overridden by --dev-frame {args.dev_frame}")
         dev = dev.replace(frame=args.dev_frame)
-    ref = _right_handed(ref, "reference", notes)
-    dev = _right_handed(dev, "device", notes)
+    ref = to_right_handed(ref, "reference", notes)
+    dev = to_right_handed(dev, "device", notes)
     cal = calibrate(ref, dev, time_offset=offset)
     out = cal.to_dict()
     out["notes"] = notes + out["notes"]

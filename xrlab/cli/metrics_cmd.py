@@ -21,7 +21,8 @@ import json
 import os
 import sys
 
-from ..errors import ArgumentError, XrlabError
+from ..errors import AlignmentError, ArgumentError, XrlabError
+from ..frames import FRAMES, UNKNOWN
 from ..io.detect import TRAJECTORY_FORMATS
 from ._args import existing_path, finite_float, nonneg_float, positive_float
 
@@ -32,6 +33,7 @@ FORMAT_CHOICES = ("auto", *(f for f in TRAJECTORY_FORMATS if f not in _NOT_SCORE
 ALIGN_CHOICES = ("none", "se3", "sim3", "scale", "yaw", "origin")
 RELATION_CHOICES = ("trans", "angle_deg", "angle_rad", "full", "point_distance")
 DELTA_UNIT_CHOICES = ("f", "m", "s", "deg", "rad")
+FRAME_CHOICES = (*FRAMES, UNKNOWN)
 
 
 def _common(p):
@@ -50,6 +52,12 @@ def _common(p):
                    help="largest time difference of an associated pair, seconds (default: 0.01)")
     p.add_argument("--offset", type=finite_float, default=0.0, metavar="S",
                    help="seconds added to EST's timestamps for matching, t_ref = t_est + offset (default: 0)")
+    p.add_argument("--est-frame", choices=FRAME_CHOICES, default=None,
+                   help="EST's frame convention, overriding the reader's; a left-handed one (unity) is converted "
+                        "to the right-handed arkit convention first, as is a left-handed REF (default: the reader's)")
+    p.add_argument("--no-handedness-check", action="store_true",
+                   help="score a mirrored EST as it is (evo's behaviour) instead of refusing it; by default a "
+                        "mirror, or positions and orientations of opposite handedness, is refused, also without --align")
     p.add_argument("--relation", default="trans", choices=RELATION_CHOICES,
                    help="pose relation (default: trans)")
     p.add_argument("--json", action="store_true",
@@ -101,6 +109,7 @@ def _prepare(args):
 
     ref = _read(args.ref, args.ref_format, "reference")  # readers always name it (file stem, bag topic)
     est = _read(args.est, args.est_format, "estimate")
+    ref, est = _conventions(ref, est, args)
     kitti = "kitti" in (ref.meta.get("format"), est.meta.get("format"))
     if kitti:
         r, e = associate_by_index(ref, est)
@@ -108,11 +117,35 @@ def _prepare(args):
     else:
         r, e, report = associate_with_report(ref, est, args.max_diff, args.offset)
         _say(f"association: {report.summary()}")
+    check = not args.no_handedness_check
     if args.align != "none":
-        e, res = align(e, r, args.align, gravity_axis=args.gravity_axis)
+        e, res = align(e, r, args.align, gravity_axis=args.gravity_axis, check_handedness=check)
         _say(f"alignment: {args.align} from {res.n_used} poses, scale {res.scale:.9g}, "
              f"fit rmse {res.rmse:.6g} m")
+    elif check:  # unaligned, a mirrored estimate would still be scored: refuse it as align does
+        from ..align import REFUSED_VERDICTS, check_mirror, mirror_message
+
+        mc = check_mirror(e, r)
+        if mc.verdict in REFUSED_VERDICTS:
+            raise AlignmentError(mirror_message(e, r, mc))
     return r, e
+
+
+def _conventions(ref, est, args):
+    """--est-frame, then left-handed trajectories converted to the right-handed arkit convention
+    (a reflection changes no distance, so the metrics are those of the pair in one convention)."""
+    from .calibrate_cmd import to_right_handed
+
+    notes = []
+    if args.est_frame is not None and args.est_frame != est.frame:
+        if est.frame != UNKNOWN:
+            notes.append(f"estimate: frame {est.frame!r} from the reader overridden by --est-frame {args.est_frame}")
+        est = est.replace(frame=args.est_frame)
+    ref = to_right_handed(ref, "reference", notes)
+    est = to_right_handed(est, "estimate", notes)
+    for n in notes:
+        _say(f"note: {n}")
+    return ref, est
 
 
 def _emit(result, args):

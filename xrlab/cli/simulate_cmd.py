@@ -8,8 +8,22 @@ overall table beside the simulated one.
 
 from __future__ import annotations
 
+import argparse
+
 from ..errors import XrlabError
 from ._args import nonneg_int, output_dir, positive_float, positive_int
+
+
+def _scenario(text):
+    """argparse type of --scenario: a name xrlab.sim.specs.parse_scenario takes (checked before the
+    output folder is created)."""
+    from ..sim.specs import parse_scenario
+
+    try:
+        parse_scenario(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def run(args):
@@ -54,7 +68,7 @@ def register(subparsers):
     p.add_argument("--duration", default=None, metavar="S", type=positive_float, help="trial length in seconds (default 60)")
     p.add_argument("--frames", choices=("none", "sample", "full"), default=None,
                    help="stereo PNGs: none, a pair every 5 s (default), or all at 30 FPS")
-    p.add_argument("--scenario", action="append", metavar="NAME",
+    p.add_argument("--scenario", action="append", metavar="NAME", type=_scenario,
                    help="only this scenario, e.g. Rotation_Featurerich_50 (repeatable; default all 16)")
     p.add_argument("--group", action="append", choices=("S1", "S2"), help="only this group (repeatable)")
     p.add_argument("--no-case-study", action="store_true", help="skip the AVPGT_* recordings")
