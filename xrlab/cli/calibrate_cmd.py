@@ -33,10 +33,18 @@ def _time_offset(text):
 def to_right_handed(traj, label, notes):
     """Convert a left-handed trajectory to the right-handed ARKit convention, saying so in ``notes``."""
     if traj.frame != UNKNOWN and handedness(traj.frame) == "left":
-        notes.append(f"{label}: {describe_conversion(traj.frame, 'arkit')} before calibrating "
-                     "(a rigid transform cannot absorb a mirror)")
+        notes.append(f"{label}: {describe_conversion(traj.frame, 'arkit')} first "
+                     "(no rigid transform absorbs a mirror)")
         return traj.in_frame("arkit")
     return traj
+
+
+def right_handed_pair(ref, other, labels, option, notes, *, dev_frame):
+    """Both trajectories right-handed (:func:`to_right_handed`); ``other`` already carries the frame
+    ``option`` gave, and ``dev_frame`` is what its reader said (noted when overridden)."""
+    if other.frame != dev_frame and dev_frame != UNKNOWN:
+        notes.append(f"{labels[1]}: frame {dev_frame!r} from the reader overridden by {option} {other.frame}")
+    return to_right_handed(ref, labels[0], notes), to_right_handed(other, labels[1], notes)
 
 
 def run(args):
@@ -47,12 +55,8 @@ def run(args):
     ref = read(args.ref, format=args.ref_format)
     dev = read(args.dev, format=args.dev_format)
     notes = []
-    if args.dev_frame is not None and args.dev_frame != dev.frame:
-        if dev.frame != UNKNOWN:
-            notes.append(f"device: frame {dev.frame!r} from the reader overridden by --dev-frame {args.dev_frame}")
-        dev = dev.replace(frame=args.dev_frame)
-    ref = to_right_handed(ref, "reference", notes)
-    dev = to_right_handed(dev, "device", notes)
+    ref, dev = right_handed_pair(ref, dev.replace(frame=args.dev_frame) if args.dev_frame else dev,
+                                 ("reference", "device"), "--dev-frame", notes, dev_frame=dev.frame)
     cal = calibrate(ref, dev, time_offset=offset)
     out = cal.to_dict()
     out["notes"] = notes + out["notes"]

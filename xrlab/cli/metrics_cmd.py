@@ -134,15 +134,11 @@ def _prepare(args):
 def _conventions(ref, est, args):
     """--est-frame, then left-handed trajectories converted to the right-handed arkit convention
     (a reflection changes no distance, so the metrics are those of the pair in one convention)."""
-    from .calibrate_cmd import to_right_handed
+    from .calibrate_cmd import right_handed_pair
 
     notes = []
-    if args.est_frame is not None and args.est_frame != est.frame:
-        if est.frame != UNKNOWN:
-            notes.append(f"estimate: frame {est.frame!r} from the reader overridden by --est-frame {args.est_frame}")
-        est = est.replace(frame=args.est_frame)
-    ref = to_right_handed(ref, "reference", notes)
-    est = to_right_handed(est, "estimate", notes)
+    ref, est = right_handed_pair(ref, est.replace(frame=args.est_frame) if args.est_frame else est,
+                                 ("reference", "estimate"), "--est-frame", notes, dev_frame=est.frame)
     for n in notes:
         _say(f"note: {n}")
     return ref, est
