@@ -140,7 +140,8 @@ ROWS = [
     ("reproduce --notebooks {missing}", "argument --notebooks: {missing}: not found"),
     ("reproduce --notebooks {good}", "argument --notebooks: {good}: is not a folder"),
     ("reproduce --out {good}", "argument --out: {good}: exists and is not a folder"),
-    ("reproduce --data {good}", "argument --data: {good}: exists and is not a folder"),
+    ("reproduce --data {good}", "argument --data: {good}: is not a folder"),
+    ("reproduce --data {good}/sub", "argument --data: {good}/sub: {good} is a file"),
     # --- the top level
     ("no-such-command", "invalid choice"),
 ]
@@ -154,6 +155,8 @@ NO_DAC_ROWS = [
     ("study {locked_dir}", "permission denied"),
     ("simulate --out {readonly}/new --reduced --quiet", "argument --out: {readonly}/new: cannot write into"),
     ("simulate --out {readonly} --reduced --quiet", "cannot write into"),
+    # --data is input: a read-only dataset is accepted (argparse converts --data first, then fails on --out)
+    ("reproduce --data {readonly} --out {readonly}/reports", "argument --out: {readonly}/reports: cannot write"),
 ]
 
 #: through `python -m xrlab`, as a user's terminal sees it

@@ -21,7 +21,7 @@ from ..errors import ArgumentError
 
 __all__ = [
     "finite_float", "nonneg_float", "positive_float", "positive_int", "nonneg_int", "port",
-    "host_port", "comma_choices", "existing_path", "existing_file", "existing_dir", "output_dir",
+    "host_port", "comma_choices", "existing_path", "existing_file", "existing_dir", "output_dir", "dir_or_new",
     "parse_number",
 ]
 
@@ -150,6 +150,12 @@ def output_dir(text):
     if not os.access(parent, os.W_OK | os.X_OK) or _not_writable(parent):
         raise argparse.ArgumentTypeError(f"{p}: cannot write into {parent} (read-only or permission denied)")
     return p
+
+
+def dir_or_new(text):
+    """An existing folder that can be read (input: never required to be writable), or a new one that
+    can be created (e.g. a dataset root that a command generates when it is absent)."""
+    return existing_dir(text) if os.path.exists(str(text)) else output_dir(text)
 
 
 def _not_writable(folder):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .. import config
 from ..errors import XrlabError
-from ._args import existing_dir, nonneg_int, output_dir, positive_float
+from ._args import dir_or_new, existing_dir, nonneg_int, output_dir, positive_float
 
 #: written into the data root after a successful generation (also by xrlab.testing); the same
 #: name as xrlab.sim.generate.COMPLETE_MARKER, kept here so that this module imports no simulator
@@ -108,7 +108,7 @@ def register(subparsers):
     p = subparsers.add_parser(
         "reproduce", help="run the numbered notebooks and write reports/ (HTML + summary.md)",
         description=__doc__.splitlines()[0])
-    p.add_argument("--data", metavar="DIR", type=output_dir, help="dataset root (default $XRLAB_DATA or data/default)")
+    p.add_argument("--data", metavar="DIR", type=dir_or_new, help="dataset root (default $XRLAB_DATA or data/default)")
     p.add_argument("--out", metavar="DIR", type=output_dir, help="report folder (default $XRLAB_REPORTS or reports)")
     p.add_argument("--notebooks", metavar="DIR", type=existing_dir, help="folder of NN_*.ipynb (default notebooks)")
     p.add_argument("--seed", type=nonneg_int, default=None, help="seed for generating the default dataset")
