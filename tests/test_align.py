@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from xrlab.align import METHODS, AlignmentResult, align, check_mirror, umeyama_yaw
+from xrlab.align import METHODS, REFUSED_VERDICTS, AlignmentResult, align, check_mirror, umeyama_yaw
 from xrlab.errors import AlignmentError
 from xrlab.trajectory import Trajectory
 
@@ -547,3 +547,29 @@ def test_real_quest_half_mirrored_is_refused(real_dir, part):
         bad = half_mirrored(est, W, part).replace(frame="unknown")
         with pytest.raises(AlignmentError, match="OPPOSITE HANDEDNESS"):
             align(bad, ref.replace(frame="unknown"), "se3")
+
+
+def test_simulated_devices_pass_and_their_half_mirrors_are_refused(tiny_dataset):
+    # every device of the simulated testbed against its marker (raw files: lever arm, own clock
+    # synchronised, Unity logs converted): never mirrored/mismatched; negating one horizontal axis
+    # of only the positions, or only the orientations, is refused in nearly every recording (mostly
+    # as "mismatched"; where the motion is nearly planar the data may call it "mirrored")
+    from xrlab import io
+    from xrlab.study import read_device
+    from xrlab.sync.associate import associate
+
+    n, caught, tried = 0, 0, 0
+    for rec in io.discover(tiny_dataset):
+        for dev in rec.device_files:
+            gt, est = read_device(rec, dev)
+            r, e = associate(gt, est, max_diff=0.05)
+            mc = check_mirror(e, r)
+            assert mc.verdict in ("proper", "inconclusive"), f"{rec.name} {dev}: {mc.reason}"
+            n += 1
+            if dev != "ORB3":  # ORB-SLAM3 loses tracking: its pairs are left to the piecewise alignment
+                for part in ("positions", "orientations"):
+                    tried += 1
+                    caught += check_mirror(half_mirrored(e, AXIS_MIRRORS["x"], part), r).verdict in REFUSED_VERDICTS
+    assert n >= 20
+    # not every 15 s recording has the motion to tell (measured: 72 of 74 refused)
+    assert caught >= 0.9 * tried, f"{caught} of {tried} half mirrors refused"

@@ -365,8 +365,8 @@ def check_mirror(est, ref, *, max_pairs=4000):
     Positions and orientations are also fitted *separately* (positions by the better of a rotation
     and a reflection, orientations by a rotation). When the joint fit is worse than the separate
     one by at least ``_MISMATCH_MARGIN`` (0.01) and by a factor ``1 / _MIRROR_RATIO``, or when,
-    after the rotation that best fits positions and orientations together (under the better
-    hypothesis), the positions correlate with the reference's positive along one of its principal
+    after the map that best fits positions and orientations together (as a rotation unless the
+    data say "mirrored", and as a reflection when that fits better), the positions correlate with the reference's positive along one of its principal
     axes and negative along another (coefficients beyond +-0.5,
     ``_MISMATCH_CORR``; this catches a negated axis of little motion, e.g. head height), the two
     have opposite handedness relative to the reference: ``"mismatched"`` (e.g. a Unity log whose
@@ -418,6 +418,7 @@ def check_mirror(est, ref, *, max_pairs=4000):
     r0, r1 = max(r0, 0.0), max(r1, 0.0)
     evidence = "positions and relative rotations" if used_rot else "positions only"
     r_sep = np.nan
+    mirrored = r1 <= _MIRROR_RATIO * r0 and r0 - r1 >= _MIRROR_MARGIN
     if used_rot:
         pos_proper = _proper_trace(Cp) >= _proper_trace(-Cp)
         r_sep = max(4.0 - 2.0 * (max(_proper_trace(Cp), _proper_trace(-Cp)) + _proper_trace(Cv)), 0.0)
@@ -433,16 +434,24 @@ def check_mirror(est, ref, *, max_pairs=4000):
                    f"and the orientations through a {'reflection' if pos_proper else 'rotation'} (residual "
                    f"{r_sep:.3g} fitted separately vs {joint:.3g} with one map, of 4")
         else:
-            # the joint fit of the better hypothesis: for a mismatch along an axis of little motion it
-            # is the true rotation (that axis weighs little); positions fix what the orientations leave
-            # free (single-axis rotation)
-            sign = 1.0 if r0 <= r1 else -1.0
-            axis, why = _axis_sign_mismatch(sign * pe, pr, _orthogonal_fit(sign * Cp + Cv, True))
+            # the joint fit of each hypothesis (the proper one unless the data say "mirrored", and the
+            # mirrored one when it fits better): for a mismatch along an axis of little motion it is the true map (that axis
+            # weighs little), and the positions fix what the orientations leave free (single-axis
+            # rotation). A negated height shows under the proper fit, negated pitch and roll under
+            # the mirrored one.
+            for sign in (-1.0,) if mirrored else (1.0, -1.0) if r1 < r0 else (1.0,):
+                axis, why = _axis_sign_mismatch(sign * pe, pr, _orthogonal_fit(sign * Cp + Cv, True))
+                if axis is not None:
+                    why += f" under the {'proper' if sign > 0 else 'mirrored'} hypothesis"
+                    if r1 < r0 and sign > 0:  # the data cannot tell this from a mirror of the whole estimate
+                        why += (f"; a mirror image of the whole estimate fits better than a rotation (residual "
+                                f"{r1:.3g} vs {r0:.3g}): if it is a left-handed log, convert it (--est-frame unity)")
+                    break
         if axis is not None:
             axis = axis * np.sign(axis[np.argmax(np.abs(axis))])
             reason = f"mismatched from positions and relative rotations: {why}; {n} poses, {n_pairs} rotation pairs)"
             return MirrorCheck("mismatched", r0, r1, used_rot, n, n_pairs, reason, r_sep, axis)
-    if r1 <= _MIRROR_RATIO * r0 and r0 - r1 >= _MIRROR_MARGIN:
+    if mirrored:
         verdict = "mirrored"
     elif r0 <= _MIRROR_RATIO * r1 and r1 - r0 >= _MIRROR_MARGIN:
         verdict = "proper"
