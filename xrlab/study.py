@@ -32,11 +32,12 @@ import numpy as np
 import pandas as pd
 
 from . import cache as _cache
+from . import checks
 from . import io as _io
 from . import paper as _paper
 from ._parallel import map_jobs
 from .align import align, align_piecewise
-from .errors import XrlabError
+from .errors import ArgumentError, XrlabError
 from .extrinsics import calibration_doc, calibration_path, ensure_calibration
 from .metrics import ape, rpe
 from .sync.associate import associate
@@ -378,7 +379,11 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
         Its frames' ``attrs["not_scored"]`` name every recording/device that could not be
         scored, with why.
     """
-    root = Path(root)
+    root = Path(checks.path(root, "root"))
+    if isinstance(ways, str) or not ways:  # checked before any work
+        raise ArgumentError("ways", f"must be a non-empty sequence of {tuple(WAYS)}, e.g. ('authors',); got {ways!r}")
+    for w in ways:
+        checks.choice(w, "ways", tuple(WAYS))
     if work is not None:
         work = _cache.work_dir(work, option="work=")
     _check_root(root)

@@ -29,9 +29,11 @@ import json
 import os
 import sys
 
-from ..errors import XrlabError
+from ..errors import AlignmentError, ArgumentError, XrlabError
+from ..frames import FRAMES, UNKNOWN
 from ..io.detect import TRAJECTORY_FORMATS
 from ..trajectory import FILE_ORDER_KEY
+from ._args import existing_path, finite_float, nonneg_float, positive_float
 from ._outputs import add_output_options, save_outputs
 
 #: trajectory formats the two commands do not offer
@@ -41,6 +43,7 @@ FORMAT_CHOICES = ("auto", *(f for f in TRAJECTORY_FORMATS if f not in _NOT_SCORE
 ALIGN_CHOICES = ("none", "se3", "sim3", "scale", "yaw", "origin")
 RELATION_CHOICES = ("trans", "angle_deg", "angle_rad", "full", "point_distance")
 DELTA_UNIT_CHOICES = ("f", "m", "s", "deg", "rad")
+FRAME_CHOICES = (*FRAMES, UNKNOWN)
 #: ``--stamps`` -> the readers' ``time_order`` (:mod:`xrlab.io._common`)
 STAMPS_CHOICES = {"evo": "file", "sort": "sort", "raise": "raise"}
 #: the formats whose readers take ``time_order`` (the text formats evo reads, and Vicon = TUM bytes)
@@ -57,8 +60,8 @@ def _common(p):
 
 def _inputs(p):
     """REF, EST and the reading, association and alignment options (used by ``xrlab drift`` too)."""
-    p.add_argument("ref", metavar="REF", help="reference trajectory file (e.g. motion capture)")
-    p.add_argument("est", metavar="EST", help="estimated trajectory file (e.g. the headset)")
+    p.add_argument("ref", metavar="REF", type=existing_path, help="reference trajectory file (e.g. motion capture)")
+    p.add_argument("est", metavar="EST", type=existing_path, help="estimated trajectory file (e.g. the headset)")
     p.add_argument("--ref-format", default="auto", choices=FORMAT_CHOICES, metavar="F",
                    help=f"format of REF: {', '.join(FORMAT_CHOICES)} (default: auto, detected and said on stderr)")
     p.add_argument("--est-format", default="auto", choices=FORMAT_CHOICES, metavar="F",
@@ -68,9 +71,9 @@ def _inputs(p):
                         "(4-DoF), or origin (default: none, as evo)")
     p.add_argument("--gravity-axis", choices=("x", "y", "z"), default=None,
                    help="up axis for --align yaw when the files' frame convention does not say it")
-    p.add_argument("--max-diff", type=float, default=0.01, metavar="S",
+    p.add_argument("--max-diff", type=nonneg_float, default=0.01, metavar="S",
                    help="largest time difference of an associated pair, seconds (default: 0.01)")
-    p.add_argument("--offset", type=float, default=0.0, metavar="S",
+    p.add_argument("--offset", type=finite_float, default=0.0, metavar="S",
                    help="seconds added to EST's timestamps for matching, t_ref = t_est + offset (default: 0)")
     p.add_argument("--stamps", default="evo", choices=tuple(STAMPS_CHOICES),
                    help="repeated or unsorted timestamps in TUM/Vicon/EuRoC files: evo keeps every row in "
@@ -78,6 +81,12 @@ def _inputs(p):
     p.add_argument("--on-bad-lines", default="raise", choices=("raise", "skip"),
                    help="malformed lines, and a junk trailer longer than a few lines: raise (default) or "
                         "skip (drop and count them in the load report)")
+    p.add_argument("--est-frame", choices=FRAME_CHOICES, default=None,
+                   help="EST's frame convention, overriding the reader's; a left-handed one (unity) is converted "
+                        "to the right-handed arkit convention first, as is a left-handed REF (default: the reader's)")
+    p.add_argument("--no-handedness-check", action="store_true",
+                   help="score a mirrored EST as it is (evo's behaviour) instead of refusing it; by default a "
+                        "mirror, or positions and orientations of opposite handedness, is refused, also without --align")
 
 
 def register(subparsers):
@@ -90,15 +99,15 @@ def register(subparsers):
                                description="Relative pose error (evo_rpe semantics).")
     _common(pr)
     add_output_options(pr)
-    pr.add_argument("--delta", type=float, default=1.0, metavar="D",
-                    help="pair spacing in --delta-unit (default: 1)")
+    pr.add_argument("--delta", type=positive_float, default=1.0, metavar="D",
+                    help="pair spacing in --delta-unit, > 0; a whole number of frames for f (default: 1)")
     pr.add_argument("--delta-unit", default="f", choices=DELTA_UNIT_CHOICES,
                     help="f frames, m metres of path, s seconds, deg/rad rotation (default: f)")
     pr.add_argument("--all-pairs", action="store_true",
                     help="use all pairs instead of consecutive ones (see xrlab.metrics.rpe_pairs)")
     pr.add_argument("--pairs-from-reference", action="store_true",
                     help="choose the pairs on REF instead of EST")
-    pr.add_argument("--rel-delta-tol", type=float, default=0.1, metavar="X",
+    pr.add_argument("--rel-delta-tol", type=nonneg_float, default=0.1, metavar="X",
                     help="all-pairs tolerance as a fraction of delta (default: 0.1)")
     pr.set_defaults(func=run_rpe)
 
@@ -133,6 +142,7 @@ def _prepare(args):
 
     ref = _read(args.ref, args.ref_format, "reference", args)  # readers always name it (file stem, bag topic)
     est = _read(args.est, args.est_format, "estimate", args)
+    ref, est = _conventions(ref, est, args)
     kitti = "kitti" in (ref.meta.get("format"), est.meta.get("format"))
     if kitti:
         r, e = associate_by_index(ref, est)
@@ -140,12 +150,32 @@ def _prepare(args):
     else:
         r, e, report = associate_with_report(ref, est, args.max_diff, args.offset)
         _say(f"association: {report.summary()}")
+    check = not args.no_handedness_check
     if args.align != "none":
-        e, res = align(e, r, args.align, gravity_axis=args.gravity_axis)
+        e, res = align(e, r, args.align, gravity_axis=args.gravity_axis, check_handedness=check)
         args.alignment = res  # for --save-results
         _say(f"alignment: {args.align} from {res.n_used} poses, scale {res.scale:.9g}, "
              f"fit rmse {res.rmse:.6g} m")
+    elif check:  # unaligned, a mirrored estimate would still be scored: refuse it as align does
+        from ..align import REFUSED_VERDICTS, check_mirror, mirror_message
+
+        mc = check_mirror(e, r)
+        if mc.verdict in REFUSED_VERDICTS:
+            raise AlignmentError(mirror_message(e, r, mc))
     return r, e
+
+
+def _conventions(ref, est, args):
+    """--est-frame, then left-handed trajectories converted to the right-handed arkit convention
+    (a reflection changes no distance, so the metrics are those of the pair in one convention)."""
+    from .calibrate_cmd import right_handed_pair
+
+    notes = []
+    ref, est = right_handed_pair(ref, est.replace(frame=args.est_frame) if args.est_frame else est,
+                                 ("reference", "estimate"), "--est-frame", notes, dev_frame=est.frame)
+    for n in notes:
+        _say(f"note: {n}")
+    return ref, est
 
 
 def _emit(result, args):
@@ -168,15 +198,15 @@ def run_ape(args):
 def run_rpe(args):
     from ..metrics import rpe
 
+    delta = args.delta
+    if args.delta_unit == "f":  # checked before reading the files
+        if delta != int(delta):
+            raise ArgumentError("argument --delta", f"a delta in frames (--delta-unit f) must be a whole number (an integer), got {delta:g}")
+        delta = int(delta)
     r, e = _prepare(args)
     if args.delta_unit == "s" and any(tr.meta.get(FILE_ORDER_KEY) for tr in (r, e)):
         raise XrlabError("--delta-unit s needs time-ordered poses, but a file's stamps go back and were kept in "
                          "file order (--stamps evo; evo has no seconds unit): pass --stamps sort")
-    delta = args.delta
-    if args.delta_unit == "f":
-        if delta != int(delta):
-            raise XrlabError(f"--delta {delta}: a delta in frames must be an integer")
-        delta = int(delta)
     res = rpe(r, e, delta, args.delta_unit, all_pairs=args.all_pairs, relation=args.relation,
               pairs_from_reference=args.pairs_from_reference, rel_delta_tol=args.rel_delta_tol)
     _say(f"pairs: {len(res)} ({'all' if args.all_pairs else 'consecutive'}, delta {delta} "

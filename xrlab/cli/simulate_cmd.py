@@ -8,19 +8,22 @@ overall table beside the simulated one.
 
 from __future__ import annotations
 
-import math
+import argparse
 
 from ..errors import XrlabError
+from ._args import nonneg_int, output_dir, positive_float, positive_int
 
 
-def _positive(value):
+def _scenario(text):
+    """argparse type of --scenario: a name xrlab.sim.specs.parse_scenario takes (checked before the
+    output folder is created)."""
+    from ..sim.specs import parse_scenario
+
     try:
-        v = float(value)
-    except ValueError:
-        raise XrlabError(f"--duration must be a number of seconds, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise XrlabError(f"--duration must be a positive number of seconds, got {value!r}")
-    return v
+        parse_scenario(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def run(args):
@@ -28,7 +31,7 @@ def run(args):
 
     kw = dict(REDUCED) if args.reduced else {}
     if args.duration is not None:
-        kw["duration_s"] = _positive(args.duration)
+        kw["duration_s"] = args.duration
     if args.frames is not None:
         kw["frames"] = args.frames
     if args.scenario:
@@ -59,19 +62,20 @@ def register(subparsers):
                      "clocks and tracking errors, RealSense IMU and stereo frames, ORB-SLAM3 baseline) and "
                      "write it in the authors' dataset layout, with truth.json per recording."),
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write (created)")
-    p.add_argument("--seed", type=int, default=0, help="master seed (default 0); the dataset is a function of it")
-    p.add_argument("--duration", default=None, metavar="S", help="trial length in seconds (default 60)")
+    p.add_argument("--out", required=True, metavar="DIR", type=output_dir,
+                   help="dataset folder to write (created; an existing folder must be writable)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="master seed (default 0); the dataset is a function of it")
+    p.add_argument("--duration", default=None, metavar="S", type=positive_float, help="trial length in seconds (default 60)")
     p.add_argument("--frames", choices=("none", "sample", "full"), default=None,
                    help="stereo PNGs: none, a pair every 5 s (default), or all at 30 FPS")
-    p.add_argument("--scenario", action="append", metavar="NAME",
+    p.add_argument("--scenario", action="append", metavar="NAME", type=_scenario,
                    help="only this scenario, e.g. Rotation_Featurerich_50 (repeatable; default all 16)")
     p.add_argument("--group", action="append", choices=("S1", "S2"), help="only this group (repeatable)")
     p.add_argument("--no-case-study", action="store_true", help="skip the AVPGT_* recordings")
     p.add_argument("--no-calibration", action="store_true", help="skip the Calib_* recordings")
     p.add_argument("--reduced", action="store_true",
                    help="the small dataset the notebook tests use (xrlab.sim.REDUCED); other options override it")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all CPUs)")
+    p.add_argument("--workers", type=positive_int, default=None, help="processes (default: all CPUs)")
     p.add_argument("--compare", action="store_true", help="score the result and print paper vs simulation")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
