@@ -144,6 +144,41 @@ ROWS = [
     ("reproduce --data {good}/sub", "argument --data: {good}/sub: {good} is a file"),
     # --- the top level
     ("no-such-command", "invalid choice"),
+    # --- drift (xrlab.cli.drift_cmd)
+    ("drift {good} {good} --lengths 0,1", "positive"),
+    ("drift {good} {good} --lengths 1,inf", "not a number"),
+    ("drift {good} {good} --lengths 1,0_5", "not a number"),
+    ("drift {good} {good} --lengths 1,abc", "not a number"),
+    ("drift {good} {good} --lengths 1,1.0", "twice"),
+    ("drift {good} {good} --step-frames 0", "positive integer"),
+    ("drift {good} {good} --step-frames 2.5", "positive integer"),
+    ("drift {good} {good} --method rpg --step-frames 3", "kitti only"),
+    ("drift {good} {good} --method bogus", "argument --method: invalid choice"),
+    ("drift {good} {good} --max-diff nan", "argument --max-diff"),
+    ("drift {good} {missing}", "not found"),
+    ("drift {good} {folder}", "folder"),
+    ("drift {good} {good} --save-results {tmp}/r.json", "must end in .zip"),
+    ("drift {good} {good} --plot-bounds 0,1", "give --save-plot"),
+    # --- res (xrlab.cli.res_cmd)
+    ("res {good}", "not a zip"),
+    ("res {missing}", "no such file"),
+    ("res {folder}", "zip"),
+    ("res {empty}", "zip"),
+    ("res {binary}", "zip"),
+    # --- traj (xrlab.cli.traj_cmd)
+    ("traj {good} --convert tum", "needs --out"),
+    ("traj {good} --out {tmp}/o", "give --convert"),
+    ("traj {good} --convert ply --out {tmp}/o", "invalid choice"),
+    ("traj {good} --align se3", "give --ref"),
+    ("traj {good} --gap-factor -1", "positive"),
+    ("traj {good} --gap-factor nan", "gap-factor"),
+    ("traj {good} --tf world", "PARENT,CHILD"),
+    ("traj {good} --topic /pose", "is for bags"),
+    ("traj {missing}", "not found"),
+    ("traj {empty}", "{empty}"),
+    ("traj {nonutf8}", "{nonutf8}"),
+    ("traj {good} --convert tum --out {good}", "is a file"),
+
 ]
 
 #: rows that need a file this process may not read or a folder it may not write: as root they run

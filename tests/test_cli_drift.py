@@ -49,7 +49,7 @@ def test_json_layout_and_labels_as_given(capsys, kitti_files):
     ref, e = associate_by_index(xrlab.read(gt, "kitti"), xrlab.read(est, "kitti"))
     want = segment_drift(ref, e, lengths=[0.5, 1, 2], step_frames=5).summary(["0.50", "1", "2.0"])
     assert d == want
-    assert "by index" in err and "segments:" in err
+    assert "by frame" in err and "segments:" in err
 
 
 def test_defaults_kitti_words_float32_and_text(capsys, kitti_files):
@@ -76,7 +76,7 @@ def test_rpg_method(capsys, kitti_files):
 
 @pytest.mark.parametrize("argv,msg", [
     (["--lengths", "0,1"], "positive"),
-    (["--lengths", "1,inf"], "positive"),
+    (["--lengths", "1,inf"], "not a number"),
     (["--lengths", "1,abc"], "not a number"),
     (["--lengths", "1,1.0"], "twice"),
     (["--lengths", ""], "not a number"),

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 
 from .. import checks
 from ..errors import ArgumentError
+from ..io._text import INT_RE, NUMBER_RE
 
 __all__ = [
     "finite_float", "nonneg_float", "positive_float", "positive_int", "nonneg_int", "port",
@@ -25,9 +25,10 @@ __all__ = [
     "parse_number",
 ]
 
-# decimal numbers only: no underscores, no inf/nan words, no hex
-_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
-_INT = re.compile(r"[+-]?\d+")
+# the files' number grammar (strtod decimals in ASCII digits: no underscores, no inf/nan words,
+# no hex, no other scripts' digits, which Python's float() and \d would accept)
+_NUMBER = NUMBER_RE
+_INT = INT_RE
 
 
 def parse_number(text, *, integer=False):

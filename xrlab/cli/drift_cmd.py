@@ -17,12 +17,14 @@ on the command line (``null`` where a length has no segment); everything else go
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 
 import numpy as np
 
 from ..errors import XrlabError
+from ._args import parse_number
 from ._outputs import add_output_options, save_outputs
 from .metrics_cmd import _inputs, _prepare, _say
 
@@ -62,8 +64,8 @@ def _parse_lengths(text):
     vals = []
     for s in labels:
         try:
-            v = float(s)
-        except ValueError:
+            v = parse_number(s)  # the CLI's number grammar: no 0_5, no other scripts' digits
+        except argparse.ArgumentTypeError:
             raise XrlabError(f"--lengths {text!r}: {s!r} is not a number (metres, e.g. --lengths 0.5,1,2)") from None
         if not (math.isfinite(v) and v > 0):
             raise XrlabError(f"--lengths {text!r}: {s!r} must be a positive, finite length in metres")
@@ -75,10 +77,10 @@ def _parse_lengths(text):
 
 def _parse_step(text):
     try:
-        n = int(text)
-    except ValueError:
+        n = parse_number(text, integer=True)
+    except argparse.ArgumentTypeError:
         n = None
-    if n is None or n < 1 or str(n) != text.strip().lstrip("+"):
+    if n is None or n < 1:
         raise XrlabError(f"--step-frames {text!r}: must be a positive integer (KITTI: 10)")
     return n
 
@@ -88,6 +90,8 @@ def _compute(args):
     from ..drift import segment_drift, subtrajectory_drift
 
     explicit = args.lengths is not None
+    if args.plot_bounds is not None and args.save_plot is None:  # before any work, as ape/rpe
+        raise XrlabError("--plot-bounds sets the colour scale of --save-plot; give --save-plot FILE.png too")
     if args.method == "rpg":
         if args.step_frames is not None:
             raise XrlabError("--step-frames applies to --method kitti only (rpg starts at every pose)")

@@ -76,7 +76,8 @@ _INT64_MAX = np.iinfo(np.int64).max
 NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 #: the non-finite spellings real writers print (C, numpy, Python, C#); the row is dropped as ``nan``
 NONFINITE_RE = re.compile(r"[+-]?(?:nan|inf|infinity|\u221e)", re.IGNORECASE)
-_INT_RE = re.compile(r"[+-]?[0-9]+")
+#: an integer field: optional sign, ASCII digits
+INT_RE = re.compile(r"[+-]?[0-9]+")
 _PAIR_TAIL = re.compile(r"^[0-9]+([eE][+-]?[0-9]+)?$")
 
 #: Under the default ``on_bad_lines="raise"``, a file may end with at most this many junk lines
@@ -443,7 +444,7 @@ def _looks_truncated(toks, ncols, st):
 
 
 def _pairs_ok(toks):
-    return all(_INT_RE.fullmatch(toks[2 * k]) and _PAIR_TAIL.match(toks[2 * k + 1]) for k in range(len(toks) // 2))
+    return all(INT_RE.fullmatch(toks[2 * k]) and _PAIR_TAIL.match(toks[2 * k + 1]) for k in range(len(toks) // 2))
 
 
 def _to_numbers(toks, ncols, int_cols, rep, idx, use_cols):
@@ -549,7 +550,7 @@ def _parse_int(tok):
     """-> (value, kind) with kind in int/sci/float/nan/bad."""
     if not tok:
         return 0, "nan"
-    if _INT_RE.fullmatch(tok):
+    if INT_RE.fullmatch(tok):
         v = int(tok)
         return (v, "int") if abs(v) <= _INT64_MAX else (0, "bad")
     if NONFINITE_RE.fullmatch(tok):
