@@ -1,6 +1,46 @@
-import pytest
+import re
 
-from xrlab.testing import real_data_dir
+import pytest
+from hypothesis import HealthCheck, settings
+
+from xrlab.testing import project_root, real_data_dir
+
+# Every Hypothesis test derandomised (the same examples on every run, so a failure reproduces and
+# a pass is not luck); per-test @settings add to this profile, they do not replace it.
+settings.register_profile("xrlab", derandomize=True, deadline=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("xrlab")
+
+
+def _pinned_evo_version():
+    """The evo version requirements.txt pins (the one the evo-equality tests are proven against)."""
+    text = (project_root() / "requirements.txt").read_text()
+    m = re.search(r"^evo==(\S+)", text, flags=re.M)
+    assert m, "requirements.txt pins no evo version"
+    return m.group(1)
+
+
+def evo_problem():
+    """Why the pinned evo cannot be used (missing, or another version), or None when it can."""
+    from importlib import metadata
+
+    want = _pinned_evo_version()
+    try:
+        have = metadata.version("evo")
+    except metadata.PackageNotFoundError:
+        return f"evo is not installed (requirements.txt pins evo=={want}: pip install -r requirements.txt)"
+    if have != want:
+        return f"evo {have} is installed, but the evo-equality tests are pinned to evo=={want}"
+    return None
+
+
+def pytest_runtest_setup(item):
+    # the evo-equality tests fail (never skip) when the pinned evo is missing or another version:
+    # a silent skip would hide ~80 tests, and another version could define the metrics differently
+    if item.get_closest_marker("evo") is not None:
+        problem = evo_problem()
+        if problem:
+            pytest.fail(problem, pytrace=False)
 
 
 @pytest.fixture(scope="session")

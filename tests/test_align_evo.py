@@ -6,12 +6,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from evo.core import geometry as evo_geometry
+from evo.core import trajectory as evo_trajectory
+
 from xrlab.align import align
 from xrlab.rotations import umeyama
 from xrlab.trajectory import Trajectory
 
-evo_trajectory = pytest.importorskip("evo.core.trajectory")
-evo_geometry = pytest.importorskip("evo.core.geometry")
+# evo is imported, not importorskip'ed: a missing evo is an error, and tests/conftest.py fails
+# every evo-marked test when the installed evo is not the pinned version
 
 pytestmark = pytest.mark.evo
 

@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-pytest.importorskip("evo")
+# a missing evo is an import error (not a skip); tests/conftest.py checks the pinned version
 from evo.core import sync as evo_sync  # noqa: E402
 from evo.core.sync_method import SyncMethod  # noqa: E402
 from evo.core.trajectory import PoseTrajectory3D  # noqa: E402
 from evo.tools import file_interface  # noqa: E402
 
+from xrlab.errors import AssociationError  # noqa: E402
 from xrlab.sync.associate import associate, associate_with_report, matching_indices  # noqa: E402
 from xrlab.trajectory import Trajectory  # noqa: E402
 
@@ -77,7 +78,7 @@ def test_real_pairs_identical(real_dir):
                 try:
                     a, b = evo_sync.associate_trajectories(ge, ee, max_diff=max_diff, offset_2=offset)
                 except evo_sync.SyncException:
-                    with pytest.raises(Exception):
+                    with pytest.raises(AssociationError, match="no matching timestamps"):
                         associate(g, e, max_diff, offset)
                     continue
                 r, x = associate(g, e, max_diff, offset)
@@ -129,7 +130,27 @@ def random_stamps(rng, n, rate, *, gaps, quantum):
     return np.unique(t)
 
 
-STATS = {"repeated": 0, "matched": 0, "none": 0}
+def check_against_evo(ref, est, max_diff, offset):
+    """Associate with evo and xrlab; assert identical pairs (or both refusing). Returns what
+    happened: ``"none"`` (no pair: both raise), ``"repeated"`` (a pose used twice) or ``"matched"``."""
+    er, ee = to_evo(ref), to_evo(est)
+    try:
+        a, b = evo_sync.associate_trajectories(er, ee, max_diff=max_diff, offset_2=offset)
+    except evo_sync.SyncException:
+        with pytest.raises(AssociationError, match="no matching timestamps"):
+            associate(ref, est, max_diff, offset)
+        return "none"
+    r, e, rep = associate_with_report(ref, est, max_diff, offset)
+    np.testing.assert_array_equal(r.timestamps, a.timestamps)
+    np.testing.assert_array_equal(e.timestamps, b.timestamps)
+    np.testing.assert_array_equal(r.positions, a.positions_xyz)
+    np.testing.assert_array_equal(e.positions, b.positions_xyz)
+    assert rep.n_matched == a.num_poses
+    return "repeated" if rep.n_repeated > 0 else "matched"
+
+
+def _traj(t, rng, name):
+    return Trajectory(t, rng.normal(size=(len(t), 3)), np.tile([0, 0, 0, 1.0], (len(t), 1)), name=name)
 
 
 @settings(derandomize=True, max_examples=80, deadline=None)
@@ -151,28 +172,24 @@ def test_random_identical(seed, n_ref, n_est, rate_ref, rate_est, gaps, quantum,
         # stamps exactly midway between two reference stamps
         mid = (t_ref[:-1] + t_ref[1:]) / 2
         t_est = np.unique(np.concatenate([t_est, mid[rng.random(len(mid)) < 0.3]]))
-    ref = Trajectory(t_ref, rng.normal(size=(len(t_ref), 3)), np.tile([0, 0, 0, 1.0], (len(t_ref), 1)), name="r")
-    est = Trajectory(t_est, rng.normal(size=(len(t_est), 3)), np.tile([0, 0, 0, 1.0], (len(t_est), 1)), name="e")
-    er, ee = to_evo(ref), to_evo(est)
-    try:
-        a, b = evo_sync.associate_trajectories(er, ee, max_diff=max_diff, offset_2=offset)
-    except evo_sync.SyncException:
-        with pytest.raises(Exception):
-            associate(ref, est, max_diff, offset)
-        STATS["none"] += 1
-        return
-    r, e, rep = associate_with_report(ref, est, max_diff, offset)
-    STATS["repeated"] += rep.n_repeated > 0
-    STATS["matched"] += 1
-    np.testing.assert_array_equal(r.timestamps, a.timestamps)
-    np.testing.assert_array_equal(e.timestamps, b.timestamps)
-    np.testing.assert_array_equal(r.positions, a.positions_xyz)
-    np.testing.assert_array_equal(e.positions, b.positions_xyz)
-    assert rep.n_matched == a.num_poses
+    check_against_evo(_traj(t_ref, rng, "r"), _traj(t_est, rng, "e"), max_diff, offset)
 
 
-def test_random_cases_covered_repeats_and_failures():
-    """The randomised cases above include repeated poses and no-match failures (run after it)."""
-    if STATS["matched"] == 0:
-        pytest.skip("run together with test_random_identical")
-    assert STATS["repeated"] > 0 and STATS["none"] > 0
+def test_repeated_poses_ties_and_no_match_are_identical_to_evo():
+    """The cases the random test may or may not draw, built on purpose: a pose of the longer
+    trajectory used twice (the shorter is denser across the longer one's gap), exact midpoint
+    ties, equal lengths (the estimate drives) and no pair at all."""
+    rng = np.random.default_rng(0)
+    t_ref = np.r_[np.arange(0, 41) * 0.01, np.arange(60, 101) * 0.01]  # 100 Hz with a 0.2 s gap
+    t_est = np.arange(0, 31) / 30.0  # 30 Hz: fewer poses, so it drives; 2 stamps near 0.4 s
+    assert check_against_evo(_traj(t_ref, rng, "r"), _traj(t_est, rng, "e"), 0.05, 0.0) == "repeated"
+    # every estimate stamp exactly midway between two reference stamps: ties go to the earlier
+    t_ref = np.arange(0, 20) * 0.125
+    t_mid = t_ref[:-1] + 0.0625
+    assert check_against_evo(_traj(t_ref, rng, "r"), _traj(t_mid, rng, "e"), 0.0625, 0.0) == "matched"
+    r, e = associate(_traj(t_ref, rng, "r"), _traj(t_mid, rng, "e"), 0.0625)
+    np.testing.assert_array_equal(r.timestamps, t_ref[:-1])
+    # equal lengths, shifted by a quarter period, with an offset
+    assert check_against_evo(_traj(t_ref, rng, "r"), _traj(t_ref + 0.03, rng, "e"), 0.01, -0.03) == "matched"
+    # disjoint time ranges: both refuse
+    assert check_against_evo(_traj(t_ref, rng, "r"), _traj(t_ref + 100.0, rng, "e"), 0.01, 0.0) == "none"

@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-pytest.importorskip("evo")
+# a missing evo is an import error (not a skip); tests/conftest.py checks the pinned version
 from evo.core import filters as evo_filters  # noqa: E402
 from evo.core import metrics as evo_metrics  # noqa: E402
 from evo.core import sync as evo_sync  # noqa: E402

@@ -114,7 +114,7 @@ def _build(data, fmt):
     reader, sep, make, header, header_req, timed = SPECS[fmt]
     kinds = data.draw(st.lists(st.sampled_from(KINDS), max_size=25), label="kinds")
     with_header = header is not None and (header_req or data.draw(st.booleans(), label="header"))
-    lines, line_kinds = [], []
+    lines, line_kinds, stamps = [], [], []  # stamps: of the data lines a reader may keep (10 us units)
     if with_header:
         lines.append(header)
         line_kinds.append("header")
@@ -126,11 +126,14 @@ def _build(data, fmt):
             T = i * 1000
             fields = make(T, i)
             last_T = T
+            stamps.append(T)
             i += 1
         elif k == "dup":
             fields = make(last_T, i)
+            stamps.append(last_T)
         elif k == "unsorted":
             fields = make(last_T - 510 - j, i)
+            stamps.append(last_T - 510 - j)
         elif k == "nan":
             fields = make(i * 1000 + 1, i)
             c = data.draw(st.integers(0, len(fields) - 1), label="nan col")
@@ -175,7 +178,7 @@ def _build(data, fmt):
         n_lines -= 1  # "a\n" + "" is the file "a\n": one line
         line_kinds = line_kinds[:-1]
     raw = (b"\xef\xbb\xbf" if bom else b"") + text.encode("utf-8")
-    return raw, n_lines, line_kinds
+    return raw, n_lines, line_kinds, stamps
 
 
 def _expected_kept(line_kinds, timed):
@@ -190,22 +193,23 @@ def _expected_kept(line_kinds, timed):
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("fmt", list(SPECS))
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(derandomize=True, max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_malformed_files(fmt, data):
     reader, sep, make, header, header_req, timed = SPECS[fmt]
-    raw, n_lines, line_kinds = _build(data, fmt)
+    raw, n_lines, line_kinds, stamps = _build(data, fmt)
     mode = data.draw(st.sampled_from(["raise", "skip"]), label="on_bad_lines")
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / ("cam0.csv" if fmt == "camera-list" else "f.csv")
         path.write_bytes(raw)
-        try:  # auto-detection on the same bytes: whatever it decides, only XrlabErrors
+        try:  # auto-detection on the same bytes: it may refuse the file (naming it) or read it
             tr, r2 = (io.read_imu if fmt in ("euroc-imu", "realsense-imu") else io.read_with_report)(
                 path, on_bad_lines="skip")
+        except XrlabError as e:  # e.g. detected as a format of the other kind (pose vs IMU)
+            assert str(path) in str(e)
+        else:  # what it read is accounted for, line by line
             r2.check()
             assert r2.lines_total == n_lines
-        except XrlabError:
-            pass
         try:
             obj, rep = reader(path, on_bad_lines=mode)
         except FormatError as e:
@@ -232,9 +236,10 @@ def test_malformed_files(fmt, data):
             sum(k == "dup" for k in line_kinds) if timed else 0)
         if timed and "unsorted" in line_kinds:
             assert rep.repaired.get("unsorted", 0) >= 1
-    if timed:
+    if timed and exp is not None:  # the kept stamps are those written, sorted, each once
         t = obj.trajectory.timestamps if fmt == "orb-log" else obj.timestamps
-        assert np.all(np.diff(t) > 0)
+        want = BASE_S + np.unique(stamps) / UNIT
+        np.testing.assert_allclose(t, want, rtol=0, atol=2e-6)
 
 
 @pytest.mark.parametrize("fmt", list(SPECS))
@@ -252,7 +257,7 @@ def test_binary_and_empty_files(tmp_path, fmt):
         reader(tmp_path / "missing.csv")
 
 
-@settings(max_examples=50, deadline=None)
+@settings(derandomize=True, max_examples=50, deadline=None)
 @given(raw=st.binary(max_size=300))
 def test_detect_format_random_bytes(raw):
     with tempfile.TemporaryDirectory() as d:
@@ -267,7 +272,7 @@ def test_detect_format_random_bytes(raw):
 
 
 @pytest.mark.timeout(60)
-@settings(max_examples=30, deadline=None)
+@settings(derandomize=True, max_examples=30, deadline=None)
 @given(raw=st.binary(max_size=400), prefix=st.booleans())
 def test_bag_reader_random_bytes(raw, prefix):
     with tempfile.TemporaryDirectory() as d:
