@@ -424,9 +424,17 @@ def test_no_false_alarm_on_noisy_proper_trajectories(seed, kind):
         assert mc.verdict != "mirrored", mc.reason
         if kind == "planar_pure_yaw":  # genuinely ambiguous: never decided
             assert mc.verdict == "inconclusive"
-        align(est, ref, "sim3")
+        # no false alarm, and the fit is the right one: whatever the frame and scale, the
+        # residual is at most that of the true transform (the noise, sqrt(3) sigma per pose in
+        # the reference's units) and not much less (the fitted scale absorbs some of large noise)
+        _, res = align(est, ref, "sim3")
+        assert 0.7 * np.sqrt(3) * pos_sigma < res.rmse < 1.1 * np.sqrt(3) * pos_sigma
         if kind != "3d":
-            align(est, ref, "yaw", gravity_axis="y")
+            # the yaw fit (about y, plus translation) is at least as good as its yaw = 0 member
+            _, res = align(est, ref, "yaw", gravity_axis="y")
+            d = (ref.positions - ref.positions.mean(0)) - (est.positions - est.positions.mean(0))
+            assert res.rmse <= np.sqrt(np.mean(np.sum(d**2, axis=1))) + 1e-12
+            np.testing.assert_allclose(res.rotation[1], [0, 1, 0], atol=1e-12)
 
 
 def test_mirror_check_is_decisive_on_clean_3d_data_both_ways():

@@ -172,6 +172,7 @@ def test_supplied_segments_table_and_argument_checks():
     est = tracker_output(ref)
     seg = segment_tracking(est)
     seg.loc[3, "kind"] = "lost"  # the user marks the fragment as lost
+    before = seg.copy()
     out, res = align_piecewise(est, ref, segments=seg)
     assert res.loc[3, "status"] == "lost"
     with pytest.raises(AlignmentError, match="either segments"):
@@ -180,8 +181,7 @@ def test_supplied_segments_table_and_argument_checks():
         align_piecewise(est[:-1], ref)
     with pytest.raises(AlignmentError, match="min_poses"):
         align_piecewise(est, ref, min_poses=2)
-    assert seg is not res  # the input table is not modified
-    assert "status" not in seg.columns
+    pd.testing.assert_frame_equal(seg, before)  # the input table is not modified
 
 
 def test_all_segments_failed_gives_empty_output_and_a_full_table():
@@ -200,7 +200,13 @@ def test_mirrored_segment_and_mirrored_frames_are_refused():
     mir = est.replace(positions=est.positions @ W, orientations=Rotation.from_matrix(R).as_quat())
     with pytest.raises(AlignmentError, match="MIRRORED"):
         align_piecewise(mir, ref)
-    align_piecewise(mir, ref, check_handedness=False)
+    # without the check the mirror image is aligned segment by segment, and its residual shows
+    # what the check prevents: centimetres where the proper estimate fits to rounding
+    _, seg_mir = align_piecewise(mir, ref, check_handedness=False)
+    _, seg_ok = align_piecewise(est, ref)
+    assert list(seg_mir["status"]) == list(seg_ok["status"]) == [s for *_, s in EXPECTED]
+    aligned = seg_ok["status"] == "aligned"
+    assert (seg_mir.loc[aligned, "rmse_m"] > 0.01).all() and (seg_ok.loc[aligned, "rmse_m"] < 1e-9).all()
     with pytest.raises(AlignmentError, match="in_frame"):
         align_piecewise(est.replace(frame="unity"), ref.replace(frame="arkit"))
 

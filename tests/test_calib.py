@@ -131,7 +131,10 @@ def test_grid_loop_equals_vectorised(run_norot):
     vec = grid_search_lever_arm(ref, dev, rng, steps=3, method="vectorised")
     np.testing.assert_allclose(loop.rmse_grid_m, vec.rmse_grid_m, rtol=1e-9, atol=1e-12)
     assert np.array_equal(loop.lever_arm_m, vec.lever_arm_m)
-    json.dumps(loop.to_dict())
+    d = json.loads(json.dumps(loop.to_dict()))  # JSON-ready, and it round-trips the result
+    assert d["lever_arm_m"] == loop.lever_arm_m.tolist() and d["rmse_m"] == loop.rmse_m
+    np.testing.assert_array_equal(d["rmse_grid_m"], loop.rmse_grid_m)
+    assert d["method"] == "loop" and [len(a) for a in d["axes_m"]] == [3, 3, 3]
     # several runs: the N-weighted objective sum(RMSE_k N_k) / sum(N_k), as the authors'; runs of
     # different lengths (and different RMSE grids), so an unweighted mean would not pass
     ref2, dev2 = run.reference.crop(run.reference.timestamps[0] + 20, None), run.device.crop(run.device.timestamps[0] + 20, None)

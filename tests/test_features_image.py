@@ -249,7 +249,7 @@ def test_default_process_pool(monkeypatch):
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("processes", [False, True])
 def test_dask_client_executor(processes):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # pinned in requirements.txt: missing is an error, not a skip
     imgs = frames_stack(8)
     serial = image_features(imgs, executor="serial", progress=False)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=processes,

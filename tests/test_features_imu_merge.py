@@ -126,11 +126,27 @@ def frames_and_errors(seed=0):
     return err, feat
 
 
-def test_backward_merge_equals_pandas_merge_asof():
+def brute_backward(err, feat, tol):
+    """The authors' backward merge by a loop over frames: each frame takes the latest error
+    sample at or before it, if at most ``tol`` s before; else NaN errors (an independent
+    reference, not the pandas.merge_asof that merge_on_time is built on)."""
+    te = err["t"].to_numpy()
+    rows = []
+    for _, f in feat.iterrows():
+        before = np.flatnonzero(te <= f["t"])
+        j = before[-1] if len(before) else None
+        ok = j is not None and f["t"] - te[j] <= tol
+        rows.append({"t": f["t"], "APE": err["APE"].iloc[j] if ok else np.nan,
+                     "RPE": err["RPE"].iloc[j] if ok else np.nan,
+                     "Brightness": f["Brightness"], "NumberKeyPoints": f["NumberKeyPoints"]})
+    return pd.DataFrame(rows)
+
+
+def test_backward_merge_equals_a_loop_over_frames():
     err, feat = frames_and_errors()
     merged, rep = merge_on_time(err, feat, nan_policy="keep")
-    want = pd.merge_asof(feat, err, on="t", tolerance=0.05)
-    pd.testing.assert_frame_equal(merged, want[["t", "APE", "RPE", "Brightness", "NumberKeyPoints"]])
+    want = brute_backward(err, feat, 0.05)
+    pd.testing.assert_frame_equal(merged, want)
     assert rep.n_left == 300 and rep.n_right == 900
     assert rep.n_matched + rep.n_unmatched == rep.n_left
     # frames before the first error sample, and more than 0.05 s after the last one
@@ -144,9 +160,9 @@ def test_policy_counts_add_up(policy):
     err, feat = frames_and_errors(1)
     merged, rep = merge_on_time(err, feat, nan_policy=policy)
     assert rep.n_rows_out == len(merged) == rep.n_left - rep.n_trimmed_start - rep.n_rows_dropped
-    # rows with a NaN, from pandas' merge_asof (the "keep" output) rather than the merged frame
+    # rows with a NaN, from the loop reference (the "keep" output) rather than the merged frame
     cols = list(rep.columns)
-    ref_nan = pd.merge_asof(feat, err, on="t", tolerance=0.05)[cols].isna().any(axis=1).to_numpy()
+    ref_nan = brute_backward(err, feat, 0.05)[cols].isna().any(axis=1).to_numpy()
     assert ref_nan.sum() > 0
     if policy == "keep":
         assert rep.n_rows_with_nan == int(ref_nan.sum())

@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from xrlab import io
+from xrlab.calib import calibrate
+from xrlab.rotations import rotation_angle
 from xrlab.sim.generate import generate_recording
 from xrlab.sim.specs import select_specs
+from xrlab.sync.offset import estimate_time_offset
 
 
 def _spec(name):
@@ -24,11 +27,10 @@ def scenario(tmp_path_factory):
 @pytest.mark.parametrize("dev", ["AVP", "HL2", "ML2"])
 def test_time_offset_recovered_within_2ms(scenario, dev):
     """estimate_time_offset finds the residual the sync protocol left (plus the device latency)."""
-    offset = pytest.importorskip("xrlab.sync.offset")
     truth = json.loads((scenario / "truth.json").read_text())["devices"][dev]
     ref = io.read(next((scenario / "gt").glob(f"{truth['name']}_*.csv")))
     log = io.read(next((scenario / "xr").glob(f"{truth['name']}_*.csv")))
-    est = offset.estimate_time_offset(ref, log, max_offset=0.5)
+    est = estimate_time_offset(ref, log, max_offset=0.5)
     assert est.offset_s == pytest.approx(truth["time_offset_s"], abs=0.002)
     assert abs(truth["sync_residual_mean_s"]) > 0.002  # there is something to find
 
@@ -38,15 +40,13 @@ def test_time_offset_recovered_within_2ms(scenario, dev):
 def test_lever_arm_recovered_from_the_calibration_run(tmp_path, name, dev):
     """xrlab.calib.calibrate on a 30 s calibration run: lever arm within 25 mm (the uncalibrated
     error is the whole 12-15 cm lever arm), rotation within 4 deg."""
-    calib = pytest.importorskip("xrlab.calib")
-    from xrlab.rotations import rotation_angle
 
     trial = generate_recording(_spec(name), tmp_path, seed=0, duration_s=30.0)
     truth = json.loads((trial / "truth.json").read_text())["devices"][dev]
     ref = io.read(next((trial / "gt").glob("*.csv")))
     log = io.read(next((trial / "xr").glob("*.csv")))
     log = log.in_frame("arkit") if log.frame == "unity" else log
-    cal = calib.calibrate(ref, log, time_offset="estimate", offset_kwargs={"max_offset": 0.5})
+    cal = calibrate(ref, log, time_offset="estimate", offset_kwargs={"max_offset": 0.5})
     err = np.linalg.norm(np.asarray(cal.lever_arm_m) - truth["lever_arm_m"])
     assert err < 0.025
     assert np.linalg.norm(truth["lever_arm_m"]) > 0.12

@@ -65,9 +65,14 @@ def test_overall_table_authors_rules(scored):
 def test_sound_way_has_intervals_and_rmse(scored):
     t = study.overall_table(scored.scores, way="sound", ci=True, n_boot=200)
     assert (t["ci_low_cm"] <= t["value_cm"] + 1e-12).all() and (t["value_cm"] <= t["ci_high_cm"] + 1e-12).all()
+    assert (t["ci_high_cm"] > t["ci_low_cm"]).all()  # a real interval, not a point
+    # the sound way's RMSE table: per scenario the mean over both groups of each recording's
+    # RMSE, then the mean over scenarios (computed here from the tidy rows)
     rmse = study.overall_table(scored.scores, way="sound", statistic="rmse").set_index(["device", "metric"])
-    mean = t.set_index(["device", "metric"])
-    assert (rmse["value_cm"] >= mean["value_cm"] - 1e-9).all()  # RMSE >= mean
+    s = scored.scores.query("way == 'sound' and statistic == 'rmse' and kind == 'scenario'")
+    assert set(s["group"]) == {"S1", "S2"}
+    want = s.groupby(["device", "metric", "scenario"])["value_cm"].mean().groupby(["device", "metric"]).mean()
+    np.testing.assert_allclose(rmse["value_cm"].sort_index(), want.sort_index(), rtol=1e-12)
 
 
 def test_factor_changes_and_counts(scored):
@@ -90,7 +95,7 @@ def test_executors_give_identical_scores(tiny_dataset, scored):
 
 @pytest.mark.timeout(240)
 def test_dask_distributed_executor_gives_identical_scores(tiny_dataset, scored):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # pinned in requirements.txt: missing is an error, not a skip
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cl, \
             distributed.Client(cl) as client:
         other = study.score_dataset(tiny_dataset, executor=client.get_executor(), progress=False)
@@ -109,14 +114,18 @@ def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
         assert max(sp["translation_std_m"]) < 0.002 and sp["rotation_std_deg"] < 0.5
 
 
-def test_study_cli_json(tiny_dataset, capsys):
+def test_study_cli_json(tiny_dataset, scored, capsys):
     assert main(["study", str(tiny_dataset), "--json", "--inline"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert set(doc) == {"authors", "sound"}
-    assert set(doc["authors"]) == DEVICES
-    for dev, e in doc["sound"].items():
-        assert {"rpe_mean_m", "rpe_rmse_m", "ape_mean_m", "ape_rmse_m"} <= set(e)
-        assert 0 < e["rpe_mean_m"] <= e["rpe_rmse_m"]
+    assert set(doc["authors"]) == DEVICES and set(doc["sound"]) == DEVICES
+    # the JSON carries the tables' values, in metres
+    for way, stat in (("authors", "mean"), ("sound", "mean"), ("sound", "rmse")):
+        t = study.overall_table(scored.scores, way=way, statistic=stat).set_index(["device", "metric"])
+        for dev, e in doc[way].items():
+            for metric in ("RPE", "APE"):
+                want = t.loc[(dev, metric), "value_cm"] / 100.0
+                assert e[f"{metric.lower()}_{stat}_m"] == pytest.approx(want, rel=1e-12), (way, dev, metric)
 
 
 def test_authors_calibration_round_trip(tmp_path):
