@@ -43,7 +43,9 @@ def test_lever_arm_matters(rec):
 
 def test_orb_scoring_uses_piecewise_sim3(rec):
     r = score_orb(rec.gt["AVP"], rec.sensors.orb_traj, return_results=True)
-    assert r["n_segments"] >= 1 and set(r["segments"]["status"]) <= {"aligned", "failed", "lost"}
+    seg = r["segments"]
+    assert set(seg["status"]) <= {"aligned", "failed", "lost"}
+    assert r["n_segments"] == int((seg["status"] == "aligned").sum()) > 0  # n_segments counts the aligned ones
     assert 0.001 < r["rpe_mean_m"] < 0.05
 
 

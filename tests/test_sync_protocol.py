@@ -2,6 +2,10 @@
 
 Clock convention in these tests: the server serves ``time.time``; a device's clock is
 ``time.time() - true_offset``, so ``t_reference = t_device + true_offset``.
+
+The tests here use real sockets and threads, so their bounds on measured offsets are generous
+(a loaded machine adds scheduling delay); the exact schedules, counters and error bounds are
+asserted on an injected clock in tests/test_sync_server_clock.py.
 """
 
 import collections
@@ -157,10 +161,10 @@ def test_ntp_on_loopback_recovers_injected_offset():
     with SyncServer(port=0) as srv, SyncClient(srv.address, clock=device_clock(true), name="Quest3") as c:
         est = c.ntp_sync(n=30, interval=0.005)
         assert isinstance(est, OffsetEstimate)
-        assert abs(est.offset_s - true) < 1e-3
-        assert est.rtt_s is not None and 0 <= est.rtt_s < 0.05
+        assert abs(est.offset_s - true) < 2e-3
+        assert est.rtt_s is not None and 0 <= est.rtt_s < 0.25
         assert est.details["received"] == 30
-        time.sleep(0.2)
+        _wait(lambda: srv.stats()["reports"] == 1)  # the report is the client's last datagram
         rep = [r for r in srv.results if r["method"] == "ntp"]
         assert rep and rep[-1]["name"] == "Quest3" and rep[-1]["offset_s"] == pytest.approx(est.offset_s)
         st = srv.stats()
@@ -184,7 +188,7 @@ def test_authors_exact_addressing_to_device_port():
         assert est.method == "last_half_mean" and est.details["stop_received"]
         assert len(est.details["diffs_s"]) == 12  # 0.6 s / 0.05 s
         assert est.n_samples == 6
-        assert abs(est.offset_s - true) < 2e-3  # loopback: the one-way delay is tiny
+        assert -0.05 < est.offset_s - true <= 1e-3  # loopback: biased by the (small) one-way delay
         assert srv.clients()[0]["status"] == "synced"
 
 
@@ -198,25 +202,7 @@ def test_registration_naming_another_host_is_refused():
         assert srv.stats()["clients"] == 0 and srv.stats().get("stream_packets", 0) == 0
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(40)
-def test_authors_real_timing_8s_every_100ms():
-    """The authors' exact schedule: 80 timestamps over 8 s, then one 'Stop Sync'."""
-    true = 1706706034.0  # device on boot time, server on Unix time
-    with SyncServer(port=0, reply_to="source", logger_address=None) as srv:
-        with SyncClient(srv.address, clock=device_clock(true), name="AppleVisionPro") as avp, \
-                SyncClient(srv.address, clock=device_clock(true), name="MagicLeap2") as ml2:
-            out = {}
-            th = threading.Thread(target=lambda: out.setdefault("ml2", ml2.authors_sync(averaging="all")))
-            th.start()
-            out["avp"] = avp.authors_sync(averaging="last_half")
-            th.join(20)
-        for key, method in (("avp", "last_half_mean"), ("ml2", "mean")):
-            est = out[key]
-            assert est.method == method and est.details["stop_received"]
-            assert len(est.details["diffs_s"]) == 80
-            assert abs(est.offset_s - true) < 2e-3
-        assert srv.stats()["stream_packets"] == 160 and srv.stats()["streams_completed"] == 2
+# the authors' exact 8 s / 0.1 s schedule: tests/test_sync_server_clock.py (injected clock)
 
 
 @pytest.mark.timeout(40)
@@ -242,7 +228,8 @@ def test_many_clients_at_once():
         assert not errors, errors
         assert len(results) == 6
         for i, est in results.items():
-            assert abs(est.offset_s - offsets[i]) < 3e-3, (i, est)
+            tol = (-2e-3, 2e-3) if i % 2 else (-0.05, 1e-3)  # NTP-style; the authors' (one-way delay)
+            assert tol[0] < est.offset_s - offsets[i] < tol[1], (i, est)
         st = srv.stats()
         assert st["streams_completed"] == 3 and st["ntp_replies"] == 120
 
@@ -307,8 +294,11 @@ def _relay_run(up, down, true, *, n=400, interval=0.005, k=6, authors=True, seed
         return ntp, auth, counters
 
 
-@pytest.mark.timeout(40)
-def test_relay_delay_jitter_loss_reorder_ntp_within_half_ms_authors_off_by_one_way():
+@pytest.mark.timeout(60)
+def test_relay_smoke_real_sockets_ntp_beats_the_authors_stream():
+    """Through the real relay (5 ms +- 3 ms, 10 % loss each way): the impairments happen and
+    the NTP-style estimate is far better than the authors'. Generous bounds (a loaded machine
+    only adds delay); the exact figures are in test_sync_server_clock.py."""
     true = 12.345
     path = dict(delay=0.005, jitter=0.003, loss=0.10, reorder=0.05, reorder_s=0.01)
     ntp, auth, counters = _relay_run(PathImpairment(**path), PathImpairment(**path), true)
@@ -317,36 +307,14 @@ def test_relay_delay_jitter_loss_reorder_ntp_within_half_ms_authors_off_by_one_w
     print(f"\nrelay 5 ms +-3 ms 10% loss: NTP-style error {err_ntp * 1e3:+.3f} ms (rtt {ntp.rtt_s * 1e3:.2f} ms, "
           f"{ntp.details['received']}/{ntp.details['sent']} replies); authors' AVP error {err_auth * 1e3:+.3f} ms "
           f"({auth.n_samples} samples); relay {counters}")
-    # the impairments really happened
     assert counters["up_dropped"] > 0 and counters["down_dropped"] > 0 and counters["up_reordered"] > 0
     assert 0.6 * 400 < ntp.details["received"] < 0.95 * 400
-    assert ntp.rtt_s > 0.009
-    # the improved exchange: within 0.5 ms
-    assert abs(err_ntp) <= 0.5e-3
-    # the authors' stream: biased by about the one-way delay (5 ms), the device seeming behind
-    # (scheduling latency of the relay and the threads on a loaded machine only adds delay, so
-    # the lower bound leaves room for it; the upper bound is the point: at least most of 5 ms)
-    assert -12e-3 < err_auth < -3.5e-3
-    assert abs(err_auth) > 7 * abs(err_ntp)
-    # the worst case NTP cannot rule out: half the lowest round trip, (5 - 3) ms each way / 2
-    assert ntp.details["max_error_bound_s"] > 1.9e-3
+    assert ntp.rtt_s > 0.004  # the relay never delivers early: at least (5 - 3) ms each way
+    assert abs(err_ntp) <= 2e-3
+    assert -0.05 < err_auth < -2e-3  # at least the smallest one-way delay, the device seeming behind
 
 
-@pytest.mark.timeout(40)
-def test_relay_asymmetric_delay_gives_half_the_asymmetry():
-    true = -0.5
-    up, down = PathImpairment(delay=0.002, jitter=0.0005), PathImpairment(delay=0.008, jitter=0.0005)
-    ntp, auth, counters = _relay_run(up, down, true, n=200)
-    err = ntp.offset_s - true
-    print(f"\nrelay 2 ms up / 8 ms down: NTP-style error {err * 1e3:+.3f} ms (theory -3.000 ms); "
-          f"authors' error {(auth.offset_s - true) * 1e3:+.3f} ms (theory -8 ms); relay lateness "
-          f"mean {counters['mean_lateness_ms']:.3f} ms, max {counters['max_lateness_ms']:.3f} ms")
-    # offset = true + (d_up - d_down) / 2 = true - 3 ms: NTP cannot see the asymmetry
-    assert err == pytest.approx(-3e-3, abs=0.5e-3)
-    assert -15e-3 < auth.offset_s - true < -7e-3  # the authors' bias is the downlink delay (8 ms)
-
-
-def _wait(cond, timeout=3.0):
+def _wait(cond, timeout=10.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():

@@ -394,6 +394,9 @@ class SyncServer:
         Larger datagrams are counted as ``oversized`` and ignored.
     log_rate : int
         At most this many log messages per second (the rest are counted as ``log_suppressed``).
+    monotonic : callable
+        ``monotonic() -> float`` seconds: the clock that schedules the streams and ages the
+        tables (default :func:`time.monotonic`; tests drive it by hand with :meth:`poll`).
 
     Notes
     -----
@@ -409,7 +412,7 @@ class SyncServer:
                  stream_duration=AUTHORS_STREAM_DURATION_S, stream_interval=AUTHORS_STREAM_INTERVAL_S,
                  stop_repeats=1, logger_address=("127.0.0.1", DEFAULT_LOGGER_PORT), max_clients=256,
                  client_ttl=60.0, max_peers=1024, max_results=1024, max_packet=1024, recv_batch=256,
-                 log_rate=20):
+                 log_rate=20, monotonic=time.monotonic):
         if reply_to not in ("message", "source"):
             raise SyncError(f"reply_to must be 'message' or 'source', got {reply_to!r}")
         if not (stream_interval > 0 and stream_duration >= 0):
@@ -417,6 +420,7 @@ class SyncServer:
         if max_clients < 1 or max_peers < 1:
             raise SyncError("max_clients and max_peers must be >= 1")
         self.clock = clock
+        self._monotonic = monotonic
         self.device_port = int(device_port)
         self.reply_to = reply_to
         self.allow_foreign_ip = allow_foreign_ip
@@ -450,9 +454,9 @@ class SyncServer:
         self._seq = 0
         self.results = collections.deque(maxlen=int(max_results))
         self.counters = collections.Counter()
-        self._last_sweep = time.monotonic()
+        self._last_sweep = self._monotonic()
         self.log_rate = int(log_rate)
-        self._log_window, self._log_count, self._log_suppressed = time.monotonic(), 0, 0
+        self._log_window, self._log_count, self._log_suppressed = self._monotonic(), 0, 0
 
     # ------------------------------------------------------------ lifecycle
     @property
@@ -509,17 +513,23 @@ class SyncServer:
                     self._wake_r.recv(64)
                 except OSError:
                     pass
-            if self._sock in readable:
-                self._drain()
-            self._run_due()
-            now = time.monotonic()
-            if now - self._last_sweep > 1.0:
-                self._sweep(now)
+            self.poll(self._sock in readable)
         log.info("sync server stopped: %s", dict(self.counters))
+
+    def poll(self, readable=True):
+        """One turn of the loop without waiting: read what is queued (if ``readable``), send what
+        is due, and once a second forget expired entries. :meth:`serve_forever` calls it after
+        each ``select``; a test can call it directly, with an injected ``monotonic`` clock."""
+        if readable:
+            self._drain()
+        self._run_due()
+        now = self._monotonic()
+        if now - self._last_sweep > 1.0:
+            self._sweep(now)
 
     def _log(self, level, msg, *args):
         """Log at most ``log_rate`` messages per second (a flood must not flood the log too)."""
-        now = time.monotonic()
+        now = self._monotonic()
         if now - self._log_window >= 1.0:
             if self._log_suppressed:
                 log.warning("%d log messages suppressed in the last second", self._log_suppressed)
@@ -557,7 +567,7 @@ class SyncServer:
         with self._lock:
             if not self._heap:
                 return 0.25
-            return min(0.25, max(0.0, self._heap[0][0] - time.monotonic()))
+            return min(0.25, max(0.0, self._heap[0][0] - self._monotonic()))
 
     def _drain(self):
         for _ in range(self.recv_batch):
@@ -619,7 +629,7 @@ class SyncServer:
         self._register(name, ip, addr)
 
     def _touch_peer(self, addr, name):
-        now = time.monotonic()
+        now = self._monotonic()
         p = self._peers.get(addr)
         if p is None:
             if len(self._peers) >= self.max_peers:
@@ -640,7 +650,7 @@ class SyncServer:
         else:
             dest = addr
         key = (name, dest)
-        now = time.monotonic()
+        now = self._monotonic()
         entry = self._clients.get(key)
         if entry is not None:
             entry.last_seen = now
@@ -675,7 +685,7 @@ class SyncServer:
 
     def _run_due(self):
         with self._lock:
-            now = time.monotonic()
+            now = self._monotonic()
             while self._heap and self._heap[0][0] <= now:
                 due, _, key, gen = heapq.heappop(self._heap)
                 entry = self._clients.get(key)

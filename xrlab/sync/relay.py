@@ -59,6 +59,9 @@ class UdpRelay:
         Bound of the client table (least recently used is dropped).
     max_pending : int
         Bound of datagrams in flight; beyond it they are dropped and counted.
+    monotonic : callable
+        ``monotonic() -> float`` seconds, the clock of the delivery schedule (default
+        :func:`time.monotonic`; tests inject one to check the schedule without waiting).
 
     Examples
     --------
@@ -68,11 +71,12 @@ class UdpRelay:
     """
 
     def __init__(self, upstream, *, up=None, down=None, bind="127.0.0.1", port=0, seed=0, max_sessions=64,
-                 max_pending=10000):
+                 max_pending=10000, monotonic=time.monotonic):
         self.upstream = (upstream[0], int(upstream[1]))
         self.up = up or PathImpairment()
         self.down = down or PathImpairment()
         self.bind = bind
+        self._monotonic = monotonic
         self.max_sessions = int(max_sessions)
         self.max_pending = int(max_pending)
         self._rng = np.random.default_rng(seed)
@@ -136,7 +140,7 @@ class UdpRelay:
             c[f"{direction}_dropped"] += 1
             return
         copies = 2 if r[1] < imp.duplicate else 1
-        now = time.monotonic()
+        now = self._monotonic()
         for _ in range(copies):
             d = imp.delay + (self._rng.uniform(-imp.jitter, imp.jitter) if imp.jitter else 0.0)
             if r[2] < imp.reorder:
@@ -168,7 +172,7 @@ class UdpRelay:
 
     def _loop(self):
         while not self._stop.is_set():
-            timeout = 0.2 if not self._heap else max(0.0, min(0.2, self._heap[0][0] - time.monotonic()))
+            timeout = 0.2 if not self._heap else max(0.0, min(0.2, self._heap[0][0] - self._monotonic()))
             socks = [self._listen, self._wake_r, *self._by_sock]
             try:
                 readable, _, _ = select.select(socks, [], [], timeout)
@@ -190,13 +194,13 @@ class UdpRelay:
                         self._schedule(self.up, "up", self._session(addr), data, self.upstream)
                     elif s in self._by_sock:
                         self._schedule(self.down, "down", self._listen, data, self._by_sock[s])
-            now = time.monotonic()
+            now = self._monotonic()
             while self._heap and self._heap[0][0] <= now:
                 due, _, sock, data, dest = heapq.heappop(self._heap)
                 try:
                     sock.sendto(data, dest)
                     self.counters["forwarded"] += 1
-                    late = time.monotonic() - due
+                    late = self._monotonic() - due
                     self.lateness_sum += late
                     self.lateness_max = max(self.lateness_max, late)
                 except OSError:  # a session socket closed meanwhile, or ICMP
