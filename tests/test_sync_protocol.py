@@ -22,6 +22,8 @@ from xrlab.sync import protocol as P
 from xrlab.sync.protocol import OffsetEstimate, SyncClient, SyncPacket, SyncServer
 from xrlab.sync.relay import PathImpairment, UdpRelay
 
+from _sync_testlib import assert_ntp_within_its_bound
+
 
 def device_clock(true_offset):
     return lambda: time.time() - true_offset
@@ -161,7 +163,7 @@ def test_ntp_on_loopback_recovers_injected_offset():
     with SyncServer(port=0) as srv, SyncClient(srv.address, clock=device_clock(true), name="Quest3") as c:
         est = c.ntp_sync(n=30, interval=0.005)
         assert isinstance(est, OffsetEstimate)
-        assert abs(est.offset_s - true) < 2e-3
+        assert_ntp_within_its_bound(est, true)
         assert est.rtt_s is not None and 0 <= est.rtt_s < 0.25
         assert est.details["received"] == 30
         _wait(lambda: srv.stats()["reports"] == 1)  # the report is the client's last datagram
@@ -228,8 +230,10 @@ def test_many_clients_at_once():
         assert not errors, errors
         assert len(results) == 6
         for i, est in results.items():
-            tol = (-2e-3, 2e-3) if i % 2 else (-0.05, 1e-3)  # NTP-style; the authors' (one-way delay)
-            assert tol[0] < est.offset_s - offsets[i] < tol[1], (i, est)
+            if i % 2:  # NTP-style
+                assert_ntp_within_its_bound(est, offsets[i])
+            else:  # the authors': behind by the one-way delay
+                assert -0.05 < est.offset_s - offsets[i] < 1e-3, (i, est)
         st = srv.stats()
         assert st["streams_completed"] == 3 and st["ntp_replies"] == 120
 
@@ -310,7 +314,7 @@ def test_relay_smoke_real_sockets_ntp_beats_the_authors_stream():
     assert counters["up_dropped"] > 0 and counters["down_dropped"] > 0 and counters["up_reordered"] > 0
     assert 0.6 * 400 < ntp.details["received"] < 0.95 * 400
     assert ntp.rtt_s > 0.004  # the relay never delivers early: at least (5 - 3) ms each way
-    assert abs(err_ntp) <= 2e-3
+    assert_ntp_within_its_bound(ntp, true)
     assert -0.05 < err_auth < -2e-3  # at least the smallest one-way delay, the device seeming behind
 
 

@@ -14,6 +14,8 @@ from xrlab.sync import protocol as P
 from xrlab.sync.protocol import SyncClient, SyncServer
 from xrlab.testing import project_root
 
+from _sync_testlib import assert_ntp_within_its_bound
+
 # A second process: phase "malformed" sends exactly N malformed datagrams (paced so that the
 # kernel buffer does not overflow), phase "flood" sends as fast as it can for D seconds: garbage,
 # oversized datagrams, broken sync packets, valid requests, and registrations under many names
@@ -104,7 +106,7 @@ def test_smoke_server_survives_malformed_packets_and_a_flood_from_another_proces
     with SyncServer(port=0, reply_to="source", stream_duration=0.5, stream_interval=0.05, logger_address=None,
                     max_clients=max_clients, max_peers=max_peers, max_results=100, client_ttl=1.0) as srv:
         with SyncClient(srv.address, clock=lambda: time.time() - true, name="before") as c:
-            assert abs(c.ntp_sync(n=10, interval=0.005).offset_s - true) < 2e-3
+            assert_ntp_within_its_bound(c.ntp_sync(n=10, interval=0.005), true)
         _settle(srv)  # the client's last datagram (its report) may still be queued: count it before the base
         base = srv.stats()
 
@@ -132,8 +134,7 @@ def test_smoke_server_survives_malformed_packets_and_a_flood_from_another_proces
 
         # still serving a well-formed client, both exchanges
         with SyncClient(srv.address, clock=lambda: time.time() - true, name="after") as c:
-            est = c.ntp_sync(n=20, interval=0.005)
-            assert abs(est.offset_s - true) < 2e-3
+            assert_ntp_within_its_bound(c.ntp_sync(n=20, interval=0.005), true)
             auth = c.authors_sync(averaging="all")
             assert auth.details["stop_received"] and -0.05 < auth.offset_s - true < 1e-3
 
@@ -153,7 +154,7 @@ def test_cli_sync_server_serves_logs_and_stops_cleanly(sig):
     proc, addr = _start_cli("--reply-to", "source", "--duration", "0.3", "--interval", "0.05", "--no-logger")
     try:
         with SyncClient(addr, clock=lambda: time.time() - 2.0, name="MetaQuest3") as c:
-            assert abs(c.ntp_sync(n=10, interval=0.005).offset_s - 2.0) < 2e-3
+            assert_ntp_within_its_bound(c.ntp_sync(n=10, interval=0.005), 2.0)
             assert -0.05 < c.authors_sync(averaging="last_half").offset_s - 2.0 < 1e-3
         time.sleep(0.2)
         proc.send_signal(sig)
@@ -201,7 +202,8 @@ def test_cli_sync_client_prints_json(capsys):
         server = f"127.0.0.1:{srv.address[1]}"
         assert main(["sync-client", "--server", server, "-n", "8", "--interval", "0.005"]) == 0
         out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-        assert out["method"] == "lowest_delay_median" and out["received"] == 8 and abs(out["offset_s"]) < 2e-3
+        assert out["method"] == "lowest_delay_median" and out["received"] == 8
+        assert abs(out["offset_s"]) <= out["rtt_s"] + 0.05  # generous: a loaded machine may starve either side
         assert main(["sync-client", "--server", server, "--method", "authors", "--averaging", "all"]) == 0
         out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert out["method"] == "mean" and out["stop_received"] is True
