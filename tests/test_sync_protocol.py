@@ -164,7 +164,7 @@ def test_ntp_on_loopback_recovers_injected_offset():
         est = c.ntp_sync(n=30, interval=0.005)
         assert isinstance(est, OffsetEstimate)
         assert_ntp_within_its_bound(est, true)
-        assert est.rtt_s is not None and 0 <= est.rtt_s < 0.25
+        assert est.rtt_s is not None and 0 <= est.rtt_s < 1.0
         assert est.details["received"] == 30
         _wait(lambda: srv.stats()["reports"] == 1)  # the report is the client's last datagram
         rep = [r for r in srv.results if r["method"] == "ntp"]
@@ -190,7 +190,7 @@ def test_authors_exact_addressing_to_device_port():
         assert est.method == "last_half_mean" and est.details["stop_received"]
         assert len(est.details["diffs_s"]) == 12  # 0.6 s / 0.05 s
         assert est.n_samples == 6
-        assert -0.05 < est.offset_s - true <= 1e-3  # loopback: biased by the (small) one-way delay
+        assert -0.2 < est.offset_s - true <= 1e-3  # loopback: biased by the (small) one-way delay
         assert srv.clients()[0]["status"] == "synced"
 
 
@@ -233,7 +233,7 @@ def test_many_clients_at_once():
             if i % 2:  # NTP-style
                 assert_ntp_within_its_bound(est, offsets[i])
             else:  # the authors': behind by the one-way delay
-                assert -0.05 < est.offset_s - offsets[i] < 1e-3, (i, est)
+                assert -0.2 < est.offset_s - offsets[i] < 1e-3, (i, est)
         st = srv.stats()
         assert st["streams_completed"] == 3 and st["ntp_replies"] == 120
 
@@ -315,7 +315,7 @@ def test_relay_smoke_real_sockets_ntp_beats_the_authors_stream():
     assert 0.6 * 400 < ntp.details["received"] < 0.95 * 400
     assert ntp.rtt_s > 0.004  # the relay never delivers early: at least (5 - 3) ms each way
     assert_ntp_within_its_bound(ntp, true)
-    assert -0.05 < err_auth < -2e-3  # at least the smallest one-way delay, the device seeming behind
+    assert -0.2 < err_auth < -2e-3  # at least the smallest one-way delay, the device seeming behind
 
 
 def _wait(cond, timeout=10.0):

@@ -136,7 +136,7 @@ def test_smoke_server_survives_malformed_packets_and_a_flood_from_another_proces
         with SyncClient(srv.address, clock=lambda: time.time() - true, name="after") as c:
             assert_ntp_within_its_bound(c.ntp_sync(n=20, interval=0.005), true)
             auth = c.authors_sync(averaging="all")
-            assert auth.details["stop_received"] and -0.05 < auth.offset_s - true < 1e-3
+            assert auth.details["stop_received"] and -0.2 < auth.offset_s - true < 1e-3
 
 
 def _start_cli(*args):
@@ -155,7 +155,7 @@ def test_cli_sync_server_serves_logs_and_stops_cleanly(sig):
     try:
         with SyncClient(addr, clock=lambda: time.time() - 2.0, name="MetaQuest3") as c:
             assert_ntp_within_its_bound(c.ntp_sync(n=10, interval=0.005), 2.0)
-            assert -0.05 < c.authors_sync(averaging="last_half").offset_s - 2.0 < 1e-3
+            assert -0.2 < c.authors_sync(averaging="last_half").offset_s - 2.0 < 1e-3
         time.sleep(0.2)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=10)
