@@ -3,9 +3,8 @@ whole-dataset tests reach only end to end: the case study's rig transform, AVP-d
 and agreement table (xrlab.casestudy), the correlation inputs (xrlab.correlation) and the
 calibration file writer (xrlab.extrinsics)."""
 
-from types import SimpleNamespace
-
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd

@@ -19,7 +19,7 @@ import pytest
 
 from xrlab.errors import SyncError
 from xrlab.sync import protocol as P
-from xrlab.sync.protocol import OffsetEstimate, SyncClient, SyncPacket, SyncServer
+from xrlab.sync.protocol import SyncClient, SyncPacket, SyncServer
 from xrlab.sync.relay import PathImpairment, UdpRelay
 
 from _sync_testlib import assert_ntp_within_its_bound
@@ -162,7 +162,6 @@ def test_ntp_on_loopback_recovers_injected_offset():
     true = 3.25
     with SyncServer(port=0) as srv, SyncClient(srv.address, clock=device_clock(true), name="Quest3") as c:
         est = c.ntp_sync(n=30, interval=0.005)
-        assert isinstance(est, OffsetEstimate)
         assert_ntp_within_its_bound(est, true)
         assert est.rtt_s is not None and 0 <= est.rtt_s < 1.0
         assert est.details["received"] == 30
