@@ -234,8 +234,8 @@ def test_malformed_files(fmt, data):
         assert rep.data_lines_kept == exp, (line_kinds, str(rep))
         assert rep.refused_total == sum(k == "nan" for k in line_kinds) + (
             sum(k == "dup" for k in line_kinds) if timed else 0)
-        if timed and "unsorted" in line_kinds:
-            assert rep.repaired.get("unsorted", 0) >= 1
+        if timed:  # each unsorted line is earlier than the good line before it: moved once
+            assert rep.repaired.get("unsorted", 0) == sum(k == "unsorted" for k in line_kinds)
     if timed and exp is not None:  # the kept stamps are those written, sorted, each once
         t = obj.trajectory.timestamps if fmt == "orb-log" else obj.timestamps
         want = BASE_S + np.unique(stamps) / UNIT
