@@ -3,8 +3,8 @@
 Each case runs the same pipeline twice from the same arrays -- evo (associate_trajectories,
 PosePath3D.align, metrics.APE/RPE) and xrlab (sync.associate, align.align, metrics) -- and
 compares the association, the RPE index pairs (exactly) and the per-pose errors and every
-statistic (relative 1e-9; an absolute floor of 1e-15 covers errors that are exactly zero on one
-side and ~1e-17 on the other). Every comparison also bounds the largest relative difference
+statistic (relative 1e-9; an absolute floor of 1e-14 covers errors that are exactly zero on one
+side and ~1e-17 on the other, and the alignments' ~1e-15 m rounding in tiny errors). Every comparison also bounds the largest relative difference
 (values >= ``SMALL``) by ``RTOL`` and the largest absolute one (values < ``SMALL``) by ``ATOL``.
 """
 
@@ -33,7 +33,10 @@ from xrlab.trajectory import Trajectory  # noqa: E402
 pytestmark = pytest.mark.evo
 
 RTOL = 1e-9
-ATOL = 1e-15
+#: absolute, for errors below SMALL: a few ulps of the metre-scale coordinates they are
+#: differences of (xrlab's and evo's alignments round differently by ~1e-15 m; 1e-15 itself
+#: failed on euroc2-sim3's point-distance RPE: 3.9e-7 m values 1.39e-15 m apart)
+ATOL = 1e-14
 
 QUEST = "quest_head_trajectory/data/experiments/linked_tum_paper_manual"
 EVO_REL = {"trans": PoseRelation.translation_part, "angle_deg": PoseRelation.rotation_angle_deg,

@@ -62,7 +62,7 @@ GRID = [(n, phi, rho) for n in (300, 1000) for phi in (0.3, 0.6, 0.8) for rho in
 GRID_DRAWS = 400
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(600)  # CPU-bound: timed out at 150 s on the loaded 2-core machine
 def test_bootstrap_t_coverage_over_a_grid_of_settings():
     rows = []
     for n, phi, rho in GRID:
