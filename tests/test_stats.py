@@ -348,3 +348,13 @@ def test_bootstrap_ci():
     assert blk.block_len > 1 and (blk.ci_high - blk.ci_low) > 1.8 * (iid.ci_high - iid.ci_low)
     with pytest.raises(StatsError):
         bootstrap_ci([np.nan])
+
+
+def test_perfect_correlation_has_the_exact_interval():
+    # |r| = 1 made the bootstrap-t divide by 1 - r^2 = 0 (seen through casestudy.agreement_table)
+    from xrlab.stats import correlate
+
+    x = np.linspace(0.0, 1.0, 200)
+    for y, r in ((2.0 * x + 1.0, 1.0), (-3.0 * x, -1.0)):
+        res = correlate(x, y)
+        assert (res.r, res.ci_low, res.ci_high, res.ci_method) == (pytest.approx(r), res.r, res.r, "exact")

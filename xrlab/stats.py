@@ -463,7 +463,8 @@ class CorrelationResult:
     method : str
     ci_method : str
         ``"block_bootstrap_t"`` (default), ``"block_bootstrap"`` (percentile, on request),
-        ``"fisher_neff"``, or ``"none"`` when no interval could be formed.
+        ``"fisher_neff"``, ``"exact"`` (``|r| = 1``: the interval is ``[r, r]``), or ``"none"``
+        when no interval could be formed.
     block_len : int or None
     n_boot : int
         Bootstrap resamples with a defined r (and, for the bootstrap-t, a defined studentized
@@ -598,6 +599,8 @@ def correlate(x, y, method="pearson", *, block_bootstrap=True, n_boot=2000, bloc
         else:
             lo, hi = (float(v) for v in np.quantile(rb, [alpha / 2, 1 - alpha / 2]))
         return CorrelationResult(r, lo, hi, p, n, n_eff, method, "block_bootstrap", L, int(len(rb)), n_bad)
+    if r * r >= 1.0:  # a perfectly linear sample: so is every resample, and z and its SE are infinite
+        return CorrelationResult(r, r, r, p, n, n_eff, method, "exact", L, int(ok.sum()), n_bad)
     # symmetric bootstrap-t on Fisher's z (see the module docstring)
     zh = math.atanh(min(max(r, -1 + 1e-15), 1 - 1e-15))
     se = _studentizing_se(infl, bounds, L) / (1.0 - r * r)
