@@ -519,17 +519,23 @@ def add_overall(ledger, run_overall, *, where="04_overall"):
     def ratio(dev, metric):
         return get(dev, metric) / get("AVP", metric)
 
-    for metric, quoted in (("RPE", 48.7), ("APE", 24.8)):
-        ledger.value("5", f"MQ3 {metric} higher than AVP (%)", quoted, 100 * (ratio("MQ3", metric) - 1),
+    def quoted(dev, metric):  # the section-5 quote about dev vs AVP, as paper.QUOTED_CHANGES holds it
+        (q,) = [c.quoted for c in paper.QUOTED_CHANGES if c.section == "5" and c.varied == "device"
+                and c.from_label == "AVP" and c.device == dev and c.metric == metric]
+        return q
+
+    for metric in ("RPE", "APE"):
+        ledger.value("5", f"MQ3 {metric} higher than AVP (%)", quoted("MQ3", metric), 100 * (ratio("MQ3", metric) - 1),
                      built="overall", where=f"{where} (quote)", digits=1, unit=" %", baseline=0.0)
-    ledger.value("5", "HL2 RPE ≈ 2.8× AVP", 2.8, ratio("HL2", "RPE"), built="overall", where=f"{where} (quote)",
+    ledger.value("5", "HL2 RPE ≈ 2.8× AVP", quoted("HL2", "RPE"), ratio("HL2", "RPE"), built="overall", where=f"{where} (quote)",
                  baseline=1.0, unit="×")
     own = paper.OVERALL_CM["HL2"]["APE"] / paper.OVERALL_CM["AVP"]["APE"]
-    ledger.value("5", "HL2 APE ≈ 2.8× AVP", 2.8, ratio("HL2", "APE"), built="overall", where=f"{where} (quote)",
-                 baseline=1.0, unit="×", paper_text=f"2.8× (its own table: {own:.2f}×)")
-    ledger.value("5", "HL2 APE ≈ 2.8× AVP, on the paper's own table", 2.8, own, built="none",
+    ledger.value("5", "HL2 APE ≈ 2.8× AVP", quoted("HL2", "APE"), ratio("HL2", "APE"), built="overall",
+                 where=f"{where} (quote)", baseline=1.0, unit="×",
+                 paper_text=f"{quoted('HL2', 'APE'):g}× (its own table: {own:.2f}×)")
+    ledger.value("5", "HL2 APE ≈ 2.8× AVP, on the paper's own table", quoted("HL2", "APE"), own, built="none",
                  where="paper's tab:OverallTrackingResult", baseline=1.0, unit="×")
-    ledger.value("5", "ORB3 RPE ≈ 3× AVP", 3.0, ratio("ORB3", "RPE"), built="overall", where=f"{where} (quote)",
+    ledger.value("5", "ORB3 RPE ≈ 3× AVP", quoted("ORB3", "RPE"), ratio("ORB3", "RPE"), built="overall", where=f"{where} (quote)",
                  baseline=1.0, unit="×")
     others = [d for d in paper.DEVICES if d != "AVP"]
     xr = [d for d in _HEADSETS if d != "AVP"]
@@ -836,7 +842,7 @@ def add_case_study(ledger, table, per_motion, *, where="09_agreement"):
         if {"RPE", "APE"} <= set(r2.index):
             a, b = float(r2.loc["RPE", "r2_regression"]), float(r2.loc["APE", "r2_regression"])
             ledger.same("6.3", f"R² RPE > R² APE, {mapping} mapping, per {gran}", True, bool(a > b),
-                        built="case_study", where=where, paper_text="yes (0.830 > 0.387)",
+                        built="case_study", where=where, paper_text="yes ({RPE:.3f} > {APE:.3f})".format(**paper.CASE_STUDY["r2"]),
                         run_text=f"{'yes' if a > b else 'no'} ({a:.3f} vs {b:.3f})")
     ape = per_motion[per_motion["metric"] == "APE"].set_index("motion")
     rel = (ape["avp_cm"] - ape["mocap_cm"]) / ape["mocap_cm"]

@@ -71,7 +71,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .metrics import MetricError, _check_pair, _gravity_axis_of, _up_permutation, _zyx_euler
+from .metrics import (MetricError, MetricResult, _check_pair, _gravity_axis_of, _up_permutation, _zyx_euler,
+                      statistics)
 from .rotations import matrix_from_quat
 
 __all__ = [
@@ -207,6 +208,24 @@ class SegmentDrift:
         df = pd.DataFrame(d)
         df.attrs.update({"method": self.method, **self.info})
         return df
+
+    def to_metric_result(self, ref, est):
+        """The per-segment translational drift ``t_err`` (in %) as a :class:`~xrlab.metrics.MetricResult`.
+
+        ``ref``, ``est``: the associated trajectories the drift was computed on. Segments come in
+        time order (by end pose, then start), not grouped by length; ``timestamps_*`` are the
+        segments' end stamps and ``pairs`` their ``(first, last)`` pose indices. This is what
+        ``xrlab drift --save-results`` (evo's zip: ``error_array`` = t_err % per segment) and
+        ``--save-plot`` write.
+        """
+        order = np.lexsort((np.asarray(self.first), np.asarray(self.last)))
+        err = 100.0 * np.asarray(self.t_err, dtype=np.float64)[order]
+        last = np.asarray(self.last, dtype=np.int64)[order]
+        first = np.asarray(self.first, dtype=np.int64)[order]
+        info = {"relation": "t_err", "unit": "%", "ref_name": ref.name, "est_name": est.name,
+                "method": self.method, "lengths_m": ",".join(f"{v:g}" for v in self.lengths)}
+        return MetricResult("drift", err, statistics(err), ref.timestamps[last], est.timestamps[last],
+                            np.column_stack([first, last]), info)
 
     def __repr__(self):
         s = self.stats

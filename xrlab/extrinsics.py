@@ -54,6 +54,8 @@ __all__ = [
 ]
 
 CALIBRATION_FILE = "calibration.json"
+#: what a refused calibration file's message tells the user to do
+_FIX = "fix it or delete it to have it recomputed"
 #: the ``source`` of a calibration xrlab derived from a dataset's ``Calib_<Device>`` recordings
 DERIVED_SOURCE = "xrlab.calib on the dataset's Calib_<Device> recordings"
 
@@ -120,13 +122,12 @@ def read_calibration(path_or_root):
     if not p.exists():
         raise FormatError(p, None, "no calibration file; run xrlab.extrinsics.calibrate_dataset(root) on a "
                                    "simulated dataset, or write_authors_calibration(root) for the authors' one")
-    fix = "fix it or delete it to have it recomputed"
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
-        raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}; {fix}") from None
+        raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}; {_FIX}") from None
     except UnicodeDecodeError as exc:
-        raise FormatError(p, None, f"not UTF-8 text (byte {exc.start}): not a calibration file; {fix}") from None
+        raise FormatError(p, None, f"not UTF-8 text (byte {exc.start}): not a calibration file; {_FIX}") from None
     except OSError as exc:
         raise FormatError(p, None, f"cannot read: {exc.strerror or exc}") from None
     return _parse_calibration(doc, p)
@@ -134,11 +135,10 @@ def read_calibration(path_or_root):
 
 def _parse_calibration(doc, p):
     """``(extrinsics, source)`` of a calibration document (the parsed JSON of file ``p``)."""
-    fix = "fix it or delete it to have it recomputed"
     if not isinstance(doc, dict) or not isinstance(doc.get("devices", {}), dict):
         got = type(doc).__name__ if not isinstance(doc, dict) else f"'devices' a JSON {type(doc['devices']).__name__}"
         raise FormatError(p, None, 'expected a JSON object {"source": ..., "devices": {NAME: {"extrinsic": 4x4, ...}}}, '
-                                   f"got {got}; {fix}")
+                                   f"got {got}; {_FIX}")
     out = {}
     for dev, entry in (doc.get("devices") or {}).items():
         try:
@@ -151,7 +151,7 @@ def _parse_calibration(doc, p):
             ok = False
         if not ok:
             raise FormatError(p, None, f"device {dev!r}: needs 'extrinsic' (a finite 4x4 list of lists), optional "
-                                       f"'lever_arm_translation_only_m' (3 numbers) and 'time_offset_s' (seconds); {fix}")
+                                       f"'lever_arm_translation_only_m' (3 numbers) and 'time_offset_s' (seconds); {_FIX}")
         info = {k: v for k, v in entry.items()
                 if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s")}
         out[dev] = DeviceExtrinsics(dev, X, t_only, float(offset), info)

@@ -87,10 +87,7 @@ def save_outputs(args, result, *, ref=None, est=None, alignment=None, title=None
     if zip_path:
         from ..io.evo_results import save_results
 
-        # evo's per-error trajectory members exist for APE (every pose) and RPE (pairs' end
-        # poses); any other result (drift segments) is stored as errors + timestamps only
-        per_pose = getattr(result, "kind", None) in ("ape", "rpe")
-        _say(f"results: {save_results(zip_path, result, ref=ref if per_pose else None, est=est if per_pose else None, alignment=alignment, title=title)}")
+        _say(f"results: {save_results(zip_path, result, ref=ref, est=est, alignment=alignment, title=title)}")
     if png:
         import matplotlib
 

@@ -21,7 +21,6 @@ import argparse
 import json
 import math
 
-import numpy as np
 
 from ..errors import XrlabError
 from ._args import parse_number
@@ -112,27 +111,6 @@ def _compute(args):
     return res, labels, r, e
 
 
-def as_metric_result(res, ref, est):
-    """The per-segment translational drift ``t_err`` (in %) as a :class:`~xrlab.metrics.MetricResult`.
-
-    What ``--save-results`` (evo's zip: ``error_array`` = t_err % per segment, ``timestamps`` =
-    the segment's end stamp on EST) and ``--save-plot`` (each segment's error at its end pose)
-    write, in time order; ``pairs`` are the segments' ``(first, last)`` pose indices.
-    """
-    from ..metrics import MetricResult, statistics
-
-    # segments in time order (by end pose, then start), not grouped by length: the zip's
-    # timestamps and the plot's over-time panel then run forward
-    order = np.lexsort((np.asarray(res.first), np.asarray(res.last)))
-    err = 100.0 * np.asarray(res.t_err, dtype=np.float64)[order]
-    last = np.asarray(res.last, dtype=np.int64)[order]
-    first = np.asarray(res.first, dtype=np.int64)[order]
-    info = {"relation": "t_err", "unit": "%", "ref_name": ref.name, "est_name": est.name,
-            "method": res.method, "lengths_m": ",".join(f"{v:g}" for v in res.lengths)}
-    return MetricResult("drift", err, statistics(err), ref.timestamps[last], est.timestamps[last],
-                        np.column_stack([first, last]), info)
-
-
 def _emit(res, labels, args, ref, est):
     summary = res.summary(labels)
     if getattr(args, "save_results", None) or getattr(args, "save_plot", None):
@@ -141,7 +119,7 @@ def _emit(res, labels, args, ref, est):
                              "(give shorter --lengths)")
         title = (f"drift t_err (%) over {res.method} segments of "
                  f"{', '.join(labels)} m\n{args.align} alignment")
-        save_outputs(args, as_metric_result(res, ref, est), ref=ref, est=est, title=title)
+        save_outputs(args, res.to_metric_result(ref, est), ref=ref, est=est, title=title)
     if args.json:
         print(json.dumps(summary))
         return 0

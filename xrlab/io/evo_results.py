@@ -193,7 +193,9 @@ def save_results(path, result, *, ref=None, est=None, alignment=None, title=None
     stats = {k: float(result.stats[k]) for k in EVO_STAT_KEYS}
     arrays = {"error_array": np.asarray(result.errors, dtype=np.float64)}
     trajs = {}
-    if ref is not None and est is not None:
+    # evo's per-error trajectory members exist for APE (every pose) and RPE (the pairs' end poses);
+    # any other result (drift segments) is stored as errors + timestamps only
+    if ref is not None and est is not None and kind in ("ape", "rpe"):
         if kind == "rpe" and getattr(result, "pairs", None) is not None and np.ndim(result.pairs) == 2:
             ids = np.concatenate([[0], np.asarray(result.pairs)[:, 1]]).astype(np.int64)
             # evo: pose 0 (for plotting) + the pairs' end poses; values belong to [1:]
