@@ -2,7 +2,7 @@
 
     python benchmarks/bench_calib.py [--quick] [--out benchmarks/results/bench_calib.md]
 
-One simulated calibration run (:func:`xrlab.calib.simulate_calibration_run`: slow head-like
+One simulated calibration run (:func:`xrlab.sim.calibration.simulate_calibration_run`: slow head-like
 motion about all axes, mocap 100 Hz with 0.3 mm / 0.03 deg noise, device 72 Hz with 0.5 mm /
 0.05 deg noise in its own world, the authors' MQ3 lever arm (0.024, 0.074, -0.130) m, a 14 deg
 extrinsic rotation, a known world transform and a 0.2373 s clock offset) is calibrated by
@@ -11,7 +11,7 @@ extrinsic rotation, a known world transform and a 0.2373 s clock offset) is cali
   point: transform the reference, SE(3)-align the device, APE RMSE; association once, nearest,
   ``max_diff`` 0.05 s), given the true offset as the authors' synchronised clocks would;
 - the same objective evaluated in closed form for every grid point (``method="vectorised"``);
-- :func:`xrlab.calib.calibrate` in the authors' translation-only model, in the full model, and
+- :func:`xrlab.core.calib.calibrate` in the authors' translation-only model, in the full model, and
   in the full model with the clock offset estimated from the data.
 
 For each: wall and CPU time, the speed-up over the authors' grid (CPU time), the lever-arm
@@ -35,8 +35,9 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from xrlab.calib import MQ3_LEVER_ARM_M, calibrate, grid_search_lever_arm, rigid, simulate_calibration_run  # noqa: E402
-from xrlab.rotations import rotation_angle  # noqa: E402
+from xrlab.sim.calibration import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
+from xrlab.core.calib import calibrate, grid_search_lever_arm  # noqa: E402
+from xrlab.core.rotations import rotation_angle  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 

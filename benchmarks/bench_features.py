@@ -9,10 +9,10 @@ are synthetic 640×480 uint8 images (blurred noise at several scales plus a grad
 finds between a few hundred and 1250 corners). Each measurement is the best of ``--repeat``
 runs, the compared functions interleaved round by round. Rows:
 
-- the four intensity features, in memory: ``xrlab.features.intensity_features`` in a loop,
+- the four intensity features, in memory: ``xrlab.analysis.features.intensity_features`` in a loop,
   ``image_features(frames, orb=False)`` (the DataFrame API), and a bare OpenCV loop doing the
   same calls;
-- ORB keypoint counting: ``xrlab.features.orb_keypoint_count`` and
+- ORB keypoint counting: ``xrlab.analysis.features.orb_keypoint_count`` and
   ``image_features(..., orb=True)`` minus its intensity part, against a bare
   ``len(orb.detect(img))`` loop;
 - from PNG files on disk: ``image_features(paths)`` against a bare ``imread`` + features + ORB loop.
@@ -32,7 +32,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from xrlab.features import ImageFeatureSettings, image_features, intensity_features, orb_keypoint_count
+from xrlab.analysis.features import (
+    ImageFeatureSettings,
+    image_features,
+    intensity_features,
+    orb_keypoint_count,
+)
 
 
 def make_frames(n, seed=0):

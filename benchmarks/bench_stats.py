@@ -1,10 +1,10 @@
-"""Benchmark: :func:`xrlab.stats.correlate` intervals, runtime per call and coverage over draws.
+"""Benchmark: :func:`xrlab.analysis.stats.correlate` intervals, runtime per call and coverage over draws.
 
     python benchmarks/bench_stats.py [--quick] [--out benchmarks/results/bench_stats.md]
 
 Tables:
 
-1. **Runtime** of one call at the size :mod:`xrlab.correlation` uses (n = 1800, n_boot = 500):
+1. **Runtime** of one call at the size :mod:`xrlab.analysis.correlation` uses (n = 1800, n_boot = 500):
    Pearson, Spearman, Pearson with 6 groups; bootstrap-t (default) and percentile intervals.
 2. **Coverage** of the 95 % intervals over repeated draws of bivariate AR(1) pairs (same φ,
    innovations correlated ρ, true correlation ρ): block bootstrap-t, block-bootstrap
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from xrlab.stats import correlate, fisher_ci
+from xrlab.analysis.stats import correlate, fisher_ci
 
 
 def ar1_pair(rng, n, phi, rho, burn=200):

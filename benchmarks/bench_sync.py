@@ -5,7 +5,7 @@
 Tables:
 
 1. **Protocol accuracy**: the NTP-style exchange (lowest-delay median) against the authors'
-   stream (last-half mean, AVP; mean of all, Unity) through :class:`xrlab.sync.relay.UdpRelay`
+   stream (last-half mean, AVP; mean of all, Unity) through :class:`xrlab.netsync.relay.UdpRelay`
    on loopback, for several path impairments, over several seeds. Error = estimate - truth
    (ms; ``t_reference = t_device + offset``). The README prints this table's loopback figures
    (measured once: they grow with the machine's load) beside the simulated exchange that
@@ -13,7 +13,7 @@ Tables:
    what load cannot change (:func:`check_protocol`).
 2. **Server throughput**: NTP-style requests answered per second on loopback (one client
    sending back-to-back).
-3. **Data-driven offset**: :func:`xrlab.sync.offset.estimate_time_offset` on synthetic
+3. **Data-driven offset**: :func:`xrlab.core.offset.estimate_time_offset` on synthetic
    100 Hz vs 72 Hz trajectories of growing length: wall time and error, with and without the
    rotation-fit refinement.
 """
@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from xrlab.sync.offset import estimate_time_offset
-from xrlab.sync.protocol import SyncClient, SyncServer
-from xrlab.sync.relay import PathImpairment, UdpRelay
-from xrlab.trajectory import Trajectory
+from xrlab.core.offset import estimate_time_offset
+from xrlab.netsync.protocol import SyncClient, SyncServer
+from xrlab.netsync.relay import PathImpairment, UdpRelay
+from xrlab.core.trajectory import Trajectory
 
 
 def protocol_table(seeds, n_ntp=300, raw=None):

@@ -44,10 +44,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from xrlab import metrics as xm
-from xrlab.align import align
-from xrlab.sync.associate import associate
-from xrlab.trajectory import Trajectory
+from xrlab.core import metrics as xm
+from xrlab.core.align import align
+from xrlab.core.associate import associate
+from xrlab.core.trajectory import Trajectory
 
 import evo
 from evo.core import metrics as evo_metrics

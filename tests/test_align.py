@@ -1,12 +1,12 @@
-"""xrlab.align: exact recovery of known transforms, degeneracy, gravity axes, mirror refusal."""
+"""xrlab.core.align: exact recovery of known transforms, degeneracy, gravity axes, mirror refusal."""
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from xrlab.align import METHODS, REFUSED_VERDICTS, AlignmentResult, align, check_mirror, umeyama_yaw
+from xrlab.core.align import METHODS, REFUSED_VERDICTS, AlignmentResult, align, check_mirror, umeyama_yaw
 from xrlab.errors import AlignmentError
-from xrlab.trajectory import Trajectory
+from xrlab.core.trajectory import Trajectory
 
 M_Z = np.diag([1.0, 1.0, -1.0])  # the Unity -> ARKit mirror
 
@@ -545,7 +545,7 @@ def test_no_mismatch_on_noisy_proper_trajectories():
 @pytest.mark.parametrize("part", ["positions", "orientations"])
 def test_real_quest_half_mirrored_is_refused(real_dir, part):
     from xrlab import io
-    from xrlab.sync.associate import associate_with_report
+    from xrlab.core.associate import associate_with_report
 
     d = real_dir / "quest_head_trajectory/data/experiments/linked_tum_paper_manual/traj1_cut"
     ref, est, _ = associate_with_report(io.read(d / "traj1_tool1_gt_cut.txt"),
@@ -563,8 +563,8 @@ def test_simulated_devices_pass_and_their_half_mirrors_are_refused(tiny_dataset)
     # of only the positions, or only the orientations, is refused in nearly every recording (mostly
     # as "mismatched"; where the motion is nearly planar the data may call it "mirrored")
     from xrlab import io
-    from xrlab.study import read_device
-    from xrlab.sync.associate import associate
+    from xrlab.analysis.study import read_device
+    from xrlab.core.associate import associate
 
     n, caught, tried = 0, 0, 0
     for rec in io.discover(tiny_dataset):

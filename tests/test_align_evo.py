@@ -1,4 +1,4 @@
-"""xrlab.align against the pinned evo 1.38.1 (test-only dependency): same aligned poses to 1e-9."""
+"""xrlab.core.align against the pinned evo 1.38.1 (test-only dependency): same aligned poses to 1e-9."""
 
 import copy
 
@@ -9,9 +9,9 @@ from scipy.spatial.transform import Rotation
 from evo.core import geometry as evo_geometry
 from evo.core import trajectory as evo_trajectory
 
-from xrlab.align import align
-from xrlab.rotations import umeyama
-from xrlab.trajectory import Trajectory
+from xrlab.core.align import align
+from xrlab.core.rotations import umeyama
+from xrlab.core.trajectory import Trajectory
 
 # evo is imported, not importorskip'ed: a missing evo is an error, and tests/conftest.py fails
 # every evo-marked test when the installed evo is not the pinned version

@@ -1,4 +1,4 @@
-"""xrlab.align.segment_tracking / align_piecewise: tracking loss, relocalisation jumps, failures."""
+"""xrlab.core.align.segment_tracking / align_piecewise: tracking loss, relocalisation jumps, failures."""
 
 import warnings
 
@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from xrlab.align import align_piecewise, segment_tracking
+from xrlab.core.align import align_piecewise, segment_tracking
 from xrlab.errors import AlignmentError
-from xrlab.trajectory import Trajectory
+from xrlab.core.trajectory import Trajectory
 
 COLUMNS = ["segment", "start_idx", "end_idx", "t_start", "t_end", "n_poses", "kind", "status", "reason",
            "scale", "rmse_m"]

@@ -1,7 +1,7 @@
 """Direct unit tests, on small inputs with known answers, of public analysis functions that the
 whole-dataset tests reach only end to end: the case study's rig transform, AVP-derived truth
-and agreement table (xrlab.casestudy), the correlation inputs (xrlab.correlation) and the
-calibration file writer (xrlab.extrinsics)."""
+and agreement table (xrlab.analysis.casestudy), the correlation inputs (xrlab.analysis.correlation) and the
+calibration file writer (xrlab.analysis.extrinsics)."""
 
 import json
 from types import SimpleNamespace
@@ -12,14 +12,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from xrlab import io
-from xrlab.casestudy import agreement_table, avp_derived_truth, rig_transform_from_mocap
-from xrlab.correlation import FEATURES, merged_errors_and_features, sensor_features
+from xrlab.analysis.casestudy import agreement_table, avp_derived_truth, rig_transform_from_mocap
+from xrlab.analysis.correlation import FEATURES, merged_errors_and_features, sensor_features
 from xrlab.errors import FormatError, XrlabError
-from xrlab.extrinsics import CALIBRATION_FILE, DeviceExtrinsics, read_calibration, write_calibration
-from xrlab.features import AUTHORS_IMU_COLUMNS
+from xrlab.analysis.extrinsics import CALIBRATION_FILE, DeviceExtrinsics, read_calibration, write_calibration
+from xrlab.analysis.features import AUTHORS_IMU_COLUMNS
 from xrlab.io import ORB_LOG_COLUMNS
-from xrlab.rotations import pose_matrix
-from xrlab.trajectory import Trajectory
+from xrlab.core.rotations import pose_matrix
+from xrlab.core.trajectory import Trajectory
 
 
 def pose(rotvec, t):

@@ -13,13 +13,13 @@ import pytest
 
 import xrlab
 from xrlab import Trajectory
-from xrlab.align import align_piecewise, check_mirror
-from xrlab.calib import calibrate
+from xrlab.core.align import align_piecewise, check_mirror
+from xrlab.core.calib import calibrate
 from xrlab.errors import ArgumentError, XrlabError
-from xrlab.metrics import rpe_pairs
-from xrlab.study import score_dataset
-from xrlab.sync.associate import associate_with_report
-from xrlab.sync.offset import estimate_time_offset
+from xrlab.core.metrics import rpe_pairs
+from xrlab.analysis.study import score_dataset
+from xrlab.core.associate import associate_with_report
+from xrlab.core.offset import estimate_time_offset
 
 Q1 = [0.0, 0.0, 0.0, 1.0]
 

@@ -1,4 +1,4 @@
-"""Timestamp association (xrlab.sync.associate) -- behaviour tests without evo.
+"""Timestamp association (xrlab.core.associate) -- behaviour tests without evo.
 
 The evo-equality tests are in test_associate_evo.py.
 """
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from xrlab.errors import AssociationError
-from xrlab.sync.associate import (
+from xrlab.core.associate import (
     REPEATED_TIMESTAMPS_KEY,
     associate,
     associate_by_index,
@@ -16,7 +16,7 @@ from xrlab.sync.associate import (
     matching_indices,
     nearest_indices,
 )
-from xrlab.trajectory import Trajectory
+from xrlab.core.trajectory import Trajectory
 
 ID = np.array([0.0, 0.0, 0.0, 1.0])
 

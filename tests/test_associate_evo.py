@@ -18,8 +18,8 @@ from evo.core.trajectory import PoseTrajectory3D  # noqa: E402
 from evo.tools import file_interface  # noqa: E402
 
 from xrlab.errors import AssociationError  # noqa: E402
-from xrlab.sync.associate import associate, associate_with_report, matching_indices  # noqa: E402
-from xrlab.trajectory import Trajectory  # noqa: E402
+from xrlab.core.associate import associate, associate_with_report, matching_indices  # noqa: E402
+from xrlab.core.trajectory import Trajectory  # noqa: E402
 
 pytestmark = pytest.mark.evo
 

@@ -1,23 +1,17 @@
-"""Extrinsic calibration on simulated runs with known truth (xrlab.calib)."""
+"""Extrinsic calibration on simulated runs with known truth (xrlab.core.calib)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from xrlab.calib import (
-    MQ3_LEVER_ARM_M,
-    calibrate,
-    calibrate_devices,
-    grid_search_lever_arm,
-    rigid,
-    simulate_calibration_run,
-)
-from xrlab.calib.closed_form import hand_eye_rotation, rotvec_from_matrix
-from xrlab.calib.solve import _Problem, _std_errors
+from xrlab.sim.calibration import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
+from xrlab.core.calib import calibrate, calibrate_devices, grid_search_lever_arm
+from xrlab.core.calib.closed_form import hand_eye_rotation, rotvec_from_matrix
+from xrlab.core.calib.solve import _Problem, _std_errors
 from xrlab.errors import CalibrationError, FrameError, XrlabError
-from xrlab.rotations import rotation_angle
-from xrlab.trajectory import Trajectory
+from xrlab.core.rotations import rotation_angle
+from xrlab.core.trajectory import Trajectory
 
 
 def _rot_err_deg(A, B):
@@ -315,7 +309,7 @@ def test_std_errors_of_undetermined_parameters_are_nan_not_zero():
 
 
 def test_orb_body_rotation_reports_the_recordings_it_skips(tmp_path):
-    from xrlab.extrinsics import orb_body_rotation
+    from xrlab.analysis.extrinsics import orb_body_rotation
 
     run = simulate_calibration_run(duration_s=20, seed=4)
     ref = run.reference

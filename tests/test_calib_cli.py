@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from xrlab.calib import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
+from xrlab.sim.calibration import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
 from xrlab.cli import main
 from xrlab.io import write_tum
 

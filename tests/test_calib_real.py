@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from xrlab.calib import calibrate
+from xrlab.core.calib import calibrate
 from xrlab.cli import main
 from xrlab.io import read
 from xrlab.testing.readme import assert_printed, numbers, readme_text, row_with

@@ -1,13 +1,13 @@
 """The case study's R² intervals, both AVP -> target mappings and the per-motion order
-(xrlab.casestudy.r2_interval, run_case_study, per_motion_means)."""
+(xrlab.analysis.casestudy.r2_interval, run_case_study, per_motion_means)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 
-from xrlab import casestudy, paper
-from xrlab.extrinsics import AUTHORS_AVP_TO_XR2U_M
+from xrlab.analysis import casestudy, paper
+from xrlab.analysis.paper import AUTHORS_AVP_TO_XR2U_M
 
 
 def _ar1(n, phi, rng):

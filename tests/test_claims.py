@@ -1,4 +1,4 @@
-"""The claims ledger (xrlab.claims): verdict rules, by-construction data, the generated closing
+"""The claims ledger (xrlab.report.claims): verdict rules, by-construction data, the generated closing
 Markdown against its rows, and the collected ``claims.csv``."""
 
 from __future__ import annotations
@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab import claims, paper
+from xrlab.report import claims
+from xrlab.analysis import paper
 from xrlab.errors import XrlabError
 
 # ------------------------------------------------------------------------------------------

@@ -8,8 +8,8 @@ from scipy.spatial.transform import Rotation
 
 import xrlab
 from xrlab.cli import main
-from xrlab.drift import segment_drift, subtrajectory_drift
-from xrlab.sync.associate import associate_by_index
+from xrlab.core.drift import segment_drift, subtrajectory_drift
+from xrlab.core.associate import associate_by_index
 
 KEYS = ["n", "t_err_pct", "r_err_deg_per_m", "lengths"]
 

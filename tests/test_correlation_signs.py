@@ -2,7 +2,7 @@
 
 A fresh dataset (seed 5, not one the device profiles were fitted on; all 16 scenarios x 2
 groups, 30 s trials, the calibration runs for the extrinsics) is scored the authors' way and
-run through :func:`xrlab.correlation.correlation_analysis` exactly as notebook 08 does. The
+run through :func:`xrlab.analysis.correlation.correlation_analysis` exactly as notebook 08 does. The
 simulator's errors grow with the angular rate and, through the jitter, shrink with the texture
 of the forward view (blur included), so per-timestamp RPE must correlate negatively with the
 features that measure texture (Laplacian, keypoints) and positively with the angular
@@ -20,7 +20,7 @@ reports/tables/08_signs.csv.
 import numpy as np
 import pytest
 
-from xrlab import correlation, extrinsics, study
+from xrlab.analysis import correlation, extrinsics, study
 from xrlab.sim import generate_dataset, motion
 
 IMAGE = correlation.IMAGE_FEATURES

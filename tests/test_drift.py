@@ -1,5 +1,5 @@
-"""Segment drift (xrlab.drift) against the KITTI devkit's loop and rpg's loop, written out as
-straightforward oracles; and the APE decomposition columns (xrlab.metrics.ape_components)."""
+"""Segment drift (xrlab.core.drift) against the KITTI devkit's loop and rpg's loop, written out as
+straightforward oracles; and the APE decomposition columns (xrlab.core.metrics.ape_components)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import xrlab
-from xrlab.drift import (KITTI_LENGTHS_M, ROOM_LENGTHS_M, segment_drift, subtrajectory_drift)
-from xrlab.metrics import MetricError, ape, ape_components
-from xrlab.sync.associate import associate_by_index
-from xrlab.trajectory import Trajectory
+from xrlab.core.drift import KITTI_LENGTHS_M, ROOM_LENGTHS_M, segment_drift, subtrajectory_drift
+from xrlab.core.metrics import MetricError, ape, ape_components
+from xrlab.core.associate import associate_by_index
+from xrlab.core.trajectory import Trajectory
 
 ALL_LENGTHS = ROOM_LENGTHS_M + KITTI_LENGTHS_M
 

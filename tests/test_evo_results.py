@@ -17,7 +17,7 @@ from xrlab.cli import main
 from xrlab.errors import FormatError, XrlabError
 from xrlab.io import write_tum
 from xrlab.io.evo_results import EVO_STAT_KEYS, load_results, save_results
-from xrlab.trajectory import Trajectory
+from xrlab.core.trajectory import Trajectory
 
 EVO_RES = os.path.join(os.path.dirname(sys.executable), "evo_res")
 
@@ -164,7 +164,7 @@ def test_xrlab_reads_evos_own_zip(tmp_path, capsys, kind):
 
 
 def test_round_trip_in_memory(tmp_path):
-    from xrlab.metrics import ape
+    from xrlab.core.metrics import ape
 
     t = np.arange(10.0)
     ref = Trajectory(t, np.column_stack([t, t * 0, t * 0]), np.tile([0, 0, 0, 1.0], (10, 1)), name="/a/ref topic")

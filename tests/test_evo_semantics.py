@@ -221,7 +221,7 @@ def test_nearest_indices_is_evo_on_any_order(long_k, short_k, max_diff, offset):
     """Unsorted and repeated stamps on both sides, ties included (stamps on a 5 ms grid, queries
     on a 2.5 ms grid): the index pairs equal evo's matching_time_indices (linear search when the
     long side is unsorted, binary search when it is sorted)."""
-    from xrlab.sync.associate import nearest_indices
+    from xrlab.core.associate import nearest_indices
 
     t_long = 100 + np.array(long_k) * 0.005
     t_short = 100 + np.array(short_k) * 0.0025
@@ -235,7 +235,7 @@ def test_nearest_indices_is_evo_on_any_order(long_k, short_k, max_diff, offset):
 def test_time_order_policies_in_the_readers(tmp_path):
     from xrlab import io
     from xrlab.errors import FormatError, XrlabError
-    from xrlab.trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY
+    from xrlab.core.trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY
 
     gt = tmp_path / "gt.csv"
     gt.write_text("#timestamp,px,py,pz,qw,qx,qy,qz\n" + "".join(

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from xrlab.errors import FormatError
-from xrlab.features import (
+from xrlab.analysis.features import (
     FeatureError,
     ImageFeatureSettings,
     compute_frame_features,
@@ -19,7 +19,7 @@ from xrlab.features import (
     orb_keypoint_count,
     stereo_inliers,
 )
-from xrlab.features import extract as _extract
+from xrlab.analysis.features import extract as _extract
 
 # ---------------------------------------------------------------------------------------------
 # numpy reference (independent of OpenCV)

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab.features import (
+from xrlab.analysis.features import (
     AUTHORS_IMU_COLUMNS,
     FeatureError,
     imu_features,

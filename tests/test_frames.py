@@ -1,4 +1,4 @@
-"""xrlab.frames: handedness, conversion matrices and the Unity -> ARKit mirror."""
+"""xrlab.core.frames: handedness, conversion matrices and the Unity -> ARKit mirror."""
 
 import itertools
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from xrlab.errors import FrameError
-from xrlab.frames import FRAMES, conversion_matrix, convert_pq, describe_conversion, handedness
+from xrlab.core.frames import FRAMES, conversion_matrix, convert_pq, describe_conversion, handedness
 
 KNOWN = sorted(FRAMES)
 

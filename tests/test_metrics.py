@@ -1,4 +1,4 @@
-"""APE / RPE (xrlab.metrics) -- definitions, pair rules against brute force, edge cases.
+"""APE / RPE (xrlab.core.metrics) -- definitions, pair rules against brute force, edge cases.
 
 The pair finders are checked against literal O(N^2) transcriptions of the rules in
 docs/prior-art.md sec. 2.6; equality with evo itself is in test_metrics_evo.py.
@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-from xrlab import metrics as xm
-from xrlab.metrics import MetricError, ape, pairs_by_angle, pairs_by_path, pairs_by_time, rpe, statistics
-from xrlab.trajectory import Trajectory
+from xrlab.core import metrics as xm
+from xrlab.core.metrics import MetricError, ape, pairs_by_angle, pairs_by_path, pairs_by_time, rpe, statistics
+from xrlab.core.trajectory import Trajectory
 
 
 def make(n=300, seed=0, stationary=True, noise=0.0, rot_step=0.03):

@@ -25,10 +25,10 @@ from evo.core.metrics import PoseRelation, Unit  # noqa: E402
 from evo.core.trajectory import PoseTrajectory3D  # noqa: E402
 from evo.tools import file_interface  # noqa: E402
 
-from xrlab import metrics as xm  # noqa: E402
-from xrlab.align import align  # noqa: E402
-from xrlab.sync.associate import REPEATED_TIMESTAMPS_KEY, associate  # noqa: E402
-from xrlab.trajectory import Trajectory  # noqa: E402
+from xrlab.core import metrics as xm  # noqa: E402
+from xrlab.core.align import align  # noqa: E402
+from xrlab.core.associate import REPEATED_TIMESTAMPS_KEY, associate  # noqa: E402
+from xrlab.core.trajectory import Trajectory  # noqa: E402
 
 pytestmark = pytest.mark.evo
 

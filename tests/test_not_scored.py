@@ -8,7 +8,7 @@ import shutil
 
 import pytest
 
-from xrlab import study
+from xrlab.analysis import study
 from xrlab.cli import main
 
 REC = "S1_Rotation_Featurerich_50"

@@ -1,12 +1,12 @@
-"""Data-driven clock offset (xrlab.sync.offset) on synthetic motions with known offsets."""
+"""Data-driven clock offset (xrlab.core.offset) on synthetic motions with known offsets."""
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from xrlab.errors import SyncError
-from xrlab.sync.offset import TimeOffset, angular_speed_signal, estimate_time_offset, normalized_xcorr
-from xrlab.trajectory import Trajectory
+from xrlab.core.offset import TimeOffset, angular_speed_signal, estimate_time_offset, normalized_xcorr
+from xrlab.core.trajectory import Trajectory
 
 
 def _motion(seed, n_terms=6, fmax=0.8, amp=0.6):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from xrlab import io
-from xrlab.sync.offset import estimate_time_offset
+from xrlab.core.offset import estimate_time_offset
 from xrlab.testing.readme import assert_printed, numbers, row_with
 
 pytestmark = pytest.mark.real

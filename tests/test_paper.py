@@ -1,10 +1,10 @@
-"""The paper's numbers in xrlab.paper are internally consistent (and typed as documented)."""
+"""The paper's numbers in xrlab.analysis.paper are internally consistent (and typed as documented)."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab import paper
+from xrlab.analysis import paper
 from xrlab.errors import XrlabError
 
 

@@ -10,7 +10,8 @@ import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from xrlab import paper, plots  # noqa: E402
+from xrlab.analysis import paper
+from xrlab import plots  # noqa: E402
 from xrlab.errors import XrlabError  # noqa: E402
 
 
@@ -143,7 +144,7 @@ def test_trajectory_error_plot_top_view():
 
 
 def test_trajectory_error_plot_accepts_a_trajectory():
-    from xrlab.trajectory import Trajectory
+    from xrlab.core.trajectory import Trajectory
 
     n = 50
     t = np.arange(n) * 0.01

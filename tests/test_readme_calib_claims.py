@@ -16,8 +16,9 @@ import re
 import numpy as np
 import pytest
 
-from xrlab.calib import MQ3_LEVER_ARM_M, calibrate, grid_search_lever_arm, rigid, simulate_calibration_run
-from xrlab.rotations import rotation_angle
+from xrlab.sim.calibration import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
+from xrlab.core.calib import calibrate, grid_search_lever_arm
+from xrlab.core.rotations import rotation_angle
 from xrlab.testing.readme import assert_printed, row_with
 
 SECTION = "Speed (measured here, 2 shared cores)"

@@ -1,10 +1,10 @@
 """The README's overall table ("The paper's overall table, and this run"), held to its digits.
 
-The paper's columns must be :func:`xrlab.paper.overall_table` (fast). The "this run" columns
+The paper's columns must be :func:`xrlab.analysis.paper.overall_table` (fast). The "this run" columns
 are notebook 04's ``study.overall_table(load_or_score(root), way="authors", statistic="mean")``
 on the default dataset, seed 0: generated here once (and again only when the simulator
 changes, :func:`xrlab.sim.generate.marked_current`) into ``build/readme-default`` and scored
-through :func:`xrlab.study.load_or_score`'s cache, so only the first session pays for it
+through :func:`xrlab.analysis.study.load_or_score`'s cache, so only the first session pays for it
 (measured beside other jobs on this 2-core machine, load average 5: 100 s to generate, 25 s to
 score the authors' way and 45 s the sound way; about half that idle).
 It is generated without image frames and without the case-study recordings: the trajectories
@@ -21,7 +21,7 @@ import shutil
 
 import pytest
 
-from xrlab import paper, study
+from xrlab.analysis import paper, study
 from xrlab.testing import project_root
 from xrlab.testing.readme import assert_printed, numbers, readme_text, table_rows
 

@@ -5,12 +5,12 @@ deterministically and held to their printed digits.
 wake-up latency adds to the configured delays and grows with the machine's load (its
 ``--check`` holds what that cannot change). Here the same exchanges run on the relay's own
 impairment model, without sockets or scheduling: each datagram dropped with ``loss``, delayed by
-``delay + U(-jitter, jitter)`` (:class:`xrlab.sync.relay.PathImpairment`, drawn like
+``delay + U(-jitter, jitter)`` (:class:`xrlab.netsync.relay.PathImpairment`, drawn like
 ``UdpRelay._schedule``), 300 NTP-style exchanges 5 ms apart scored by xrlab's own
-:func:`~xrlab.sync.protocol.ntp_offsets` and :func:`~xrlab.sync.protocol.offset_lowest_delay`
+:func:`~xrlab.netsync.protocol.ntp_offsets` and :func:`~xrlab.netsync.protocol.offset_lowest_delay`
 (``k=6``, as the benchmark), and the authors' 2 s stream at 20 Hz averaged by
-:func:`~xrlab.sync.protocol.offset_last_half_mean` (AVP) and
-:func:`~xrlab.sync.protocol.offset_mean` (Unity), over the benchmark's seeds 1-5.
+:func:`~xrlab.netsync.protocol.offset_last_half_mean` (AVP) and
+:func:`~xrlab.netsync.protocol.offset_mean` (Unity), over the benchmark's seeds 1-5.
 
 Measured: symmetric path, NTP-style errors -0.231 .. +0.133 ms (max abs 0.231), authors'
 -4.61 .. -5.39 ms; asymmetric path (2 ms up, 8 ms down), NTP-style -2.978 .. -3.018 ms, authors'
@@ -22,8 +22,8 @@ import re
 
 import numpy as np
 
-from xrlab.sync import protocol as P
-from xrlab.sync.relay import PathImpairment
+from xrlab.netsync import protocol as P
+from xrlab.netsync.relay import PathImpairment
 from xrlab.testing.readme import assert_printed, numbers, row_with
 
 SECTION = "Speed (measured here, 2 shared cores)"

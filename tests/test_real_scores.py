@@ -1,6 +1,6 @@
 """Notebook 11's table (real recordings scored the authors' way), held to the README's digits.
 
-The notebook scores each pair with :func:`xrlab.study.score_trajectory` and
+The notebook scores each pair with :func:`xrlab.analysis.study.score_trajectory` and
 ``study.WAYS["authors"]`` after :func:`xrlab.read`, then averages the per-pair mean RPE and
 APE per system; this test does the same on the same files (the list below is the notebook's:
 ``test_notebook_scores_these_files`` keeps the two together) and compares with the README's
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import xrlab
-from xrlab import study
+from xrlab.analysis import study
 from xrlab.testing import project_root
 from xrlab.testing.readme import assert_printed, numbers, row_with
 

@@ -15,6 +15,7 @@ import pytest  # noqa: E402
 
 from xrlab import config, report  # noqa: E402
 from xrlab.cli import main  # noqa: E402
+from xrlab.report import notebooks as report_notebooks  # noqa: E402
 from xrlab.cli import reproduce_cmd  # noqa: E402
 from xrlab.errors import XrlabError  # noqa: E402
 
@@ -46,7 +47,6 @@ def test_config_reads_the_environment(monkeypatch, tmp_path):
     assert config.data_root() == root / "data" / "default"
     assert config.reports_dir() == root / "reports"
     assert config.notebooks_dir() == root / "notebooks"
-    assert report.data_root() == config.data_root()
 
 
 def test_save_figure_and_table_write_files_and_registrations(monkeypatch, tmp_path):
@@ -83,12 +83,12 @@ def test_markdown_table_formats_and_truncates():
 
 def test_inject_parameters_after_the_tagged_cell(tmp_path):
     nb = nbformat.read(_notebook(tmp_path / "01_x.ipynb", "print(seed)", parameters="seed = 0"), as_version=4)
-    at = report._inject_parameters(nb, {"seed": 7, "name": "a'b"})
+    at = report_notebooks._inject_parameters(nb, {"seed": 7, "name": "a'b"})
     assert at == 1
     assert nb.cells[1].metadata["tags"] == ["injected-parameters"]
     assert "seed = 7" in nb.cells[1].source and "name = \"a'b\"" in nb.cells[1].source
     with pytest.raises(XrlabError):
-        report._inject_parameters(nb, {"not valid": 1})
+        report_notebooks._inject_parameters(nb, {"not valid": 1})
 
 
 def test_find_notebooks_only_numbered_sorted(tmp_path):
@@ -180,7 +180,7 @@ def fake_run(monkeypatch):
         progress(r.describe())
         return [r] + calls.get("extra", [])
 
-    monkeypatch.setattr(report, "run_notebooks", run_notebooks)
+    monkeypatch.setattr(report_notebooks, "run_notebooks", run_notebooks)
     return calls
 
 

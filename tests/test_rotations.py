@@ -1,4 +1,4 @@
-"""xrlab.rotations: against scipy, round trips, tiny and near-pi angles, slerp, umeyama."""
+"""xrlab.core.rotations: against scipy, round trips, tiny and near-pi angles, slerp, umeyama."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from xrlab.errors import AlignmentError
-from xrlab.rotations import (
+from xrlab.core.rotations import (
     invert_poses,
     matrix_from_quat,
     nearest_rotation,

@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from xrlab.features.image import intensity_features, orb_keypoint_count
+from xrlab.analysis.features.image import intensity_features, orb_keypoint_count
 from xrlab.sim.motion import make_motion
 from xrlab.sim.render import CameraState, Renderer
 from xrlab.sim.rig import make_rig
@@ -105,7 +105,7 @@ def test_device_jitter_answers_to_the_forward_view():
     def step_error(run_):
         # frame-to-frame displacement of the estimate minus the truth's (the jitter's share)
         truth = motion.kinematics(run_.t_capture - prof["latency_s"], rig.devices["MQ3"]).p
-        from xrlab.frames import convert_pq
+        from xrlab.core.frames import convert_pq
 
         p, _ = convert_pq(run_.traj.positions, np.repeat(np.eye(3)[None], len(truth), 0), "unity", "vicon")
         return float(np.median(np.abs(np.linalg.norm(np.diff(p, axis=0), axis=1)

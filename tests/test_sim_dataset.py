@@ -93,8 +93,8 @@ def test_every_file_reads_with_the_io_readers(small):
 def test_unity_logs_are_left_handed_and_convert_back(small):
     """A Unity log mirrored z -> -z is a rigid motion of the true device trajectory."""
     from xrlab.sim.fit import authors_ground_truth, authors_right_handed
-    from xrlab.sync.associate import associate
-    from xrlab.rotations import umeyama
+    from xrlab.core.associate import associate
+    from xrlab.core.rotations import umeyama
 
     r = next(r for r in io.discover(small) if r.name == "S1_Rotation_Featurerich_50")
     for dev in ("MQ3", "AVP"):

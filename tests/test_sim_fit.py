@@ -4,10 +4,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab import paper
-from xrlab.sim.fit import (authors_ground_truth, authors_right_handed, compare_with_paper, overall_from_scores,
-                           qualitative_checks, quoted_comparison, scenario_table, score_orb, score_pair,
-                           score_recording)
+from xrlab.analysis import paper
+from xrlab.sim.fit import (
+    authors_ground_truth,
+    authors_right_handed,
+    compare_with_paper,
+    overall_from_scores,
+    qualitative_checks,
+    quoted_comparison,
+    scenario_table,
+    score_orb,
+    score_pair,
+    score_recording,
+)
 from xrlab.sim.specs import select_specs
 from xrlab.sim.testbed import simulate_recording
 

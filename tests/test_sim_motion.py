@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from xrlab.frames import conversion_matrix
+from xrlab.core.frames import conversion_matrix
 from xrlab.sim.clocks import ONE_WAY_DELAY_S, simulate_sync
 from xrlab.sim.imu import GRAVITY, simulate_imu
 from xrlab.sim.motion import BEATS, INSPECT_TARGET, bar_seconds, make_motion
@@ -151,7 +151,7 @@ def test_specs_cover_the_authors_folders():
 
 
 def test_renderer_sees_texture_only_when_featurerich():
-    from xrlab.features.image import intensity_features
+    from xrlab.analysis.features.image import intensity_features
     from xrlab.sim.render import CameraState, Renderer
 
     m = _motion("shift")

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from xrlab import io
-from xrlab.calib import calibrate
-from xrlab.rotations import rotation_angle
+from xrlab.core.calib import calibrate
+from xrlab.core.rotations import rotation_angle
 from xrlab.sim.generate import generate_recording
 from xrlab.sim.specs import select_specs
-from xrlab.sync.offset import estimate_time_offset
+from xrlab.core.offset import estimate_time_offset
 
 
 def _spec(name):
@@ -38,7 +38,7 @@ def test_time_offset_recovered_within_2ms(scenario, dev):
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize("name,dev", [("Calib_AppleVisionPro", "AVP"), ("Calib_MetaQuest3", "MQ3")])
 def test_lever_arm_recovered_from_the_calibration_run(tmp_path, name, dev):
-    """xrlab.calib.calibrate on a 30 s calibration run: lever arm within 25 mm (the uncalibrated
+    """xrlab.core.calib.calibrate on a 30 s calibration run: lever arm within 25 mm (the uncalibrated
     error is the whole 12-15 cm lever arm), rotation within 4 deg."""
 
     trial = generate_recording(_spec(name), tmp_path, seed=0, duration_s=30.0)
@@ -58,7 +58,7 @@ def test_lever_arm_recovered_from_the_calibration_run(tmp_path, name, dev):
 def test_error_levels_follow_the_profile():
     """At the default 60 s the per-scenario errors are of the paper's size, and the two fitted
     scales act on what they should (jitter -> RPE, drift -> APE)."""
-    from xrlab import paper
+    from xrlab.analysis import paper
     from xrlab.sim.fit import score_recording
     from xrlab.sim.profiles import load_profiles
     from xrlab.sim.testbed import simulate_recording

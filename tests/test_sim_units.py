@@ -13,7 +13,7 @@ from xrlab import io
 from xrlab.sim import mocap, orb, scene, tracking, writer
 from xrlab.sim.motion import Kinematics
 from xrlab.sim.profiles import load_profiles
-from xrlab.trajectory import Trajectory
+from xrlab.core.trajectory import Trajectory
 
 NO_ERRORS = dict(drift=0.0, yaw_drift=0.0, scale_sd=0.0, jitter=0.0, reloc_rate=0.0, reloc_sd=0.0,
                  loss_rate=0.0, rot_jitter=0.0, map_scale_sd=0.0)

@@ -10,8 +10,8 @@ from scipy import signal
 from scipy import stats as st
 from statsmodels.stats.multitest import multipletests
 
-from xrlab import stats as xs
-from xrlab.stats import (
+from xrlab.analysis import stats as xs
+from xrlab.analysis.stats import (
     StatsError,
     adjust_pvalues,
     average_authors_way,
@@ -352,7 +352,7 @@ def test_bootstrap_ci():
 
 def test_perfect_correlation_has_the_exact_interval():
     # |r| = 1 made the bootstrap-t divide by 1 - r^2 = 0 (seen through casestudy.agreement_table)
-    from xrlab.stats import correlate
+    from xrlab.analysis.stats import correlate
 
     x = np.linspace(0.0, 1.0, 200)
     for y, r in ((2.0 * x + 1.0, 1.0), (-3.0 * x, -1.0)):

@@ -1,4 +1,4 @@
-"""Interval coverage of :func:`xrlab.stats.correlate` on autocorrelated series, over repeated draws.
+"""Interval coverage of :func:`xrlab.analysis.stats.correlate` on autocorrelated series, over repeated draws.
 
 Bivariate AR(1) pairs: both series with the same φ, innovations correlated with ρ, so the true
 correlation is ρ (Spearman: ``6/π asin(ρ/2)``). The nominal level is 95 %. The Monte-Carlo
@@ -7,7 +7,7 @@ per setting are 0.92–0.975 (≥ 2 s.e. either side of the ≈ 0.945–0.955 th
 many draws), and the mean over the grid (≈ 0.3 points s.e.) must be within 0.935–0.965.
 
 The default interval is the symmetric block bootstrap-t on Fisher's z (see the module docstring
-of :mod:`xrlab.stats`); the former percentile interval (``interval="percentile"``) is printed
+of :mod:`xrlab.analysis.stats`); the former percentile interval (``interval="percentile"``) is printed
 alongside: it undercovers (≈ 0.90 at n = 300, φ = 0.6 to 0.8). The i.i.d. Fisher interval
 ignores the autocorrelation and covers far less often.
 """
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from xrlab.stats import correlate, fisher_ci
+from xrlab.analysis.stats import correlate, fisher_ci
 
 N, PHI, RHO, DRAWS = 300, 0.6, 0.5, 400
 LO, HI = 0.92, 0.975

@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab import extrinsics, study
-from xrlab.casestudy import run_case_study
+from xrlab.analysis import extrinsics, study
+from xrlab.analysis.casestudy import run_case_study
 from xrlab.cli import main
 
 DEVICES = {"AVP", "MQ3", "HL2", "ML2", "XR2U", "ORB3"}
@@ -22,7 +22,7 @@ def scored(tiny_dataset):
 
 def test_calibration_file_is_xrlab_own_and_close_to_the_truth(tiny_dataset, scored):
     ext, source = extrinsics.ensure_calibration(tiny_dataset)  # derived, kept in the cache folder
-    assert "xrlab.calib" in source
+    assert "xrlab.core.calib" in source
     assert not (tiny_dataset / extrinsics.CALIBRATION_FILE).exists()  # the dataset is only read
     assert {"AVP", "MQ3", "HL2", "ML2", "XR2U", "ORB3"} <= set(ext)
     for rec in sorted(tiny_dataset.glob("Calib_*/data0/truth.json")):
@@ -144,7 +144,7 @@ def test_missing_calibration_file_is_a_clear_error(tmp_path):
 
 
 def test_correlation_analysis_structure_and_signs(tiny_dataset, scored):
-    from xrlab import correlation
+    from xrlab.analysis import correlation
 
     a = correlation.correlation_analysis(scored, tiny_dataset, n_boot=100)
     per = a["per_scenario"]
@@ -167,8 +167,8 @@ def test_orb_piecewise_keeps_reference_poses_by_index_when_an_estimate_pose_is_m
     reference must be cut by the aligned index, not by timestamp (which kept both copies)."""
     from scipy.spatial.transform import Rotation
 
-    from xrlab.study import AUTHORS, score_trajectory
-    from xrlab.trajectory import Trajectory
+    from xrlab.analysis.study import AUTHORS, score_trajectory
+    from xrlab.core.trajectory import Trajectory
 
     def motion(t):
         p = np.column_stack([np.sin(0.5 * t), np.cos(0.3 * t), 0.3 * np.sin(0.7 * t)])

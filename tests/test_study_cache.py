@@ -1,4 +1,4 @@
-"""xrlab.study.load_or_score and xrlab.cache: a hit while nothing changed; a miss, with the
+"""xrlab.analysis.study.load_or_score and xrlab.analysis.cache: a hit while nothing changed; a miss, with the
 reason, when a data file, the arguments, the calibration or any file of the xrlab source
 change, or when the entry was tampered with; entries are data only and live outside the
 dataset; the frames and their attrs survive the round trip exactly."""
@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 import xrlab
-from xrlab import cache, study
+from xrlab.analysis import cache, study
 
 
 @pytest.fixture
@@ -82,7 +82,7 @@ def test_package_hash_covers_every_source_and_data_file(tmp_path):
     assert cache.package_hash(pkg) == h0  # byte code is not source
     # the modules the old hand-written list missed, and a data file
     seen = {h0}
-    for rel in ("sync/offset.py", "frames.py", "calib/closed_form.py", "paper.py"):
+    for rel in ("core/offset.py", "core/frames.py", "core/calib/closed_form.py", "analysis/paper.py"):
         with open(pkg / rel, "a") as fh:
             fh.write("\n# changed\n")
         seen.add(cache.package_hash(pkg))

@@ -1,4 +1,4 @@
-"""UDP time-sync protocol (xrlab.sync.protocol): messages, estimators, loopback and an impaired relay.
+"""UDP time-sync protocol (xrlab.netsync.protocol): messages, estimators, loopback and an impaired relay.
 
 Clock convention in these tests: the server serves ``time.time``; a device's clock is
 ``time.time() - true_offset``, so ``t_reference = t_device + true_offset``.
@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from xrlab.errors import SyncError
-from xrlab.sync import protocol as P
-from xrlab.sync.protocol import SyncClient, SyncPacket, SyncServer
-from xrlab.sync.relay import PathImpairment, UdpRelay
+from xrlab.netsync import protocol as P
+from xrlab.netsync.protocol import SyncClient, SyncPacket, SyncServer
+from xrlab.netsync.relay import PathImpairment, UdpRelay
 
 from _sync_testlib import assert_ntp_within_its_bound
 

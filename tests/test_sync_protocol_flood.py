@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from xrlab.sync import protocol as P
-from xrlab.sync.protocol import SyncClient, SyncServer
+from xrlab.netsync import protocol as P
+from xrlab.netsync.protocol import SyncClient, SyncServer
 from xrlab.testing import project_root
 
 from _sync_testlib import assert_ntp_within_its_bound

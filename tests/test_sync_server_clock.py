@@ -13,9 +13,9 @@ import struct
 import numpy as np
 import pytest
 
-from xrlab.sync import protocol as P
-from xrlab.sync.protocol import SyncPacket, SyncServer
-from xrlab.sync.relay import PathImpairment, UdpRelay
+from xrlab.netsync import protocol as P
+from xrlab.netsync.protocol import SyncPacket, SyncServer
+from xrlab.netsync.relay import PathImpairment, UdpRelay
 
 EPOCH = 1_706_706_000.0  # the served reference clock is EPOCH + the injected monotonic time
 

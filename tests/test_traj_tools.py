@@ -15,11 +15,12 @@ import pytest  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from xrlab import io, trajplots  # noqa: E402
+from xrlab import io
+from xrlab.plots import trajectory as trajplots  # noqa: E402
 from xrlab.cli import main  # noqa: E402
 from xrlab.cli.traj_cmd import facts  # noqa: E402
 from xrlab.errors import FormatError  # noqa: E402
-from xrlab.trajectory import Trajectory  # noqa: E402
+from xrlab.core.trajectory import Trajectory  # noqa: E402
 
 FACT_KEYS = ["name", "n", "duration_s", "path_length_m", "rate_hz", "t_start", "t_end", "gaps"]
 
@@ -252,7 +253,7 @@ def _check(fig, colorbar):
 
 @pytest.mark.parametrize("kind", ["ape", "rpe"])
 def test_error_figure(kind):
-    from xrlab.metrics import ape, rpe
+    from xrlab.core.metrics import ape, rpe
 
     ref = _traj(200)
     est = ref.replace(positions=ref.positions + np.linspace(0, 0.05, 200)[:, None], name="est")
@@ -318,7 +319,7 @@ BAD = [
 @pytest.mark.parametrize("argv,message", BAD, ids=[" ".join(a[:1] + a[3:] if len(a) > 3 else a) for a, _ in BAD])
 def test_bad_options_exit_2_with_one_message(tmp_path, capsys, argv, message):
     from xrlab.io.evo_results import save_results
-    from xrlab.metrics import ape
+    from xrlab.core.metrics import ape
 
     a, b = _files(tmp_path)
     ta = io.read(a)

@@ -1,4 +1,4 @@
-"""xrlab.trajectory.Trajectory: construction checks, slicing, interpolation, transforms, frames."""
+"""xrlab.core.trajectory.Trajectory: construction checks, slicing, interpolation, transforms, frames."""
 
 import numpy as np
 import pandas as pd
@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from xrlab.errors import FrameError, XrlabError
-from xrlab.trajectory import QUAT_NORM_TOLERANCE, Trajectory
+from xrlab.core.trajectory import QUAT_NORM_TOLERANCE, Trajectory
 
 
 def make(n=20, seed=0, **kw):

@@ -14,10 +14,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab import study
+from xrlab.analysis import study
 from xrlab.cli import main
-from xrlab.features import frame_features_from_list, image_features
-from xrlab.features.image import ImageFeatureSettings
+from xrlab.analysis.features import frame_features_from_list, image_features
+from xrlab.analysis.features.image import ImageFeatureSettings
 from xrlab.io import write_camera_list
 
 

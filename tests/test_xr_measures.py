@@ -1,4 +1,4 @@
-"""XR measures (xrlab.xr_measures) recover what xrlab.sim.inject put in."""
+"""XR measures (xrlab.core.xr_measures) recover what xrlab.sim.inject put in."""
 
 from __future__ import annotations
 
@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 
 from xrlab.sim.inject import head_motion_with_still, inject_drift, inject_jitter, inject_latency, lag_ramp
-from xrlab.trajectory import Trajectory
-from xrlab.xr_measures import (MeasureError, drift_rate, runs, static_jitter, still_mask, tracking_loss,
-                               windowed_latency)
+from xrlab.core.trajectory import Trajectory
+from xrlab.core.xr_measures import (
+    MeasureError,
+    drift_rate,
+    runs,
+    static_jitter,
+    still_mask,
+    tracking_loss,
+    windowed_latency,
+)
 
 STILL = [(20.0, 50.0), (80.0, 100.0)]
 
@@ -132,7 +139,7 @@ class _FakeOffset:
 
 
 def test_latency_spread_is_robust_to_one_window():
-    from xrlab.xr_measures import LatencyWindows
+    from xrlab.core.xr_measures import LatencyWindows
 
     off = np.array([0.010, 0.011, 0.009, 0.010, 0.012, 0.008, 0.090, np.nan])
     unc = np.array([0.001] * 6 + [0.02, np.nan])

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import xrlab
-from xrlab.drift import segment_drift
-from xrlab.sync.offset import estimate_time_offset
-from xrlab.xr_measures import static_jitter, still_mask, tracking_loss, windowed_latency
+from xrlab.core.drift import segment_drift
+from xrlab.core.offset import estimate_time_offset
+from xrlab.core.xr_measures import static_jitter, still_mask, tracking_loss, windowed_latency
 
 RUNS = {"quest2": "Quest 2", "quest_pro": "Quest Pro"}
 

@@ -1,8 +1,8 @@
 """xrlab: measure how well XR headsets track their own position.
 
 The short list of names a notebook needs; everything else lives in the submodules
-(``xrlab.io``, ``xrlab.sync``, ``xrlab.calib``, ``xrlab.align``, ``xrlab.metrics``,
-``xrlab.features``, ``xrlab.stats``, ``xrlab.study``, ``xrlab.plots``, ``xrlab.sim``).
+(``xrlab.io``, ``xrlab.sync``, ``xrlab.core.calib``, ``xrlab.core.align``, ``xrlab.core.metrics``,
+``xrlab.analysis.features``, ``xrlab.analysis.stats``, ``xrlab.analysis.study``, ``xrlab.plots``, ``xrlab.sim``).
 
 >>> import xrlab                                                     # doctest: +SKIP
 >>> ref = xrlab.read("gt/MetaQuest3_2025-01-01_10-00-00.csv")        # doctest: +SKIP
@@ -12,8 +12,8 @@ The short list of names a notebook needs; everything else lives in the submodule
 >>> xrlab.ape(ref_m, est_a).stats["rmse"]                            # doctest: +SKIP
 """
 
-from .align import align  # noqa: F401
-from .errors import (  # noqa: F401
+from xrlab.core.align import align  # noqa: F401
+from xrlab.errors import (
     AlignmentError,
     ArgumentError,
     AssociationError,
@@ -23,10 +23,10 @@ from .errors import (  # noqa: F401
     SyncError,
     XrlabError,
 )
-from .io import read, read_with_report  # noqa: F401
-from .metrics import ape, rpe  # noqa: F401
-from .sync.associate import associate  # noqa: F401
-from .trajectory import Trajectory  # noqa: F401
+from xrlab.io import read, read_with_report  # noqa: F401
+from xrlab.core.metrics import ape, rpe  # noqa: F401
+from xrlab.core.associate import associate  # noqa: F401
+from xrlab.core.trajectory import Trajectory  # noqa: F401
 
 __version__ = "0.1.0"
 

@@ -119,6 +119,6 @@ def real_data_dir() -> Path | None:
 
     Re-exported from :func:`xrlab.testing.real_data_dir` so notebooks need one import.
     """
-    from .testing import real_data_dir as _real
+    from xrlab.testing import real_data_dir as _real
 
     return _real()

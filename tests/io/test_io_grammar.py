@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 from xrlab import io
 from xrlab.errors import AssociationError, FormatError
 from xrlab.io._text import TRAILER_MAX_LINES, max_trailer_lines, parse_number
-from xrlab.metrics import ape
-from xrlab.sync.associate import associate_by_index
+from xrlab.core.metrics import ape
+from xrlab.core.associate import associate_by_index
 
 ROW = "{t} 1.5 -2.25 0.125 0 0 0 1"
 DIGITS = "0123456789"

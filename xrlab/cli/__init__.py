@@ -16,7 +16,7 @@ import importlib
 import importlib.util
 import sys
 
-from ..errors import XrlabError
+from xrlab.errors import XrlabError
 
 #: sub-command modules, in help order (a module not yet present is simply not offered)
 SUBCOMMAND_MODULES = [
@@ -34,7 +34,7 @@ SUBCOMMAND_MODULES = [
 
 def build_parser():
     parser = argparse.ArgumentParser(prog="xrlab", description=__doc__.splitlines()[0])
-    from .. import __version__
+    from xrlab import __version__
 
     parser.add_argument("--version", action="version", version=f"xrlab {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -3,7 +3,7 @@
 argparse reports a bad value as ``xrlab CMD: error: argument --opt: <message>`` and exits with 2,
 before any work is done. Every option of every sub-command takes one of these (or ``choices=``).
 Numbers are parsed with a plain decimal grammar (Python's ``float()`` also takes ``0_5``, ``inf``,
-``nan`` and ``infinity``; these refuse all of them), then checked by :mod:`xrlab.checks`.
+``nan`` and ``infinity``; these refuse all of them), then checked by :mod:`xrlab.core.checks`.
 
 Files are checked where the path is given: a path that does not exist, a folder where a file is
 needed (or the reverse), or one this process may not read gives one message naming it. What is
@@ -15,9 +15,9 @@ from __future__ import annotations
 import argparse
 import os
 
-from .. import checks
-from ..errors import ArgumentError
-from ..io._text import INT_RE, NUMBER_RE
+from xrlab.core import checks
+from xrlab.errors import ArgumentError
+from xrlab.io._text import INT_RE, NUMBER_RE
 
 __all__ = [
     "finite_float", "nonneg_float", "positive_float", "positive_int", "nonneg_int", "port",

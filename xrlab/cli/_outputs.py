@@ -7,7 +7,7 @@ A command wires them with two lines::
 
 ``--save-results FILE.zip`` writes evo's result format (:mod:`xrlab.io.evo_results`: ``evo_res``
 reads it); ``--save-plot FILE.png`` the metric along the trajectory and over time
-(:func:`xrlab.trajplots.error_figure`, headless); ``--plot-bounds MIN,MAX`` fixes its colour
+(:func:`xrlab.plots.trajectory.error_figure`, headless); ``--plot-bounds MIN,MAX`` fixes its colour
 scale and error axis, in the metric's unit, so that figures of different runs compare.
 """
 
@@ -17,7 +17,7 @@ import argparse
 import math
 import sys
 
-from ..errors import XrlabError
+from xrlab.errors import XrlabError
 
 __all__ = ["add_output_options", "save_outputs", "plot_bounds", "suffix_path"]
 
@@ -85,7 +85,7 @@ def save_outputs(args, result, *, ref=None, est=None, alignment=None, title=None
     if alignment is None:
         alignment = getattr(args, "alignment", None)
     if zip_path:
-        from ..io.evo_results import save_results
+        from xrlab.io.evo_results import save_results
 
         _say(f"results: {save_results(zip_path, result, ref=ref, est=est, alignment=alignment, title=title)}")
     if png:
@@ -94,8 +94,8 @@ def save_outputs(args, result, *, ref=None, est=None, alignment=None, title=None
         matplotlib.use("Agg", force=True)
         import matplotlib.pyplot as plt
 
-        from ..plots import savefig
-        from ..trajplots import error_figure
+        from xrlab.plots import savefig
+        from xrlab.plots.trajectory import error_figure
 
         fig = error_figure(ref, est, result, bounds=bounds, title=title)
         try:

@@ -1,7 +1,7 @@
 """``xrlab calibrate REF DEV``: the device frame in the reference body frame, world and clock.
 
 Prints the lever arm, the rotation of the extrinsic, the time offset, residuals and standard
-errors (or, with ``--json``, one JSON object). See :func:`xrlab.calib.calibrate`.
+errors (or, with ``--json``, one JSON object). See :func:`xrlab.core.calib.calibrate`.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import sys
 
 import numpy as np
 
-from ..frames import FRAMES, UNKNOWN, describe_conversion, handedness
-from ..io.detect import TRAJECTORY_FORMATS
-from ._args import existing_path, finite_float
+from xrlab.core.frames import FRAMES, UNKNOWN, describe_conversion, handedness
+from xrlab.io.detect import TRAJECTORY_FORMATS
+from xrlab.cli._args import existing_path, finite_float
 
 DEV_FRAMES = (*FRAMES, UNKNOWN)
 FORMAT_CHOICES = ("auto", *TRAJECTORY_FORMATS)
@@ -48,8 +48,8 @@ def right_handed_pair(ref, other, labels, option, notes, *, dev_frame):
 
 
 def run(args):
-    from ..calib import calibrate
-    from ..io import read
+    from xrlab.core.calib import calibrate
+    from xrlab.io import read
 
     offset = args.time_offset
     ref = read(args.ref, format=args.ref_format)

@@ -1,8 +1,8 @@
 """``xrlab drift``: drift over path length (the KITTI odometry segment measure) from two files.
 
 Reading, association (nearest timestamp, or by index for KITTI files) and alignment are those
-of ``xrlab ape`` (:mod:`xrlab.cli.metrics_cmd`); then :func:`xrlab.drift.segment_drift`
-(``--method kitti``, the default) or :func:`xrlab.drift.subtrajectory_drift` (``--method rpg``).
+of ``xrlab ape`` (:mod:`xrlab.cli.metrics_cmd`); then :func:`xrlab.core.drift.segment_drift`
+(``--method kitti``, the default) or :func:`xrlab.core.drift.subtrajectory_drift` (``--method rpg``).
 
 Examples
 --------
@@ -22,10 +22,10 @@ import json
 import math
 
 
-from ..errors import XrlabError
-from ._args import parse_number
-from ._outputs import add_output_options, save_outputs
-from .metrics_cmd import _inputs, _prepare, _say
+from xrlab.errors import XrlabError
+from xrlab.cli._args import parse_number
+from xrlab.cli._outputs import add_output_options, save_outputs
+from xrlab.cli.metrics_cmd import _inputs, _prepare, _say
 
 METHODS = ("kitti", "rpg")
 
@@ -53,7 +53,7 @@ def register(subparsers):
 
 def _parse_lengths(text):
     """``(lengths, labels)`` from ``--lengths``; labels are the user's own spelling."""
-    from ..drift import KITTI_LENGTHS_M, ROOM_LENGTHS_M
+    from xrlab.core.drift import KITTI_LENGTHS_M, ROOM_LENGTHS_M
 
     word = text.strip().lower()
     if word in ("room", "kitti"):
@@ -86,7 +86,7 @@ def _parse_step(text):
 
 def _compute(args):
     """Validate the options, read and associate, and compute; returns (result, labels)."""
-    from ..drift import segment_drift, subtrajectory_drift
+    from xrlab.core.drift import segment_drift, subtrajectory_drift
 
     explicit = args.lengths is not None
     if args.plot_bounds is not None and args.save_plot is None:  # before any work, as ape/rpe

@@ -29,12 +29,12 @@ import json
 import os
 import sys
 
-from ..errors import AlignmentError, ArgumentError, XrlabError
-from ..frames import FRAMES, UNKNOWN
-from ..io.detect import TRAJECTORY_FORMATS
-from ..trajectory import FILE_ORDER_KEY
-from ._args import existing_path, finite_float, nonneg_float, positive_float
-from ._outputs import add_output_options, save_outputs
+from xrlab.errors import AlignmentError, ArgumentError, XrlabError
+from xrlab.core.frames import FRAMES, UNKNOWN
+from xrlab.io.detect import TRAJECTORY_FORMATS
+from xrlab.core.trajectory import FILE_ORDER_KEY
+from xrlab.cli._args import existing_path, finite_float, nonneg_float, positive_float
+from xrlab.cli._outputs import add_output_options, save_outputs
 
 #: trajectory formats the two commands do not offer
 _NOT_SCORED = ("euroc-leica", "orb-log")
@@ -104,7 +104,7 @@ def register(subparsers):
     pr.add_argument("--delta-unit", default="f", choices=DELTA_UNIT_CHOICES,
                     help="f frames, m metres of path, s seconds, deg/rad rotation (default: f)")
     pr.add_argument("--all-pairs", action="store_true",
-                    help="use all pairs instead of consecutive ones (see xrlab.metrics.rpe_pairs)")
+                    help="use all pairs instead of consecutive ones (see xrlab.core.metrics.rpe_pairs)")
     pr.add_argument("--pairs-from-reference", action="store_true",
                     help="choose the pairs on REF instead of EST")
     pr.add_argument("--rel-delta-tol", type=nonneg_float, default=0.1, metavar="X",
@@ -117,7 +117,7 @@ def _say(msg):
 
 
 def _read(path, fmt, label, args):
-    from .. import io
+    from xrlab import io
 
     if not os.path.exists(path):
         raise XrlabError(f"{label} file not found: {path}")
@@ -137,8 +137,8 @@ def _read(path, fmt, label, args):
 
 def _prepare(args):
     """Read, associate and align; returns (ref_matched, est_aligned)."""
-    from ..align import align
-    from ..sync.associate import associate_by_index, associate_with_report
+    from xrlab.core.align import align
+    from xrlab.core.associate import associate_by_index, associate_with_report
 
     ref = _read(args.ref, args.ref_format, "reference", args)  # readers always name it (file stem, bag topic)
     est = _read(args.est, args.est_format, "estimate", args)
@@ -157,7 +157,7 @@ def _prepare(args):
         _say(f"alignment: {args.align} from {res.n_used} poses, scale {res.scale:.9g}, "
              f"fit rmse {res.rmse:.6g} m")
     elif check:  # unaligned, a mirrored estimate would still be scored: refuse it as align does
-        from ..align import REFUSED_VERDICTS, check_mirror, mirror_message
+        from xrlab.core.align import REFUSED_VERDICTS, check_mirror, mirror_message
 
         mc = check_mirror(e, r)
         if mc.verdict in REFUSED_VERDICTS:
@@ -168,7 +168,7 @@ def _prepare(args):
 def _conventions(ref, est, args):
     """--est-frame, then left-handed trajectories converted to the right-handed arkit convention
     (a reflection changes no distance, so the metrics are those of the pair in one convention)."""
-    from .calibrate_cmd import right_handed_pair
+    from xrlab.cli.calibrate_cmd import right_handed_pair
 
     notes = []
     ref, est = right_handed_pair(ref, est.replace(frame=args.est_frame) if args.est_frame else est,
@@ -187,7 +187,7 @@ def _emit(result, args):
 
 
 def run_ape(args):
-    from ..metrics import ape
+    from xrlab.core.metrics import ape
 
     r, e = _prepare(args)
     res = ape(r, e, args.relation)
@@ -196,7 +196,7 @@ def run_ape(args):
 
 
 def run_rpe(args):
-    from ..metrics import rpe
+    from xrlab.core.metrics import rpe
 
     delta = args.delta
     if args.delta_unit == "f":  # checked before reading the files

@@ -17,9 +17,9 @@ import math
 import time
 from pathlib import Path
 
-from .. import config
-from ..errors import XrlabError
-from ._args import dir_or_new, existing_dir, nonneg_int, output_dir, positive_float
+from xrlab import config
+from xrlab.errors import XrlabError
+from xrlab.cli._args import dir_or_new, existing_dir, nonneg_int, output_dir, positive_float
 
 #: written into the data root after a successful generation (also by xrlab.testing); the same
 #: name as xrlab.sim.generate.COMPLETE_MARKER, kept here so that this module imports no simulator
@@ -40,7 +40,7 @@ def has_dataset(root) -> bool:
 def generate(root, seed=None):
     """Generate the default simulated dataset into ``root`` (imports the simulator lazily)."""
     try:
-        from ..sim import generate_dataset
+        from xrlab.sim import generate_dataset
     except ImportError as exc:
         raise XrlabError(f"cannot generate the default dataset: xrlab.sim is not available ({exc}); "
                          f"put a dataset in {root} or pass --data DIR / --skip-generate") from None
@@ -48,7 +48,7 @@ def generate(root, seed=None):
     root.mkdir(parents=True, exist_ok=True)
     kwargs = {} if seed is None else {"seed": int(seed)}
     generate_dataset(root, **kwargs)
-    from ..sim.generate import mark_complete
+    from xrlab.sim.generate import mark_complete
 
     mark_complete(root)
     return root
@@ -63,7 +63,7 @@ def stale_generated_seed(root):
     if not (Path(root) / COMPLETE_MARKER).exists():
         return None
     try:
-        from ..sim.generate import MANIFEST, marked_current
+        from xrlab.sim.generate import MANIFEST, marked_current
     except ImportError:
         return None
     if marked_current(root):
@@ -79,8 +79,8 @@ def stale_generated_seed(root):
 def run(args):
     import os
 
-    from ..cache import work_dir
-    from ..report import run_notebooks
+    from xrlab.analysis.cache import work_dir
+    from xrlab.report.notebooks import run_notebooks
 
     if args.work is not None:
         # the notebook kernels inherit the environment: their caches and derived files go there
@@ -116,7 +116,7 @@ def run(args):
 
 def _print_ledger(out):
     """One line: the claims ledger's verdict counts (and how many are by construction)."""
-    from ..claims import LEDGER_FILE, read_ledger
+    from xrlab.report.claims import LEDGER_FILE, read_ledger
 
     path = Path(out) / LEDGER_FILE
     if not path.is_file():

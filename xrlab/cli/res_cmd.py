@@ -20,8 +20,8 @@ import json
 import os
 import sys
 
-from ..errors import XrlabError
-from ._outputs import plot_bounds, suffix_path
+from xrlab.errors import XrlabError
+from xrlab.cli._outputs import plot_bounds, suffix_path
 
 __all__ = ["register", "tidy_rows"]
 
@@ -81,7 +81,7 @@ def _say(msg):
 
 
 def run(args):
-    from ..io.evo_results import load_results
+    from xrlab.io.evo_results import load_results
 
     if args.plot_bounds is not None and not args.save_plot:
         raise XrlabError("--plot-bounds sets the axis of --save-plot; give --save-plot FILE.png too")
@@ -106,8 +106,8 @@ def run(args):
         matplotlib.use("Agg", force=True)
         import matplotlib.pyplot as plt
 
-        from ..plots import savefig
-        from ..trajplots import results_figure
+        from xrlab.plots import savefig
+        from xrlab.plots.trajectory import results_figure
 
         units = {r.label for r in results}
         if len(units) > 1:

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import argparse
 
-from ..errors import XrlabError
-from ._args import nonneg_int, output_dir, positive_float, positive_int
+from xrlab.errors import XrlabError
+from xrlab.cli._args import nonneg_int, output_dir, positive_float, positive_int
 
 
 def _scenario(text):
     """argparse type of --scenario: a name xrlab.sim.specs.parse_scenario takes (checked before the
     output folder is created)."""
-    from ..sim.specs import parse_scenario
+    from xrlab.sim.specs import parse_scenario
 
     try:
         parse_scenario(text)
@@ -27,7 +27,7 @@ def _scenario(text):
 
 
 def run(args):
-    from ..sim import REDUCED, generate_dataset
+    from xrlab.sim import REDUCED, generate_dataset
 
     kw = dict(REDUCED) if args.reduced else {}
     if args.duration is not None:
@@ -48,7 +48,7 @@ def run(args):
         raise XrlabError(str(exc)) from None
     print(f"wrote {out}")
     if args.compare:
-        from ..sim.fit import print_comparison
+        from xrlab.sim.fit import print_comparison
 
         print_comparison(out, progress=not args.quiet)
     return 0

@@ -14,11 +14,11 @@ import sys
 import warnings
 from pathlib import Path
 
-from ..errors import XrlabError
+from xrlab.errors import XrlabError
 
-from ._args import comma_choices, existing_dir
+from xrlab.cli._args import comma_choices, existing_dir
 
-#: the scoring ways `--ways` takes (the keys of xrlab.study.WAYS, kept here so that --help imports no pandas)
+#: the scoring ways `--ways` takes (the keys of xrlab.analysis.study.WAYS, kept here so that --help imports no pandas)
 WAY_CHOICES = ("authors", "sound")
 
 
@@ -52,7 +52,7 @@ def _by_device(table, metrics):
 
 
 def run(args):
-    from .. import cache, study
+    from xrlab.analysis import cache, study
 
     ways = args.ways
     work = cache.work_dir(args.work) if args.work is not None else None
@@ -89,7 +89,7 @@ def run(args):
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        from .. import paper
+        from xrlab.analysis import paper
 
         pap = paper.overall_table().set_index(["device", "metric"])["value_cm"]
         for title, t in tables.items():
@@ -133,7 +133,7 @@ def _print_not_scored(entries):
 
 
 def _write_calibration(root, work):
-    from .. import extrinsics
+    from xrlab.analysis import extrinsics
 
     own = Path(root) / extrinsics.CALIBRATION_FILE
     if own.exists():

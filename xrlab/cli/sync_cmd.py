@@ -2,7 +2,7 @@
 
 The server speaks both the authors' protocol (registration ``"<Name>:<ip>"``, a stream of
 8-byte timestamps, ``"Stop Sync"``) and the NTP-style four-timestamp exchange on one port; see
-:mod:`xrlab.sync.protocol`. It binds loopback unless told otherwise, prints
+:mod:`xrlab.netsync.protocol`. It binds loopback unless told otherwise, prints
 ``listening on HOST:PORT`` on stdout once bound, logs each device's result on stderr, and on
 SIGINT/SIGTERM (or ``--run-for`` seconds, or ``quit`` on the console) stops and prints a JSON
 summary of its counters.
@@ -17,10 +17,10 @@ import sys
 import threading
 import time
 
-from ..errors import SyncError
-from ..sync import protocol as P
-from ._args import host_port as _hostport
-from ._args import nonneg_float, port, positive_float, positive_int
+from xrlab.errors import SyncError
+from xrlab.netsync import protocol as P
+from xrlab.cli._args import host_port as _hostport
+from xrlab.cli._args import nonneg_float, port, positive_float, positive_int
 
 CLOCKS = {"system": time.time, "monotonic": time.monotonic}
 

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import XrlabError
-from ._outputs import suffix_path
+from xrlab.errors import XrlabError
+from xrlab.cli._outputs import suffix_path
 
 __all__ = ["register", "facts", "CONVERT_FORMATS"]
 
@@ -63,7 +63,7 @@ def _frames(text):
 
 
 def register(subparsers):
-    from .metrics_cmd import FORMAT_CHOICES
+    from xrlab.cli.metrics_cmd import FORMAT_CHOICES
 
     p = subparsers.add_parser("traj", help="facts, conversion and plots of trajectory files",
                               description=__doc__.split("\n\n")[0])
@@ -123,7 +123,7 @@ def _say(msg):
 
 
 def _read(path, args, label):
-    from .. import io
+    from xrlab import io
 
     if not os.path.exists(path):
         raise XrlabError(f"{label} file not found: {path}")
@@ -158,7 +158,7 @@ def _text(f):
 
 
 def _write(traj, fmt, out_dir, src):
-    from .. import io
+    from xrlab import io
 
     target = Path(out_dir) / (Path(src).stem + CONVERT_FORMATS[fmt])
     if target.resolve() == Path(src).resolve():
@@ -168,8 +168,8 @@ def _write(traj, fmt, out_dir, src):
 
 
 def run(args):
-    from ..align import align
-    from ..sync.associate import associate_with_report
+    from xrlab.core.align import align
+    from xrlab.core.associate import associate_with_report
 
     if args.convert and not args.out:
         raise XrlabError("--convert needs --out DIR (the folder to write into)")
@@ -199,8 +199,8 @@ def run(args):
         matplotlib.use("Agg", force=True)
         import matplotlib.pyplot as plt
 
-        from ..plots import savefig
-        from ..trajplots import trajectories_figure
+        from xrlab.plots import savefig
+        from xrlab.plots.trajectory import trajectories_figure
 
         fig = trajectories_figure(trajs, ref=ref, title=f"{len(trajs)} trajectories"
                                   + (f", {args.align}-aligned onto {ref.name}" if args.align != "none" else ""))

@@ -10,7 +10,7 @@ and unsorted stamps, truncated last line, junk after the data, decimal commas) a
 
 Frames: ``vicon`` files -> ``"vicon"``; ``arkit`` -> ``"arkit"``; ``unity``/``unity-ticks`` ->
 ``"unity"``; ``realsense-imu`` -> ``"realsense"``; everything else ``"unknown"`` unless ``frame=``
-is passed. No reader converts between conventions (see :mod:`xrlab.frames`).
+is passed. No reader converts between conventions (see :mod:`xrlab.core.frames`).
 
 Examples
 --------
@@ -23,21 +23,32 @@ from __future__ import annotations
 
 import inspect
 
-from .. import checks
-from ..errors import XrlabError
-from .dataset import Recording, discover, recordings_table  # noqa: F401
-from .detect import FORMATS, TRAJECTORY_FORMATS, detect_format
-from .euroc import read_euroc_gt, read_euroc_imu, read_euroc_leica, write_euroc_gt, write_euroc_imu
-from .imu import FrameList, ImuSeries
-from .named_csv import read_named_csv
-from .orb import ORB_LOG_COLUMNS, OrbLog, read_orb_log, write_orb_log
-from .realsense import (camera_file_names, read_camera_list, read_realsense_imu, write_camera_list,
-                        write_realsense_imu)
-from .report import LoadReport
-from .rosbag import bag_topics, read_bag, read_bag_tf, write_bag
-from .tum import read_kitti, read_tum, read_vicon_csv, write_kitti, write_tum, write_vicon_csv
-from .xr_logs import (read_arkit_csv, read_unity_csv, read_unity_ticks, write_arkit_csv, write_unity_csv,
-                      write_unity_ticks)
+from xrlab.core import checks
+from xrlab.errors import XrlabError
+from xrlab.io.dataset import Recording, discover, recordings_table  # noqa: F401
+from xrlab.io.detect import FORMATS, TRAJECTORY_FORMATS, detect_format
+from xrlab.io.euroc import read_euroc_gt, read_euroc_imu, read_euroc_leica, write_euroc_gt, write_euroc_imu
+from xrlab.io.imu import FrameList, ImuSeries
+from xrlab.io.named_csv import read_named_csv
+from xrlab.io.orb import ORB_LOG_COLUMNS, OrbLog, read_orb_log, write_orb_log
+from xrlab.io.realsense import (
+    camera_file_names,
+    read_camera_list,
+    read_realsense_imu,
+    write_camera_list,
+    write_realsense_imu,
+)
+from xrlab.io.report import LoadReport
+from xrlab.io.rosbag import bag_topics, read_bag, read_bag_tf, write_bag
+from xrlab.io.tum import read_kitti, read_tum, read_vicon_csv, write_kitti, write_tum, write_vicon_csv
+from xrlab.io.xr_logs import (
+    read_arkit_csv,
+    read_unity_csv,
+    read_unity_ticks,
+    write_arkit_csv,
+    write_unity_csv,
+    write_unity_ticks,
+)
 
 __all__ = [
     # containers and reports

@@ -12,11 +12,11 @@ time_order (the readers that take it: TUM, Vicon, EuRoC ground truth)
     ``"sort"`` (default) applies the two policies above. ``"file"`` keeps every row in file
     order, as evo reads it: unsorted rows and repeated stamps are kept and counted in
     ``repaired["unsorted_kept"]`` / ``repaired["repeated_timestamp_kept"]``, and the Trajectory
-    is marked (:data:`~xrlab.trajectory.REPEATED_TIMESTAMPS_KEY` when the times only repeat,
-    :data:`~xrlab.trajectory.FILE_ORDER_KEY` when they go back). ``"raise"`` refuses the file
+    is marked (:data:`~xrlab.core.trajectory.REPEATED_TIMESTAMPS_KEY` when the times only repeat,
+    :data:`~xrlab.core.trajectory.FILE_ORDER_KEY` when they go back). ``"raise"`` refuses the file
     at its first unsorted or repeated row.
 quaternions
-    norm farther than :data:`xrlab.trajectory.QUAT_NORM_TOLERANCE` from 1 (or 0) is a bad
+    norm farther than :data:`xrlab.core.trajectory.QUAT_NORM_TOLERANCE` from 1 (or 0) is a bad
     line (raise or skip by ``on_bad_lines``: ``refused["bad_quaternion"]``); a norm off by more
     than :data:`~xrlab.io.report.RENORM_REPORT_THRESHOLD` (1e-4) but within the tolerance is
     renormalised (``repaired["renormalised_quaternion"]``).
@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, XrlabError
-from ..trajectory import FILE_ORDER_KEY, QUAT_NORM_TOLERANCE, REPEATED_TIMESTAMPS_KEY, Trajectory
-from .imu import ImuSeries
-from .report import RENORM_REPORT_THRESHOLD
+from xrlab.errors import FormatError, XrlabError
+from xrlab.core.trajectory import FILE_ORDER_KEY, QUAT_NORM_TOLERANCE, REPEATED_TIMESTAMPS_KEY, Trajectory
+from xrlab.io.imu import ImuSeries
+from xrlab.io.report import RENORM_REPORT_THRESHOLD
 
 __all__ = []
 

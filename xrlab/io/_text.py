@@ -65,8 +65,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError
-from .report import LoadReport
+from xrlab.errors import FormatError
+from xrlab.io.report import LoadReport
 
 __all__ = []
 
@@ -252,7 +252,7 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
         When inferring ``ncols`` from data lines (no header), only these counts are candidates.
     """
     if on_bad_lines not in BAD_LINE_POLICIES:
-        from ..errors import XrlabError
+        from xrlab.errors import XrlabError
 
         raise XrlabError(f"on_bad_lines must be one of {BAD_LINE_POLICIES}, got {on_bad_lines!r}")
     L = src if isinstance(src, Lines) else load_lines(src)

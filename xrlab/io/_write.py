@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FrameError, XrlabError
+from xrlab.errors import FrameError, XrlabError
 
 __all__ = []
 

@@ -38,7 +38,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import FormatError
+from xrlab.errors import FormatError
 
 __all__ = ["Recording", "RecordingList", "discover", "recordings_table", "parse_recording_name",
            "device_id", "DEVICE_IDS", "MOTIONS", "ENVIRONMENTS", "scenario_id"]

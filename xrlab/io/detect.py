@@ -24,8 +24,8 @@ from pathlib import Path
 _HOW_TO_NAME = ("name the format: read(path, format=...) in Python, --ref-format/--est-format on the "
                 "command line (tum, kitti, euroc, vicon, arkit, unity, unity-ticks, csv, bag)")
 
-from ..errors import FormatError, XrlabError
-from ._text import is_blank, is_number, load_lines, parse_number, sniff_sep, split_fields
+from xrlab.errors import FormatError, XrlabError
+from xrlab.io._text import is_blank, is_number, load_lines, parse_number, sniff_sep, split_fields
 
 __all__ = ["detect_format", "FORMATS", "TRAJECTORY_FORMATS"]
 
@@ -120,7 +120,7 @@ def _by_header(p, header, sep, sep_name, data):
             return "euroc-imu", "'#timestamp' header with w_RS_S / a_RS_S columns -> euroc-imu"
         if len(low) == 4 and "p_rs_r_x" in joined:
             return "euroc-leica", "'#timestamp' header with 4 columns p_RS_R_x.. -> euroc-leica (positions only)"
-    from .named_csv import match_columns
+    from xrlab.io.named_csv import match_columns
 
     try:
         match_columns(toks)

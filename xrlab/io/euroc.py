@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import FormatError
-from ._common import make_imu, make_trajectory
-from ._text import parse_table, seconds_from_int
-from ._write import fmt_repr, write_lines
+from xrlab.errors import FormatError
+from xrlab.io._common import make_imu, make_trajectory
+from xrlab.io._text import parse_table, seconds_from_int
+from xrlab.io._write import fmt_repr, write_lines
 
 __all__ = ["read_euroc_gt", "read_euroc_imu", "read_euroc_leica", "write_euroc_gt", "write_euroc_imu",
            "EUROC_GT_HEADER", "EUROC_IMU_HEADER"]

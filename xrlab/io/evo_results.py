@@ -44,10 +44,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, XrlabError
-from ..rotations import quat_from_matrix
-from ..trajectory import REPEATED_TIMESTAMPS_KEY, Trajectory
-from ._write import fmt_repr, open_for_write
+from xrlab.errors import FormatError, XrlabError
+from xrlab.core.rotations import quat_from_matrix
+from xrlab.core.trajectory import REPEATED_TIMESTAMPS_KEY, Trajectory
+from xrlab.io._write import fmt_repr, open_for_write
 
 __all__ = ["EvoResult", "save_results", "load_results", "EVO_STAT_KEYS", "evo_title"]
 
@@ -149,7 +149,7 @@ def save_results(path, result, *, ref=None, est=None, alignment=None, title=None
     path : str or os.PathLike
         The ``.zip`` to write (parent folders are created; an existing file is replaced).
     result : MetricResult
-        From :func:`xrlab.metrics.ape` / :func:`~xrlab.metrics.rpe`, or any object with
+        From :func:`xrlab.core.metrics.ape` / :func:`~xrlab.core.metrics.rpe`, or any object with
         ``kind``, ``errors``, ``stats`` (evo's seven keys at least), ``info`` and
         ``timestamps_est``; ``pairs`` (K, 2) for RPE.
     ref, est : Trajectory, optional

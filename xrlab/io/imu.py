@@ -1,6 +1,6 @@
 """Containers for sensor streams that are not poses: :class:`ImuSeries` and :class:`FrameList`.
 
-Both are frozen dataclasses with read-only arrays, like :class:`xrlab.trajectory.Trajectory`.
+Both are frozen dataclasses with read-only arrays, like :class:`xrlab.core.trajectory.Trajectory`.
 """
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import frames as _frames
-from ..errors import XrlabError
-from ..trajectory import readonly_copy
+from xrlab.core import frames as _frames
+from xrlab.errors import XrlabError
+from xrlab.core.trajectory import readonly_copy
 
 __all__ = ["ImuSeries", "FrameList"]
 

@@ -23,9 +23,17 @@ from __future__ import annotations
 
 import re
 
-from ..errors import FormatError, XrlabError
-from ._common import make_trajectory
-from ._text import is_blank, load_lines, parse_number, parse_table, seconds_from_int, sniff_sep, split_fields
+from xrlab.errors import FormatError, XrlabError
+from xrlab.io._common import make_trajectory
+from xrlab.io._text import (
+    is_blank,
+    load_lines,
+    parse_number,
+    parse_table,
+    seconds_from_int,
+    sniff_sep,
+    split_fields,
+)
 
 __all__ = ["read_named_csv", "match_columns", "ROLES"]
 

@@ -11,11 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import FormatError, XrlabError
-from ..trajectory import Trajectory
-from ._common import check_quaternions, default_name, finish_report, no_data, order_rows, reader_meta
-from ._text import parse_table
-from ._write import open_for_write
+from xrlab.errors import FormatError, XrlabError
+from xrlab.core.trajectory import Trajectory
+from xrlab.io._common import check_quaternions, default_name, finish_report, no_data, order_rows, reader_meta
+from xrlab.io._text import parse_table
+from xrlab.io._write import open_for_write
 
 __all__ = ["ORB_LOG_COLUMNS", "ORB_POSE_COLUMNS", "OrbLog", "read_orb_log", "write_orb_log"]
 

@@ -14,11 +14,11 @@ import numpy as np
 
 from pathlib import Path
 
-from ..errors import XrlabError
-from ._common import keep_rows, make_imu, reader_meta
-from ._text import parse_table
-from ._write import check_finite, open_for_write, write_lines
-from .imu import FrameList
+from xrlab.errors import XrlabError
+from xrlab.io._common import keep_rows, make_imu, reader_meta
+from xrlab.io._text import parse_table
+from xrlab.io._write import check_finite, open_for_write, write_lines
+from xrlab.io.imu import FrameList
 
 __all__ = ["read_realsense_imu", "read_camera_list", "write_realsense_imu", "write_camera_list",
            "camera_file_names"]

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..errors import XrlabError
+from xrlab.errors import XrlabError
 
 __all__ = ["LoadReport", "REFUSE_REASONS", "REPAIR_REASONS", "RENORM_REPORT_THRESHOLD"]
 

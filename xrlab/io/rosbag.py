@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, XrlabError
-from ._common import make_trajectory
-from .report import LoadReport
+from xrlab.errors import FormatError, XrlabError
+from xrlab.io._common import make_trajectory
+from xrlab.io.report import LoadReport
 
 __all__ = ["read_bag", "read_bag_tf", "write_bag", "bag_topics", "POSE_TYPES", "TF_TYPE"]
 
@@ -223,8 +223,8 @@ def read_bag_tf(path, *, parent_frame, child_frame, topic="/tf", static_topic="/
         Seconds, metres, xyzw; a "line" of the report is a pose of the output (a chain time) or
         a refused duplicate transform.
     """
-    from ..rotations import quat_from_matrix
-    from ..trajectory import Trajectory
+    from xrlab.core.rotations import quat_from_matrix
+    from xrlab.core.trajectory import Trajectory
 
     if stamp not in ("header", "bag"):
         raise XrlabError(f"stamp must be 'header' or 'bag', got {stamp!r}")
@@ -335,7 +335,7 @@ def write_bag(path, traj, *, topic=None, frame_id="map"):
 
     from rosbags.typesys import Stores, get_typestore
 
-    from .euroc import _ns_text
+    from xrlab.io.euroc import _ns_text
 
     p = Path(path)
     if p.exists():

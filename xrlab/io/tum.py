@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import FormatError
-from ..rotations import quat_from_matrix
-from ._common import make_trajectory
-from ._text import parse_table
-from ._write import check_frame, fmt_repr, write_lines
+from xrlab.errors import FormatError
+from xrlab.core.rotations import quat_from_matrix
+from xrlab.io._common import make_trajectory
+from xrlab.io._text import parse_table
+from xrlab.io._write import check_frame, fmt_repr, write_lines
 
 __all__ = ["read_tum", "read_vicon_csv", "read_kitti", "write_tum", "write_vicon_csv", "write_kitti"]
 
@@ -82,7 +82,7 @@ def read_kitti(path, *, name=None, frame="unknown", on_bad_lines="raise", rate=N
     refused ones included, so indices stay aligned with the sequence), or index / ``rate`` s
     if ``rate`` (Hz) is given. ``meta["time_is_index"]`` is True when no rate was given;
     ``meta["n_frames"]`` is the number of frames in the file (its data lines, refused ones
-    included), so :func:`xrlab.sync.associate.associate_by_index` pairs frames, not positions.
+    included), so :func:`xrlab.core.associate.associate_by_index` pairs frames, not positions.
     A matrix whose rotation part is not orthonormal (``|R^T R - I| > 1e-2``) is a bad line
     (``refused["bad_rotation"]`` under ``on_bad_lines="skip"``).
 

@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import XrlabError
-from ._common import make_trajectory
-from ._text import parse_table, seconds_from_int
-from ._write import check_frame, fmt_float32, fmt_g, fmt_repr, write_lines
+from xrlab.errors import XrlabError
+from xrlab.io._common import make_trajectory
+from xrlab.io._text import parse_table, seconds_from_int
+from xrlab.io._write import check_frame, fmt_float32, fmt_g, fmt_repr, write_lines
 
 __all__ = [
     "read_arkit_csv",

@@ -31,12 +31,18 @@ at 60 s: the APE of a drifting tracker grows with the trial length, so other dur
 other numbers (by design; the paper's numbers hold for the default).
 """
 
-from .fit import (compare_with_paper, paper_vs_sim, print_comparison, qualitative_checks,  # noqa: F401
-                  quoted_comparison, score_dataset)
-from .generate import REDUCED, generate_dataset, generate_recording  # noqa: F401
-from .profiles import load_profiles  # noqa: F401
-from .specs import all_specs, select_specs  # noqa: F401
-from .testbed import DEFAULT_DURATION_S, simulate_recording  # noqa: F401
+from xrlab.sim.fit import (
+    compare_with_paper,
+    paper_vs_sim,
+    print_comparison,
+    qualitative_checks,
+    quoted_comparison,
+    score_dataset,
+)
+from xrlab.sim.generate import REDUCED, generate_dataset, generate_recording  # noqa: F401
+from xrlab.sim.profiles import load_profiles  # noqa: F401
+from xrlab.sim.specs import all_specs, select_specs  # noqa: F401
+from xrlab.sim.testbed import DEFAULT_DURATION_S, simulate_recording  # noqa: F401
 
 __all__ = [
     "generate_dataset", "generate_recording", "REDUCED", "DEFAULT_DURATION_S", "simulate_recording",

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import convert_pq
-from ..rotations import quat_from_matrix
-from ..trajectory import Trajectory
-from .features import visibility
-from .tracking import simulate_tracking
+from xrlab.core.frames import convert_pq
+from xrlab.core.rotations import quat_from_matrix
+from xrlab.core.trajectory import Trajectory
+from xrlab.sim.features import visibility
+from xrlab.sim.tracking import simulate_tracking
 
 __all__ = ["frame_times", "simulate_device", "DeviceRun"]
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import feature_points
+from xrlab.sim.scene import feature_points
 
 __all__ = ["feature_count", "visibility"]
 

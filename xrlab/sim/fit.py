@@ -2,8 +2,8 @@
 
 The authors' scoring (reference-testbed §3.2-3.4), on in-memory recordings (no files, so the
 profiles can be fitted without writing datasets); each trajectory is scored by
-:func:`xrlab.study.score_trajectory` with :data:`xrlab.study.AUTHORS`, the same code the study
-runs. What differs from ``xrlab.study`` is the ground truth: here the authors' published lever
+:func:`xrlab.analysis.study.score_trajectory` with :data:`xrlab.analysis.study.AUTHORS`, the same code the study
+runs. What differs from ``xrlab.analysis.study`` is the ground truth: here the authors' published lever
 arms (the simulator's truth), there the dataset's ``calibration.json``.
 
 1. ground truth = the Vicon marker poses right-multiplied by ``[I | t]`` with the authors'
@@ -25,7 +25,7 @@ Entry points (``xrlab simulate --compare``, benchmarks/bench_sim.py, the profile
 :func:`compare_with_paper`, :func:`quoted_comparison`, :func:`qualitative_checks`,
 :func:`case_study_errors`, :func:`case_study_r2`, :func:`per_scenario_comparison`,
 :func:`paper_vs_sim`, :func:`print_comparison`.
-The paper's numbers come from :mod:`xrlab.paper`.
+The paper's numbers come from :mod:`xrlab.analysis.paper`.
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .._parallel import map_jobs
-from ..study import AUTHORS, score_trajectory
-from .rig import AVPGT_LEVER_ARM, LEVER_ARMS, ORB_LEVER_ARM
+from xrlab.analysis.jobs import map_jobs
+from xrlab.analysis.study import AUTHORS, score_trajectory
+from xrlab.sim.rig import AVPGT_LEVER_ARM, LEVER_ARMS, ORB_LEVER_ARM
 
 __all__ = [
     "MAX_DIFF_S", "RPE_DELTA_M", "authors_ground_truth", "authors_right_handed", "score_pair", "score_orb",
@@ -65,7 +65,7 @@ def authors_ground_truth(marker, device):
 
 def authors_right_handed(traj):
     """A device log in a right-handed convention: Unity logs mirrored ``z -> -z`` (the standard
-    conversion, :mod:`xrlab.frames` ``unity -> arkit``); others unchanged."""
+    conversion, :mod:`xrlab.core.frames` ``unity -> arkit``); others unchanged."""
     return traj.in_frame("arkit") if traj.frame == "unity" else traj
 
 
@@ -85,7 +85,7 @@ def score_pair(marker, log, device, *, return_results=False):
     -------
     dict
         ``ape_mean_m``, ``rpe_mean_m``, ``ape_rmse_m``, ``n_matched``, ``n_pairs`` (and the two
-        :class:`~xrlab.metrics.MetricResult` as ``ape``/``rpe`` with ``return_results``).
+        :class:`~xrlab.core.metrics.MetricResult` as ``ape``/``rpe`` with ``return_results``).
     """
     return _score(authors_ground_truth(marker, device), authors_right_handed(log), device, return_results)
 
@@ -104,7 +104,7 @@ def _score_orb_ref(ref, orb_traj, *, return_results=False):
 
 
 def _score(ref, est, device, return_results):
-    """The authors' way, by :func:`xrlab.study.score_trajectory` (``study.AUTHORS`` settings)."""
+    """The authors' way, by :func:`xrlab.analysis.study.score_trajectory` (``study.AUTHORS`` settings)."""
     e_ape, e_rpe, info = score_trajectory(ref, est, AUTHORS, device=device)
     out = {"ape_mean_m": float(e_ape.stats["mean"]), "rpe_mean_m": float(e_rpe.stats["mean"]),
            "ape_rmse_m": float(e_ape.stats["rmse"]), "n_matched": len(e_ape.errors), "n_pairs": len(e_rpe.errors)}
@@ -133,7 +133,7 @@ def score_recording(rec):
         if rec.sensors is not None and rec.sensors.orb_traj is not None:
             rows.append({**base, "device": "ORB3", **score_orb(rec.gt["AVP"], rec.sensors.orb_traj)})
         return rows
-    from .. import io
+    from xrlab import io
 
     base = dict(group=rec.group, motion=rec.motion, environment=rec.environment, pace_bpm=rec.pace_bpm,
                 recording=rec.name)
@@ -180,7 +180,7 @@ def case_study_errors(rec):
     if hasattr(rec, "spec"):
         motion, gt_x, xr_x, xr_a = rec.spec.motion, rec.gt["XR2U"], rec.xr["XR2U"], rec.xr["AVP"]
     else:
-        from .. import io
+        from xrlab import io
 
         motion = rec.motion
         gt_x, xr_x, xr_a = io.read(rec.gt_files["XR2U"]), io.read(rec.device_files["XR2U"]), io.read(
@@ -219,7 +219,7 @@ def case_study_r2(errors):
 
 def score_dataset(root, *, progress=False):
     """Score every scenario recording under ``root`` (via :func:`xrlab.io.discover`) -> tidy DataFrame."""
-    from ..io import discover
+    from xrlab.io import discover
 
     recs = [r for r in discover(root) if r.kind == "scenario"]
     if progress:
@@ -261,7 +261,7 @@ def compare_with_paper(root_or_scores, *, progress=False):
 
     ``root_or_scores``: a dataset folder (scored with :func:`score_dataset`) or a scores table.
     """
-    from .. import paper
+    from xrlab.analysis import paper
 
     scores = root_or_scores if isinstance(root_or_scores, pd.DataFrame) else score_dataset(root_or_scores,
                                                                                           progress=progress)
@@ -281,7 +281,7 @@ def quoted_comparison(scores):
     Columns: ``device, metric, scenario, from_label, to_label, paper_from_cm, paper_to_cm,
     paper_change, sim_from_cm, sim_to_cm, sim_change`` (change in % or as a ratio, per ``kind``).
     """
-    from .. import paper
+    from xrlab.analysis import paper
 
     st = scenario_table(scores)
     rev = {v: k for k, v in _ENV.items()}
@@ -319,7 +319,7 @@ def qualitative_checks(table):
     """The paper's qualitative findings, checked on a per-scenario table: ``check, value, target, ok``.
 
     ``table`` is a tidy per-scenario table (:func:`scenario_table`, or the paper's own
-    :func:`xrlab.paper.per_scenario_table`, on which every check passes) or a scores table.
+    :func:`xrlab.analysis.paper.per_scenario_table`, on which every check passes) or a scores table.
 
     - pace: 75 BPM > 50 BPM in >= 3/4 of the device x condition cells (RPE and APE; paper 40/48);
     - environment: featureless hurts the two-camera devices most -- the featureless/feature-rich
@@ -328,7 +328,7 @@ def qualitative_checks(table):
     - rotation has the lowest mean APE of the four motions for every device;
     - the overall RPE and APE rankings equal the paper's.
     """
-    from .. import paper
+    from xrlab.analysis import paper
 
     st = table if "value_cm" in table.columns else scenario_table(table)
     rows = []
@@ -368,7 +368,7 @@ def qualitative_checks(table):
 def per_scenario_comparison(table):
     """Paper beside simulation for every per-scenario mean: ``device, scenario, metric, paper_cm,
     sim_cm, ratio`` (``table``: a per-scenario table or a scores table)."""
-    from .. import paper
+    from xrlab.analysis import paper
 
     st = table if "value_cm" in table.columns else scenario_table(table)
     keys = ["device", "motion", "environment", "pace_bpm", "scenario_id", "scenario", "metric"]
@@ -409,7 +409,7 @@ def quick_scores(*, seeds=(0,), duration_s=None, profiles=None, devices_only=Fal
                  specs=None):
     """Simulate (in memory, no files, no rendering unless ORB3 is needed) and score all 32
     scenario recordings for each seed -> scores DataFrame (column ``seed`` added)."""
-    from .specs import select_specs
+    from xrlab.sim.specs import select_specs
 
     specs = specs or select_specs(include_case_study=False, include_calibration=False)
     # ORB3 (the sensors) only where the table takes it from: group S2
@@ -425,7 +425,7 @@ def quick_scores(*, seeds=(0,), duration_s=None, profiles=None, devices_only=Fal
 
 
 def _score_job(spec, seed, duration_s, profiles, sensors):
-    from .testbed import simulate_recording
+    from xrlab.sim.testbed import simulate_recording
 
     rec = simulate_recording(spec, seed=seed, duration_s=duration_s, profiles=profiles, sensors=sensors, frames="none")
     return [{**r, "seed": seed} for r in score_recording(rec)]
@@ -440,8 +440,8 @@ def fit_profiles(*, seeds=(0, 1), duration_s=None, iterations=4, devices=None, w
     ``profiles["_fit"]["result_cm_rpe_ape"]`` records the last iteration's measurement (before
     its own update), per device ``[RPE, APE]`` in cm.
     """
-    from .. import paper
-    from .profiles import load_profiles
+    from xrlab.analysis import paper
+    from xrlab.sim.profiles import load_profiles
 
     profiles = profiles or load_profiles()
     target = paper.overall_table().set_index(["device", "metric"])["value_cm"]

@@ -13,12 +13,12 @@ import os
 import shutil
 from pathlib import Path
 
-from .._parallel import map_jobs
-from .profiles import PROFILE_PATH, load_profiles
-from .sensors import FRAMES_MODES
-from .specs import select_specs
-from .testbed import DEFAULT_DURATION_S, simulate_recording
-from .writer import write_recording
+from xrlab.analysis.jobs import map_jobs
+from xrlab.sim.profiles import PROFILE_PATH, load_profiles
+from xrlab.sim.sensors import FRAMES_MODES
+from xrlab.sim.specs import select_specs
+from xrlab.sim.testbed import DEFAULT_DURATION_S, simulate_recording
+from xrlab.sim.writer import write_recording
 
 __all__ = ["generate_dataset", "generate_recording", "REDUCED", "DEFAULT_SAMPLE_EVERY_S", "MANIFEST",
            "simulator_fingerprint", "COMPLETE_MARKER", "mark_complete", "marked_current"]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .rig import REALSENSE
+from xrlab.sim.rig import REALSENSE
 
 __all__ = ["GRAVITY", "simulate_imu"]
 

@@ -1,4 +1,4 @@
-"""Inject XR tracking effects with known truth, for the measures of :mod:`xrlab.xr_measures`.
+"""Inject XR tracking effects with known truth, for the measures of :mod:`xrlab.core.xr_measures`.
 
 - :func:`head_motion_with_still`: a rotation-rich head motion (the calibration motion of
   :mod:`xrlab.sim.motion`, Vicon world, z up) that stops for given still periods;
@@ -9,16 +9,16 @@
   seconds ago on a clock ``clock_offset_s`` behind (``t_ref = t_dev + clock_offset_s``), with
   :func:`lag_ramp` for a lag ramping linearly over the recording.
 
-All return new :class:`~xrlab.trajectory.Trajectory` objects; seconds, metres, degrees.
+All return new :class:`~xrlab.core.trajectory.Trajectory` objects; seconds, metres, degrees.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..rotations import quat_from_matrix
-from ..trajectory import Trajectory
-from .motion import make_motion
+from xrlab.core.rotations import quat_from_matrix
+from xrlab.core.trajectory import Trajectory
+from xrlab.sim.motion import make_motion
 
 __all__ = ["head_motion_with_still", "inject_jitter", "inject_drift", "inject_latency", "lag_ramp"]
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..rotations import quat_from_matrix
-from ..trajectory import Trajectory
+from xrlab.core.rotations import quat_from_matrix
+from xrlab.core.trajectory import Trajectory
 
 __all__ = ["MOCAP_RATE", "mocap_times", "sample_body"]
 

@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..rotations import quat_from_matrix
-from .tracking import simulate_tracking
+from xrlab.core.rotations import quat_from_matrix
+from xrlab.sim.tracking import simulate_tracking
 
 __all__ = ["simulate_orb", "TRACK_NOT_INITIALIZED", "TRACK_OK", "TRACK_RECENTLY_LOST", "TRACK_LOST"]
 

@@ -23,8 +23,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .rig import REALSENSE
-from .scene import room, texture
+from xrlab.sim.rig import REALSENSE
+from xrlab.sim.scene import room, texture
 
 __all__ = ["Renderer", "CameraState", "ILLUMINATION", "EXPOSURE_LIMIT_US", "FULL_WELL_E", "READ_NOISE_DN", "noise_variance"]
 

@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..extrinsics import AUTHORS_AVP_TO_XR2U_M, AUTHORS_LEVER_ARMS_M
-from ..frames import conversion_matrix
-from ..rotations import pose_matrix
+from xrlab.analysis.paper import AUTHORS_AVP_TO_XR2U_M, AUTHORS_LEVER_ARMS_M
+from xrlab.core.frames import conversion_matrix
+from xrlab.core.rotations import pose_matrix
 
 __all__ = ["DEVICES", "FILE_NAMES", "GROUPS", "LEVER_ARMS", "TRUE_ROTATIONS_DEG", "ORB_LEVER_ARM",
            "AVPGT_LEVER_ARM", "REALSENSE", "Rig", "make_rig", "pose_matrix"]
@@ -47,7 +47,7 @@ FILE_NAMES = {"AVP": "AppleVisionPro", "MQ3": "MetaQuest3", "XR2U": "XReal2Ultra
 GROUPS = {"S1": ("MQ3", "XR2U", "AVP"), "S2": ("HL2", "ML2", "AVP")}
 
 #: authors' calibrated marker -> device-centre offsets (m, marker frame) = the simulation's truth
-#: (:data:`xrlab.extrinsics.AUTHORS_LEVER_ARMS_M` without ORB3)
+#: (:data:`xrlab.analysis.paper.AUTHORS_LEVER_ARMS_M` without ORB3)
 LEVER_ARMS = {d: t for d, t in AUTHORS_LEVER_ARMS_M.items() if d != "ORB3"}
 #: true marker -> device rotations, rotation vector in degrees (marker axes)
 TRUE_ROTATIONS_DEG = {

@@ -12,8 +12,8 @@ visible); ``xr/ORB_traj.csv`` only the ``TrackMode == 2`` rows.
 
 Frames and image features. Stereo frames are 640 x 480 at 30 FPS (:mod:`xrlab.sim.render`).
 The ``Brightness, Contrast, Entropy, Laplacian, NumberKeyPoints`` columns of the ORB log use
-:func:`xrlab.features.image.intensity_features` and
-:func:`xrlab.features.image.orb_keypoint_count` on the full-resolution left frame for every
+:func:`xrlab.analysis.features.image.intensity_features` and
+:func:`xrlab.analysis.features.image.orb_keypoint_count` on the full-resolution left frame for every
 frame that is rendered at full resolution (all of them with ``frames="full"``, every
 ``sample_every_s`` with ``"sample"``). All other frames use the *cheap model*: the view is
 rendered at 160 x 120 at 6 Hz, its intensity statistics and FAST corners are mapped to
@@ -39,13 +39,13 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from ..io.imu import ImuSeries
-from ..trajectory import Trajectory
-from .imu import simulate_imu
-from .orb import TRACK_OK, simulate_orb
-from .render import CameraState, Renderer, noise_variance
-from .rig import ORB_LEVER_ARM, REALSENSE, pose_matrix
-from .specs import rng_for
+from xrlab.io.imu import ImuSeries
+from xrlab.core.trajectory import Trajectory
+from xrlab.sim.imu import simulate_imu
+from xrlab.sim.orb import TRACK_OK, simulate_orb
+from xrlab.sim.render import CameraState, Renderer, noise_variance
+from xrlab.sim.rig import ORB_LEVER_ARM, REALSENSE, pose_matrix
+from xrlab.sim.specs import rng_for
 
 __all__ = ["SensorData", "simulate_sensors", "FEATURE_RATE_HZ", "keypoints_from_fast", "FRAMES_MODES", "ForwardView",
            "forward_view", "blur_attenuation", "BLUR_ATTENUATION"]
@@ -104,7 +104,7 @@ def _cheap_features(renderer, kin_c, idx, rng):
     Columns: brightness, contrast, entropy, Laplacian, keypoints (capped at 1250), exposure (us),
     gain, blur (full-resolution px), keypoints before the cap.
     """
-    from ..features.image import intensity_features
+    from xrlab.analysis.features.image import intensity_features
 
     st = CameraState(2500.0)
     fast = cv2.FastFeatureDetector_create(threshold=_FAST_THRESHOLD)
@@ -237,12 +237,12 @@ def simulate_sensors(spec, motion, rig, avp_gt, profiles, *, seed, duration, fra
     else:
         render_idx = np.zeros(0, int)
     stamps = epoch + t_fr + ntp
-    from ..io.realsense import camera_file_names
+    from xrlab.io.realsense import camera_file_names
 
     names_all = camera_file_names(stamps)
     names = [names_all[k] for k in render_idx]
     if len(render_idx):
-        from ..features.image import intensity_features, orb_keypoint_count
+        from xrlab.analysis.features.image import intensity_features, orb_keypoint_count
 
         full = Renderer(spec.env, 1.0)
         kin_c1 = motion.kinematics(t_fr[render_idx], T_c1)

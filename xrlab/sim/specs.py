@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rig import DEVICES, FILE_NAMES, GROUPS
+from xrlab.sim.rig import DEVICES, FILE_NAMES, GROUPS
 
 __all__ = ["MOTION_NAMES", "ENV_NAMES", "BPMS", "RecordingSpec", "all_specs", "select_specs", "rng_for",
            "BASE_EPOCH", "parse_scenario"]

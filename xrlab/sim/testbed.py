@@ -17,15 +17,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..frames import conversion_matrix
-from .clocks import simulate_sync
-from .devices import simulate_device
-from .mocap import mocap_times, sample_body
-from .motion import make_motion
-from .profiles import load_profiles
-from .rig import FILE_NAMES, make_rig
-from .specs import RecordingSpec, rng_for
-from .tracking import smooth_walk
+from xrlab.core.frames import conversion_matrix
+from xrlab.sim.clocks import simulate_sync
+from xrlab.sim.devices import simulate_device
+from xrlab.sim.mocap import mocap_times, sample_body
+from xrlab.sim.motion import make_motion
+from xrlab.sim.profiles import load_profiles
+from xrlab.sim.rig import FILE_NAMES, make_rig
+from xrlab.sim.specs import RecordingSpec, rng_for
+from xrlab.sim.tracking import smooth_walk
 
 __all__ = ["Recording", "simulate_recording", "DEFAULT_DURATION_S"]
 
@@ -130,7 +130,7 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
     view = None
     if spec.sensors:
         # computed whether or not the sensor files are wanted: the devices' tracking depends on it
-        from .sensors import forward_view
+        from xrlab.sim.sensors import forward_view
 
         view = forward_view(spec, motion, rig, seed=seed, duration=duration)
     for dev in spec.devices:
@@ -169,7 +169,7 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         truth["case_study"] = {"shared_weight": case_weight, "T_avpdevice_xr2udevice_internal": T.tolist()}
     sens = None
     if sensors and spec.sensors:
-        from .sensors import simulate_sensors
+        from xrlab.sim.sensors import simulate_sensors
 
         sens = simulate_sensors(spec, motion, rig, gt["AVP"], profiles, seed=seed, duration=duration,
                                 frames=frames, sample_every_s=sample_every_s, image_dir=image_dir, view=view)

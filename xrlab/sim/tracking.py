@@ -52,7 +52,7 @@ import numpy as np
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
-from .motion import Kinematics
+from xrlab.sim.motion import Kinematics
 
 __all__ = ["TrackingResult", "simulate_tracking", "feature_penalty", "smooth_walk"]
 

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import io
+from xrlab import io
 
 __all__ = ["write_recording"]
 

@@ -25,12 +25,12 @@ def real_data_dir() -> Path | None:
 
 def ensure_test_dataset() -> Path:
     """Generate (once per simulator version) the reduced dataset the notebooks run on under ``make test``."""
-    from ..sim.generate import COMPLETE_MARKER, mark_complete, marked_current
+    from xrlab.sim.generate import COMPLETE_MARKER, mark_complete, marked_current
 
     out = project_root() / "build" / "test-data"
     # regenerated when the simulator (code or profiles) changed since it was written
     if not marked_current(out):
-        from ..sim import REDUCED, generate_dataset
+        from xrlab.sim import REDUCED, generate_dataset
 
         (out / COMPLETE_MARKER).unlink(missing_ok=True)
         generate_dataset(out, **REDUCED)

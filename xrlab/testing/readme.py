@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 
-from . import project_root
+from xrlab.testing import project_root
 
 __all__ = ["readme_text", "tables", "table_rows", "row_with", "numbers", "printed_tolerance", "assert_printed"]
 

@@ -1,0 +1,359 @@
+"""The dataset's calibration file: per-device extrinsics used for scoring.
+
+A testbed dataset carries one ``calibration.json`` at its root::
+
+    {"source": "...", "devices": {"MQ3": {"extrinsic": [[4x4]], "lever_arm_m": [x, y, z],
+                                          "lever_arm_translation_only_m": [x, y, z],
+                                          "time_offset_s": 0.0, ...}, ...}}
+
+- ``extrinsic`` is ``T_MD``, the device frame's pose in the device's marker rigid-body frame
+  (the full 6-DoF calibration), so the device-centred ground truth is
+  ``T_W,marker(t) @ extrinsic``;
+- ``lever_arm_translation_only_m`` is the authors' model (rotation fixed to identity,
+  reference-testbed.md 3.6), used by the authors' way of scoring;
+- ``time_offset_s`` (``t_reference = t_device + offset``) is a constant clock correction if the
+  calibration found one that holds for the whole dataset (usually 0: every recording is
+  synchronised on its own).
+
+For the authors' dataset the file holds their published offsets (:data:`xrlab.analysis.paper.AUTHORS_LEVER_ARMS_M`,
+written by :func:`write_authors_calibration` when you call it). A dataset without the file is
+calibrated by xrlab on its own ``Calib_<Device>`` recordings (:func:`calibrate_dataset`; for a
+simulated dataset never the simulator's truth), and :func:`ensure_calibration` keeps that derived
+calibration in xrlab's cache folder (:func:`xrlab.config.cache_dir`), keyed on the calibration
+recordings and the xrlab source: the dataset folder is only read. :func:`write_calibration` writes
+a ``calibration.json`` into a dataset, only when called (``xrlab study --write-calibration``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from xrlab.analysis import cache
+from xrlab.analysis.paper import AUTHORS_LEVER_ARMS_M
+from xrlab.errors import FormatError, XrlabError
+from xrlab.core.rotations import pose_matrix
+
+__all__ = [
+    "CALIBRATION_FILE",
+    "DERIVED_SOURCE",
+    "DeviceExtrinsics",
+    "read_calibration",
+    "calibration_doc",
+    "write_calibration",
+    "write_authors_calibration",
+    "calibrate_dataset",
+    "ensure_calibration",
+    "calibration_inputs",
+    "calibration_path",
+    "orb_body_rotation",
+]
+
+CALIBRATION_FILE = "calibration.json"
+#: what a refused calibration file's message tells the user to do
+_FIX = "fix it or delete it to have it recomputed"
+#: the ``source`` of a calibration xrlab derived from a dataset's ``Calib_<Device>`` recordings
+DERIVED_SOURCE = "xrlab.core.calib on the dataset's Calib_<Device> recordings"
+
+
+
+@dataclass
+class DeviceExtrinsics:
+    """One device's entry of the calibration file (see the module docstring for conventions)."""
+
+    device: str
+    extrinsic: np.ndarray
+    lever_arm_translation_only_m: np.ndarray
+    time_offset_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def lever_arm_m(self):
+        """Translation of :attr:`extrinsic`: the device origin in the marker frame, metres."""
+        return self.extrinsic[:3, 3].copy()
+
+    @property
+    def translation_only(self):
+        """``[I | lever_arm_translation_only_m]``, the authors' model, as a 4x4."""
+        return pose_matrix(t=self.lever_arm_translation_only_m)
+
+    def to_dict(self):
+        return {
+            "extrinsic": np.asarray(self.extrinsic).tolist(),
+            "lever_arm_m": self.lever_arm_m.tolist(),
+            "lever_arm_translation_only_m": np.asarray(self.lever_arm_translation_only_m).tolist(),
+            "time_offset_s": float(self.time_offset_s),
+            **self.info,
+        }
+
+
+def read_calibration(path_or_root):
+    """Read ``calibration.json`` (or the one at a dataset root) -> ``(dict[device, DeviceExtrinsics], source)``.
+
+    Raises
+    ------
+    FormatError
+        Missing or unreadable file, not UTF-8, bad JSON, not the schema (an object whose ``devices``
+        maps names to entries with a finite 4x4 ``extrinsic``, a 3-vector
+        ``lever_arm_translation_only_m`` and numeric ``time_offset_s`` where given).
+    """
+    p = Path(path_or_root)
+    if p.is_dir():
+        p = p / CALIBRATION_FILE
+    if not p.exists():
+        raise FormatError(p, None, "no calibration file; run xrlab.analysis.extrinsics.calibrate_dataset(root) on a "
+                                   "simulated dataset, or write_authors_calibration(root) for the authors' one")
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}; {_FIX}") from None
+    except UnicodeDecodeError as exc:
+        raise FormatError(p, None, f"not UTF-8 text (byte {exc.start}): not a calibration file; {_FIX}") from None
+    except OSError as exc:
+        raise FormatError(p, None, f"cannot read: {exc.strerror or exc}") from None
+    return _parse_calibration(doc, p)
+
+
+def _parse_calibration(doc, p):
+    """``(extrinsics, source)`` of a calibration document (the parsed JSON of file ``p``)."""
+    if not isinstance(doc, dict) or not isinstance(doc.get("devices", {}), dict):
+        got = type(doc).__name__ if not isinstance(doc, dict) else f"'devices' a JSON {type(doc['devices']).__name__}"
+        raise FormatError(p, None, 'expected a JSON object {"source": ..., "devices": {NAME: {"extrinsic": 4x4, ...}}}, '
+                                   f"got {got}; {_FIX}")
+    out = {}
+    for dev, entry in (doc.get("devices") or {}).items():
+        try:
+            X = np.asarray(entry["extrinsic"], dtype=float)
+            t_only = np.asarray(entry.get("lever_arm_translation_only_m", X[:3, 3]), dtype=float)
+            offset = entry.get("time_offset_s", 0.0)
+            ok = (X.shape == (4, 4) and np.isfinite(X).all() and t_only.shape == (3,) and np.isfinite(t_only).all()
+                  and isinstance(offset, (int, float)) and not isinstance(offset, bool) and np.isfinite(offset))
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+            ok = False
+        if not ok:
+            raise FormatError(p, None, f"device {dev!r}: needs 'extrinsic' (a finite 4x4 list of lists), optional "
+                                       f"'lever_arm_translation_only_m' (3 numbers) and 'time_offset_s' (seconds); {_FIX}")
+        info = {k: v for k, v in entry.items()
+                if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s")}
+        out[dev] = DeviceExtrinsics(dev, X, t_only, float(offset), info)
+    return out, str(doc.get("source", ""))
+
+
+def calibration_doc(extrinsics, source):
+    """The JSON document of a calibration (``calibration.json``'s content) from ``{device: DeviceExtrinsics}``."""
+    return {"source": source, "convention": "extrinsic = T_marker_device; t_reference = t_device + time_offset_s",
+            "devices": {d: e.to_dict() for d, e in sorted(extrinsics.items())}}
+
+
+def write_calibration(root, extrinsics, source):
+    """Write ``calibration.json`` at ``root`` from ``{device: DeviceExtrinsics}``; returns its path.
+
+    This writes into the dataset folder: xrlab calls it only when asked to
+    (``xrlab study --write-calibration``); derived calibrations otherwise stay in the cache.
+    """
+    p = Path(root) / CALIBRATION_FILE
+    p.write_text(json.dumps(calibration_doc(extrinsics, source), indent=2) + "\n")
+    return p
+
+
+def write_authors_calibration(root):
+    """Write the authors' published lever arms (rotation identity) as the dataset's calibration
+    file (``<root>/calibration.json``: a write into the dataset, done only when you call it)."""
+    ext = {d: DeviceExtrinsics(d, pose_matrix(t=t), np.asarray(t, float), 0.0, {"method": "authors' grid search (published)"})
+           for d, t in AUTHORS_LEVER_ARMS_M.items() if d != "ORB3"}
+    # their gt/gt_ORB.csv already carries the RealSense lever arm: the ORB3 entry is relative to it
+    ext["ORB3"] = DeviceExtrinsics("ORB3", np.eye(4), np.zeros(3), 0.0,
+                                   {"method": "identity relative to gt_ORB.csv",
+                                    "published_lever_arm_m": list(AUTHORS_LEVER_ARMS_M["ORB3"])})
+    return write_calibration(root, ext, "authors' published offsets (reference-testbed.md 3.6)")
+
+
+def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
+    """Full and translation-only calibration of one Calib_<Device> recording (module level: picklable)."""
+    from xrlab import io
+    from xrlab.core.calib import calibrate
+
+    ref = io.read(gt_path, format="vicon")
+    dev = io.read(dev_path, format=dev_format)
+    if dev.frame == "unity":
+        dev = dev.in_frame("arkit")
+    from xrlab.errors import SyncError
+
+    offset_start = "data-driven estimate (xrlab.core.offset), refined"
+    try:
+        # the recording is UDP-synchronised: a residual offset is milliseconds, so search +-0.5 s
+        # (a periodic calibration motion makes an unbounded search ambiguous)
+        full = calibrate(ref, dev, rotation=True, time_offset="estimate", offset_kwargs={"max_offset": 0.5})
+    except SyncError as exc:
+        # too little rotation for the angular-speed correlation (a short or gentle run): the
+        # recording is UDP-synchronised, so start from 0 and let the least squares refine it
+        full = calibrate(ref, dev, rotation=True, time_offset=0.0, refine_time_offset=True)
+        offset_start = f"0 (UDP-synchronised recording), refined; the data-driven start failed: {exc}"
+    t_only = calibrate(ref, dev, rotation=False, time_offset=full.time_offset_s)
+    info = {
+        "method": "xrlab.core.calib.calibrate (hand-eye + robust least squares) on " + Path(rec_path).parent.name,
+        "time_offset_start": offset_start,
+        "rotation_deg": float(full.rotation_deg),
+        "residual_rmse_m": float(full.residual_rmse_m),
+        "n_pairs": int(full.n_pairs),
+        "recording_time_offset_s": float(full.time_offset_s),
+        "translation_only_residual_rmse_m": float(t_only.residual_rmse_m),
+    }
+    return DeviceExtrinsics(device, np.asarray(full.extrinsic), np.asarray(t_only.extrinsic)[:3, 3], 0.0, info)
+
+
+def calibrate_dataset(root, *, executor=None, progress=True):
+    """Calibrate every device that has a ``Calib_<Device>`` recording (nothing is written: see
+    :func:`ensure_calibration` for the cached result, :func:`write_calibration` to write it).
+
+    The time offset is estimated per calibration recording (and recorded in the entry as
+    ``recording_time_offset_s``) but not carried over: each recording is synchronised on its own,
+    so the file's ``time_offset_s`` is 0.
+
+    ORB3 has no calibration recording of its own; its ground truth is ``gt/gt_ORB.csv``, which
+    already carries the RealSense lever arm on the AVP's markers (translation only). The rotation
+    between that frame and ORB-SLAM3's body frame matters for the relative-pose RPE of the
+    ``sound`` way, so it is solved here from the scenario recordings pooled (the RealSense is
+    rigid on the AVP, and the pooled motions turn about every axis): a hand-eye rotation
+    (:func:`orb_body_rotation`), stored as the ORB3 entry's ``extrinsic`` = ``[R | 0]`` relative
+    to ``gt_ORB.csv``.
+
+    Returns
+    -------
+    dict[str, DeviceExtrinsics]
+    """
+    from xrlab.io import discover
+
+    found = discover(root)
+    recs = [r for r in found if r.kind == "calibration"]
+    if not recs:
+        raise XrlabError(f"{root}: no Calib_<Device> recordings to calibrate from")
+    jobs = []
+    for r in recs:
+        dev = r.device or (r.devices[0] if r.devices else None)
+        if dev is None or dev not in r.device_files or dev not in r.gt_files:
+            raise XrlabError(f"{r.path}: calibration recording lacks a device log or its Vicon file")
+        jobs.append((str(r.path), dev, str(r.gt_files[dev]), str(r.device_files[dev]), r.device_format(dev)))
+    from xrlab.analysis.jobs import map_jobs
+
+    results = map_jobs(_calibrate_one, jobs, executor=executor, progress=progress, desc="calibrating")
+    ext = {e.device: e for e in results}
+    scen = [r for r in found if r.kind == "scenario" and "ORB3" in r.device_files and "ORB3" in r.gt_files]
+    if scen:
+        R, info = orb_body_rotation([(r.gt_files["ORB3"], r.device_files["ORB3"]) for r in scen])
+        # the file travels with the dataset: name the skipped logs relative to its root
+        info["skipped"] = [[_relative(p, root), msg] for p, msg in info["skipped"]]
+        X = np.eye(4)
+        X[:3, :3] = R
+        ext["ORB3"] = DeviceExtrinsics("ORB3", X, np.zeros(3), 0.0, info)
+    return ext
+
+
+def _relative(path, root):
+    try:
+        return Path(path).relative_to(root).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def orb_body_rotation(pairs, *, max_diff=0.02, per_recording=120):
+    """Hand-eye rotation of ORB-SLAM3's body frame in the ``gt_ORB.csv`` frame, pooled over recordings.
+
+    Parameters
+    ----------
+    pairs : list of (gt_path, orb_traj_path)
+    max_diff : float
+        Nearest-time association tolerance, seconds.
+    per_recording : int
+        Key frames per recording for the relative rotations.
+
+    Returns
+    -------
+    R : ndarray (3, 3)
+    info : dict
+        ``method``, ``n_relative_rotations``, ``rms_deg`` (fit residual), ``recordings`` (used),
+        ``skipped`` (``[orb_traj_path, reason]`` of the pairs that could not be associated).
+    """
+    from xrlab import io
+    from xrlab.core.calib.closed_form import hand_eye_rotation, relative_rotation_vectors
+    from xrlab.core.associate import associate
+
+    alphas, betas, skipped = [], [], []
+    for gt_path, orb_path in pairs:
+        ref = io.read(gt_path, format="tum")
+        est = io.read(orb_path, format="tum")
+        try:
+            r, e = associate(ref, est, max_diff=max_diff)
+        except XrlabError as exc:
+            skipped.append([str(orb_path), str(exc)])
+            continue
+        a, b = relative_rotation_vectors(r.rotation_matrices(), e.rotation_matrices(), n_keyframes=per_recording)
+        alphas.append(a)
+        betas.append(b)
+    if not alphas or sum(len(a) for a in alphas) < 3:
+        why = "; ".join(f"{p}: {msg}" for p, msg in skipped)
+        raise XrlabError("too few ORB3 relative rotations to solve its body rotation"
+                         + (f" (skipped: {why})" if why else ""))
+    R, rms = hand_eye_rotation(np.concatenate(alphas), np.concatenate(betas))
+    return R, {"method": "hand-eye rotation (Park) pooled over the scenario recordings; translation is in gt_ORB.csv",
+               "n_relative_rotations": int(sum(len(a) for a in alphas)), "rms_deg": float(np.degrees(rms)),
+               "recordings": len(alphas), "skipped": skipped}
+
+
+def calibration_inputs(root):
+    """The files :func:`calibrate_dataset` reads (the ``Calib_<Device>`` recordings' logs and the
+    scenario recordings' ORB3 files), sorted: what a derived calibration is keyed on."""
+    from xrlab.io import discover
+
+    files = set()
+    for r in discover(root):
+        if r.kind == "calibration":
+            files.update(r.gt_files.values())
+            files.update(r.device_files.values())
+        elif r.kind == "scenario" and "ORB3" in r.device_files and "ORB3" in r.gt_files:
+            files.update((r.gt_files["ORB3"], r.device_files["ORB3"]))
+    return sorted(files)
+
+
+def _derived_entry(root, work):
+    root = Path(root).resolve()
+    path = cache.entry_path("calibration", {"root": str(root)}, ".json", work=work)
+    stamp = {"format": cache.FORMAT, "root": str(root), "inputs": cache.files_fingerprint(calibration_inputs(root), root),
+             "code": cache.package_hash()}
+    return path, stamp
+
+
+def calibration_path(root, *, work=None):
+    """The file :func:`ensure_calibration` reads: the dataset's ``calibration.json`` when it has
+    one, else the cache entry of its derived calibration (which may not exist yet)."""
+    own = Path(root) / CALIBRATION_FILE
+    return own if own.exists() else _derived_entry(root, work)[0]
+
+
+def ensure_calibration(root, *, executor=None, progress=True, work=None):
+    """The dataset's calibration -> ``(dict[device, DeviceExtrinsics], source)``.
+
+    The dataset's own ``calibration.json`` when it has one (the authors' published offsets, or
+    one you wrote); otherwise xrlab's calibration of its ``Calib_<Device>`` recordings
+    (:func:`calibrate_dataset`), kept in the cache folder (``work``, else
+    :func:`xrlab.config.cache_dir`) and recomputed when the calibration recordings (paths, sizes,
+    modification times) or the xrlab source change, or when the entry cannot be read. The
+    dataset folder is never written; an unwritable cache folder gives one
+    :class:`~xrlab.analysis.cache.CacheWarning` and the calibration is returned uncached.
+    """
+    own = Path(root) / CALIBRATION_FILE
+    if own.exists():
+        return read_calibration(own)
+    path, stamp = _derived_entry(root, work)
+    doc, _reason = cache.load_json(path, stamp)
+    if doc is not None:
+        try:
+            return _parse_calibration(doc, path)
+        except FormatError:
+            pass  # a damaged entry with a valid stamp: recompute, never trust
+    ext = calibrate_dataset(root, executor=executor, progress=progress)
+    cache.save_json(path, calibration_doc(ext, DERIVED_SOURCE), stamp)
+    return _parse_calibration(calibration_doc(ext, DERIVED_SOURCE), path)

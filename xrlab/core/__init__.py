@@ -1,0 +1,20 @@
+"""The measuring core: numpy and scipy only, no pandas, no progress bars, no files.
+
+Conventions everywhere: positions in metres, time in seconds, quaternions ``[qw, qx, qy, qz]``
+(Hamilton, unit), poses ``T_world_body`` (4x4, body to world), clock offsets
+``t_reference = t_device + offset_s``, and arguments in the order ``(ref, est, *, options)``.
+
+Modules, from the bottom up (a module imports only those above it in this list):
+
+- :mod:`~xrlab.core.checks` -- argument validation (:class:`xrlab.errors.ArgumentError`);
+- :mod:`~xrlab.core.rotations` -- quaternions, rotation matrices, slerp, nearest rotation;
+- :mod:`~xrlab.core.frames` -- coordinate conventions (ARKit, Unity, ...), handedness;
+- :mod:`~xrlab.core.trajectory` -- :class:`~xrlab.core.trajectory.Trajectory`, the frozen pose series;
+- :mod:`~xrlab.core.associate` -- timestamp association (evo's rule) and its report;
+- :mod:`~xrlab.core.align` -- Umeyama/Horn alignment, mirror checks, piecewise alignment;
+- :mod:`~xrlab.core.offset` -- data-driven clock offsets (angular-speed cross-correlation);
+- :mod:`~xrlab.core.metrics` -- APE and RPE (evo to 1e-9) and their statistics;
+- :mod:`~xrlab.core.drift` -- KITTI segment drift and rpg sub-trajectory drift;
+- :mod:`~xrlab.core.xr_measures` -- jitter, tracking loss, latency, drift rate;
+- :mod:`~xrlab.core.calib` -- hand-eye calibration (closed form, robust solve, the authors' grid).
+"""

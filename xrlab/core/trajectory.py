@@ -1,0 +1,369 @@
+"""The trajectory type: timestamped 6-DoF poses on a named clock, in a named frame convention.
+
+Units and conventions: timestamps float64 seconds, strictly increasing; positions metres,
+``(N, 3)``; orientations unit quaternions ``x y z w`` ``(N, 4)`` giving the body's rotation in
+the world (``v_world = R v_body + p``). Arrays are read-only: every operation returns a new
+Trajectory, so no function can change its caller's data behind its back (evo's in-place
+mutation is a known source of bugs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from xrlab.core import frames as _frames
+from xrlab.core import checks
+from xrlab.errors import ArgumentError, XrlabError
+from xrlab.core.rotations import matrix_from_quat, poses_from_pq, quat_from_matrix, quat_slerp
+
+__all__ = ["Trajectory", "QUAT_NORM_TOLERANCE", "REPEATED_TIMESTAMPS_KEY", "FILE_ORDER_KEY"]
+
+#: quaternions whose norm differs from 1 by at most this are renormalised; beyond it, refused
+QUAT_NORM_TOLERANCE = 1e-2
+
+#: ``meta`` key that lets a trajectory hold the same pose (and timestamp) twice. The
+#: nearest-time association (:mod:`xrlab.core.associate`) is not one-to-one (evo's isn't
+#: either): two poses of the shorter trajectory can pick the same pose of the longer one.
+REPEATED_TIMESTAMPS_KEY = "allow_repeated_timestamps"
+
+#: ``meta`` key of a trajectory whose poses are in the order of its file, as evo reads them
+#: (``time_order="file"`` in :mod:`xrlab.io`, for ``xrlab ape``/``rpe``'s evo semantics): its
+#: timestamps may go back. Only the nearest-time association and the metrics take such a
+#: trajectory; interpolation refuses it. Nothing else in xrlab builds one.
+FILE_ORDER_KEY = "file_order"
+
+
+def readonly_copy(a):
+    """A private, C-contiguous, read-only float64 copy of ``a``.
+
+    Always a copy: the containers (:class:`Trajectory`, :class:`~xrlab.io.imu.ImuSeries`...)
+    never alias, or freeze, their caller's arrays.
+    """
+    a = np.array(a, dtype=np.float64, order="C", copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """Timestamped poses of one body.
+
+    Parameters
+    ----------
+    timestamps : array_like (N,)
+        Seconds, float64, strictly increasing, on the clock named in ``meta["clock"]`` if set.
+    positions : array_like (N, 3)
+        Metres.
+    orientations : array_like (N, 4)
+        Quaternions ``x y z w``. Norms within ``QUAT_NORM_TOLERANCE`` of 1 are renormalised;
+        others raise (a zero or garbage quaternion is a data error, not something to fix).
+    name : str
+        Label used in tables and plots (e.g. the device id ``"MQ3"``).
+    frame : str
+        Frame convention, one of :data:`xrlab.core.frames.FRAMES` or ``"unknown"``.
+    meta : dict
+        Free-form provenance (source file, clock, load report...). Not used by the maths,
+        except ``meta["allow_repeated_timestamps"] = True``, set by the nearest-time
+        association when it pairs one pose twice, which relaxes the timestamps to
+        non-decreasing, and ``meta["file_order"] = True`` (:data:`FILE_ORDER_KEY`), which
+        lifts the order check for evo-semantics scoring of an unsorted file.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(3) * 0.01
+    >>> tr = Trajectory(t, np.zeros((3, 3)), np.tile([0, 0, 0, 1.0], (3, 1)), name="demo")
+    >>> len(tr), tr.duration
+    (3, 0.02)
+    """
+
+    timestamps: np.ndarray
+    positions: np.ndarray
+    orientations: np.ndarray
+    name: str = ""
+    frame: str = "unknown"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        try:
+            t = np.asarray(self.timestamps, dtype=np.float64).reshape(-1)
+            p = np.asarray(self.positions, dtype=np.float64)
+            q = np.asarray(self.orientations, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ArgumentError(f"Trajectory {self.name!r}", "timestamps (N,), positions (N, 3) and orientations "
+                                                             f"(N, 4) must be numeric arrays ({exc})") from None
+        n = len(t)
+        if p.shape != (n, 3):
+            raise XrlabError(f"trajectory {self.name!r}: positions must be ({n}, 3), got {p.shape}")
+        if q.shape != (n, 4):
+            raise XrlabError(f"trajectory {self.name!r}: orientations must be ({n}, 4) x y z w, got {q.shape}")
+        for label, a in (("timestamps", t), ("positions", p), ("orientations", q)):
+            bad = ~np.isfinite(a).reshape(n, -1).all(axis=1) if n else np.zeros(0, bool)
+            if bad.any():
+                raise XrlabError(
+                    f"trajectory {self.name!r}: {int(bad.sum())} non-finite {label} (first at index "
+                    f"{int(np.argmax(bad))}); drop or interpolate them when reading"
+                )
+        if n > 1 and not (self.meta or {}).get(FILE_ORDER_KEY):
+            dt = np.diff(t)
+            # an associated trajectory may hold one pose twice (nearest-time matching is not
+            # one-to-one); it says so in meta, and then only non-decreasing time is required
+            ok = dt >= 0 if (self.meta or {}).get(REPEATED_TIMESTAMPS_KEY) else dt > 0
+            if not np.all(ok):
+                k = int(np.argmax(~ok))
+                raise XrlabError(
+                    f"trajectory {self.name!r}: timestamps must be strictly increasing; t[{k}]={t[k]!r} "
+                    f">= t[{k + 1}]={t[k + 1]!r} (readers sort and drop duplicates by policy)"
+                )
+        norms = np.linalg.norm(q, axis=1)
+        off = np.abs(norms - 1.0)
+        if n and off.max() > QUAT_NORM_TOLERANCE:
+            k = int(np.argmax(off))
+            raise XrlabError(
+                f"trajectory {self.name!r}: quaternion {k} has norm {norms[k]:.6g}, more than "
+                f"{QUAT_NORM_TOLERANCE} from 1; check the column order (x y z w) and units"
+            )
+        # renormalise, but leave quaternions that are unit to a few ulp untouched, so that
+        # replace() and slicing never perturb orientations that are already normalised
+        if n:
+            renorm = off > 4 * np.finfo(float).eps
+            if renorm.any():  # (skipping the no-op saves two (N, 4) temporaries)
+                q = np.where(renorm[:, None], q / norms[:, None], q)
+        _frames.handedness(self.frame)  # validates the name
+        object.__setattr__(self, "timestamps", readonly_copy(t))
+        object.__setattr__(self, "positions", readonly_copy(p))
+        object.__setattr__(self, "orientations", readonly_copy(q))
+        object.__setattr__(self, "meta", dict(self.meta))
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_poses(cls, timestamps, poses, **kw):
+        """Build from ``(N, 4, 4)`` homogeneous poses."""
+        poses = np.asarray(poses, dtype=np.float64)
+        return cls(timestamps, poses[:, :3, 3], quat_from_matrix(poses[:, :3, :3]) if len(poses) else np.zeros((0, 4)), **kw)
+
+    @classmethod
+    def from_dataframe(cls, df, *, name="", frame="unknown", meta=None):
+        """Build from a DataFrame with columns ``t x y z qx qy qz qw`` (the :meth:`to_dataframe` layout)."""
+        cols = ["t", "x", "y", "z", "qx", "qy", "qz", "qw"]
+        missing = [c for c in cols if c not in df.columns]
+        if missing:
+            raise XrlabError(f"DataFrame lacks columns {missing}; expected {cols}")
+        a = df[cols].to_numpy(dtype=np.float64)
+        return cls(a[:, 0], a[:, 1:4], a[:, 4:8], name=name, frame=frame, meta=meta or {})
+
+    def replace(self, **changes):
+        """A copy with some fields replaced (``timestamps``, ``positions``, ``name``...)."""
+        kw = dict(timestamps=self.timestamps, positions=self.positions, orientations=self.orientations,
+                  name=self.name, frame=self.frame, meta=self.meta)
+        kw.update(changes)
+        return Trajectory(**kw)
+
+    # ---------------------------------------------------------------- basic views
+    def __len__(self):
+        return len(self.timestamps)
+
+    def __getitem__(self, index):
+        """Slice, integer-array or boolean-mask selection (an int gives a 1-pose trajectory)."""
+        if isinstance(index, (int, np.integer)):
+            n = len(self)
+            if not -n <= index < n:
+                raise IndexError(f"pose index {index} out of range for {n} poses")
+            index = slice(index % n, index % n + 1)
+        try:
+            t, p, q = self.timestamps[index], self.positions[index], self.orientations[index]
+        except (IndexError, TypeError) as exc:
+            raise ArgumentError("index", f"a Trajectory takes an int, a slice, an integer array or a boolean "
+                                         f"mask of {len(self)}; got {index!r} ({exc})") from None
+        return self.replace(timestamps=t, positions=p, orientations=q)
+
+    def __repr__(self):
+        span = f"{self.timestamps[0]:.3f}..{self.timestamps[-1]:.3f} s" if len(self) else "empty"
+        return f"Trajectory({self.name!r}, n={len(self)}, {span}, frame={self.frame!r})"
+
+    @property
+    def t(self):
+        """Alias of :attr:`timestamps` (s)."""
+        return self.timestamps
+
+    @property
+    def p(self):
+        """Alias of :attr:`positions` (m)."""
+        return self.positions
+
+    @property
+    def q(self):
+        """Alias of :attr:`orientations` (x y z w)."""
+        return self.orientations
+
+    @property
+    def duration(self):
+        """Last minus first timestamp, seconds (0 for fewer than two poses)."""
+        return float(self.timestamps[-1] - self.timestamps[0]) if len(self) > 1 else 0.0
+
+    def rotation_matrices(self):
+        """``(N, 3, 3)`` body-to-world rotation matrices."""
+        return matrix_from_quat(self.orientations)
+
+    def poses(self):
+        """``(N, 4, 4)`` homogeneous body-to-world poses."""
+        return poses_from_pq(self.positions, self.orientations)
+
+    def to_dataframe(self):
+        """A DataFrame with columns ``t x y z qx qy qz qw`` (s, m, unit quaternion)."""
+        import pandas as pd
+
+        a = np.column_stack([self.timestamps, self.positions, self.orientations])
+        return pd.DataFrame(a, columns=["t", "x", "y", "z", "qx", "qy", "qz", "qw"])
+
+    # ---------------------------------------------------------------- geometry
+    def step_lengths(self):
+        """``(N-1,)`` distances between consecutive positions, metres."""
+        return np.linalg.norm(np.diff(self.positions, axis=0), axis=1)
+
+    def distances(self):
+        """``(N,)`` cumulative path length from the first pose, metres (starts at 0)."""
+        d = np.zeros(len(self))
+        if len(self) > 1:
+            np.cumsum(self.step_lengths(), out=d[1:])
+        return d
+
+    def path_length(self):
+        """Total path length, metres."""
+        return float(self.step_lengths().sum()) if len(self) > 1 else 0.0
+
+    def speeds(self):
+        """``(N-1,)`` speed of each step ``i -> i+1``, m/s."""
+        return self.step_lengths() / np.diff(self.timestamps)
+
+    def angular_speeds(self):
+        """``(N-1,)`` rotation rate of each step ``i -> i+1``, rad/s (frame independent)."""
+        from xrlab.core.rotations import quat_angle_between
+
+        q = self.orientations
+        return quat_angle_between(q[:-1], q[1:]) / np.diff(self.timestamps)
+
+    def transform(self, T, *, right=False, scale=1.0):
+        """Apply a rigid (or similarity) transform to every pose.
+
+        ``right=False`` (default): ``T_i' = T @ S(scale) T_i``, i.e. ``p' = R (scale p) + t`` and
+        ``R_i' = R R_i`` -- a change of the world frame. ``right=True``: ``T_i' = T_i @ T``, a change
+        of the body frame (e.g. from the marker rigid body to the device centre).
+        """
+        from xrlab.core.rotations import quat_multiply
+
+        try:
+            T = np.asarray(T, dtype=np.float64)
+        except (TypeError, ValueError):
+            T = np.zeros(0)
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            raise ArgumentError("T", f"must be a finite 4x4 homogeneous transform, got shape {T.shape}")
+        scale = checks.number(scale, "scale", low=0, low_open=True)
+        R, t = T[:3, :3], T[:3, 3]
+        if not len(self):
+            return self.replace()
+        # orientations are composed as quaternions (R R_i <-> q_T q_i): the same rotations as the
+        # matrix product to rounding, ~10x faster than converting N matrices back to quaternions
+        qT = quat_from_matrix(R)
+        if right:
+            if scale != 1.0:
+                raise XrlabError("scale applies to world (left) transforms only")
+            p = self.positions + np.einsum("nij,j->ni", self.rotation_matrices(), t)
+            qn = quat_multiply(self.orientations, qT)
+        else:
+            p = scale * self.positions @ R.T + t
+            qn = quat_multiply(qT, self.orientations)
+        qn = np.where(qn[:, 3:4] < 0, -qn, qn)  # w >= 0, as quat_from_matrix returns
+        return self.replace(positions=p, orientations=qn)
+
+    def shifted(self, dt):
+        """A copy with ``dt`` seconds added to every timestamp."""
+        return self.replace(timestamps=self.timestamps + float(dt))
+
+    def in_frame(self, frame):
+        """The same motion expressed in another convention (see :mod:`xrlab.core.frames`)."""
+        p, R = _frames.convert_pq(self.positions, self.rotation_matrices(), self.frame, frame)
+        return self.replace(positions=p, orientations=quat_from_matrix(R) if len(self) else self.orientations, frame=frame)
+
+    def crop(self, t_start=None, t_end=None):
+        """Poses with ``t_start <= t <= t_end`` (inclusive; None means unbounded)."""
+        m = np.ones(len(self), bool)
+        if t_start is not None:
+            m &= self.timestamps >= t_start
+        if t_end is not None:
+            m &= self.timestamps <= t_end
+        return self[m]
+
+    # ---------------------------------------------------------------- interpolation
+    def interpolation_mask(self, times, *, max_gap=None):
+        """Which ``times`` (s) can be interpolated: inside ``[t_0, t_N-1]`` and, if ``max_gap``
+        (s) is given, between two samples at most ``max_gap`` apart (exact sample times always)."""
+        times = np.asarray(times, dtype=np.float64)
+        if len(self.timestamps) == 0:
+            return np.zeros(times.shape, bool)
+        return self._mask_at(times, self._insertion(times), max_gap)
+
+    def _insertion(self, times):
+        """``searchsorted(t, times, "left")``: the one search that both :meth:`_mask_at` and
+        :meth:`_resample_at` use (computed once per call of :meth:`interpolate`)."""
+        if self.meta.get(FILE_ORDER_KEY) and np.any(np.diff(self.timestamps) < 0):
+            raise XrlabError(f"trajectory {self.name!r} is in file order with times going back "
+                             "(read with time_order='file'): it cannot be interpolated; read it with "
+                             "time_order='sort'")
+        return np.searchsorted(self.timestamps, times, side="left")
+
+    def _mask_at(self, times, k, max_gap):
+        # interpolation_mask for a non-empty trajectory, given k = self._insertion(times)
+        t = self.timestamps
+        ok = (times >= t[0]) & (times <= t[-1])
+        if max_gap is not None and len(t) > 1:
+            j = np.clip(k, 1, len(t) - 1)
+            exact = t[np.clip(k, 0, len(t) - 1)] == times
+            ok &= (t[j] - t[j - 1] <= max_gap) | exact
+        return ok
+
+    def _resample_at(self, times, k, meta=None):
+        # the poses at valid ``times`` (1-D), given k = self._insertion(times); ``meta`` (default:
+        # this trajectory's) goes straight to the result, saving a replace() afterwards
+        t = self.timestamps
+        meta = self.meta if meta is None else meta
+        if len(t) == 1:
+            return self.replace(timestamps=times, positions=np.repeat(self.positions, len(times), 0),
+                                orientations=np.repeat(self.orientations, len(times), 0), meta=meta)
+        j = np.clip(k, 1, len(t) - 1)
+        i = j - 1
+        frac = np.clip((times - t[i]) / (t[j] - t[i]), 0.0, 1.0)
+        p = self.positions[i] + frac[:, None] * (self.positions[j] - self.positions[i])
+        q = quat_slerp(self.orientations[i], self.orientations[j], frac)
+        # at a sample time return the sample itself, bit for bit (lerp/slerp are off by an ulp)
+        k = np.clip(k, 0, len(t) - 1)
+        exact = t[k] == times
+        p[exact] = self.positions[k[exact]]
+        q[exact] = self.orientations[k[exact]]
+        return self.replace(timestamps=times, positions=p, orientations=q, meta=meta)
+
+    def interpolate(self, times, *, max_gap=None):
+        """Poses at ``times`` (s): positions by linear interpolation, orientations by slerp.
+
+        Never extrapolates: every time must lie within the trajectory and, with ``max_gap`` (s),
+        not inside a gap between samples longer than that. Use :meth:`interpolation_mask` to
+        select valid times first.
+
+        Raises
+        ------
+        XrlabError
+            If any time cannot be interpolated.
+        """
+        times = np.asarray(times, dtype=np.float64).reshape(-1)
+        k = self._insertion(times)
+        ok = self._mask_at(times, k, max_gap) if len(self.timestamps) else np.zeros(times.shape, bool)
+        if not ok.all():
+            k = int(np.argmax(~ok))
+            raise XrlabError(
+                f"trajectory {self.name!r}: cannot interpolate at t={times[k]!r} ({int((~ok).sum())} of "
+                f"{len(times)} times are outside {self.timestamps[0]!r}..{self.timestamps[-1]!r} or in a gap "
+                f"> max_gap={max_gap}); select them with interpolation_mask()"
+            )
+        return self._resample_at(times, k)
