@@ -88,7 +88,7 @@ def _ledger(**kw):
 
 
 def test_every_overall_table_row_is_by_construction():
-    run = paper.overall_table()[["device", "metric", "value_cm", "pct_of_avp"]]
+    run = paper.overall_cm()[["device", "metric", "value_cm", "pct_of_avp"]]
     led = claims.add_overall(_ledger(), run)
     df = led.frame()
     assert len(df) >= 30

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab.analysis import paper
+from xrlab.analysis import paper, study
 from xrlab.errors import XrlabError
 
 
@@ -27,25 +27,25 @@ def test_per_scenario_shape_and_keys():
 def test_overall_is_the_mean_of_the_per_scenario_means():
     # the notebook's overall table is the unweighted mean of the 16 per-scenario means
     mean = _overall_from_per_scenario()
-    nb = paper.overall_table(variant="notebook")
+    nb = paper.overall_cm(variant="notebook")
     merged = nb.merge(mean, on=["device", "metric"], suffixes=("_table", "_mean"))
     assert len(merged) == 12
     np.testing.assert_allclose(merged.value_cm_table, merged.value_cm_mean, atol=0.006)
     # the paper's ORB3 row is the one that does not follow from the per-scenario table
-    pap = paper.overall_table().set_index(["device", "metric"]).value_cm
+    pap = paper.overall_cm().set_index(["device", "metric"]).value_cm
     assert pap["ORB3", "RPE"] == 1.57 and pap["ORB3", "APE"] == 6.71
     assert abs(mean.set_index(["device", "metric"]).value_cm["ORB3", "RPE"] - 1.57) > 0.03
 
 
 def test_printed_percentages_follow_from_unrounded_means():
     pct = paper.percent_of_avp(_overall_from_per_scenario())
-    nb = paper.overall_table(variant="notebook")
+    nb = paper.overall_cm(variant="notebook")
     merged = nb.merge(pct, on=["device", "metric"], suffixes=("_printed", "_computed"))
     np.testing.assert_allclose(merged.pct_of_avp_printed, merged.pct_of_avp_computed, atol=0.6)
 
 
 def test_overall_wide_layout_matches_the_paper_table():
-    w = paper.overall_table(wide=True).set_index("device")
+    w = paper.overall_cm(wide=True).set_index("device")
     assert list(w.columns) == ["RPE_cm", "RPE_pct_of_avp", "APE_cm", "APE_pct_of_avp"]
     assert w.loc["HL2"].tolist() == [1.43, 278.1, 9.11, 251.5]
     assert w.loc["AVP", "RPE_pct_of_avp"] == 100.0
@@ -83,7 +83,7 @@ def test_quoted_changes_match_the_per_scenario_table_and_their_own_percentages()
 
 def test_quoted_counts_are_reproduced_by_effect_counts():
     ps = paper.per_scenario_table()
-    got = pd.concat([paper.effect_counts(ps, "pace"), paper.effect_counts(ps, "environment")])
+    got = pd.concat([study.effect_counts(ps, "pace"), study.effect_counts(ps, "environment")])
     want = paper.quoted_counts()
     merged = want.merge(got, on=["factor", "metric"], suffixes=("_quoted", "_counted"))
     assert len(merged) == 4
@@ -94,10 +94,10 @@ def test_quoted_counts_are_reproduced_by_effect_counts():
 def test_effect_counts_skips_missing_cells():
     ps = paper.per_scenario_table()
     ps = ps[~((ps.device == "AVP") & (ps.scenario == "R-FL-75"))]
-    got = paper.effect_counts(ps, "pace").set_index("metric")
+    got = study.effect_counts(ps, "pace").set_index("metric")
     assert got.loc["RPE", "n_cells"] == 47
     with pytest.raises(XrlabError):
-        paper.effect_counts(ps, "speed")
+        study.effect_counts(ps, "speed")
 
 
 def test_percent_of_avp_groups_and_errors():
@@ -113,7 +113,7 @@ def test_percent_of_avp_groups_and_errors():
 
 
 def test_compare_with_paper_outer_joins():
-    run = paper.overall_table()[["device", "metric", "value_cm"]].copy()
+    run = paper.overall_cm()[["device", "metric", "value_cm"]].copy()
     run["value_cm"] *= 2
     run = run[run.device != "ORB3"]
     cmp = paper.compare_with_paper(run)
@@ -165,7 +165,7 @@ def test_tolerances_correlations_and_case_study():
     assert tol.loc["AR", "drift_mm"] == pytest.approx(3.2)
     # sec. 7: all five XR devices' mean RPE is within the VR tolerance and above the AR one;
     # the ORB3 baseline (1.57 cm) is just outside the VR tolerance (1.56 cm)
-    rpe_m = paper.overall_table().query("metric == 'RPE'").set_index("device").value_cm / 100
+    rpe_m = paper.overall_cm().query("metric == 'RPE'").set_index("device").value_cm / 100
     xr = rpe_m.drop("ORB3")
     assert (xr < paper.VR_TOLERANCE_M).all() and (xr > paper.AR_TOLERANCE_M).all()
     assert rpe_m["ORB3"] > paper.VR_TOLERANCE_M

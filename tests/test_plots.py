@@ -157,7 +157,7 @@ def test_trajectory_error_plot_accepts_a_trajectory():
 
 
 def test_tolerance_plot_uses_the_paper_thresholds():
-    fig = _check(plots.tolerance_plot(paper.overall_table()))
+    fig = _check(plots.tolerance_plot(paper.overall_cm()))
     ax = fig.axes[0]
     ys = sorted(line.get_ydata()[0] for line in ax.get_lines())
     assert ys == pytest.approx([0.32, 1.56])
@@ -166,7 +166,7 @@ def test_tolerance_plot_uses_the_paper_thresholds():
 
 
 def test_savefig(tmp_path):
-    fig = plots.tolerance_plot(paper.overall_table())
+    fig = plots.tolerance_plot(paper.overall_cm())
     out = plots.savefig(fig, tmp_path / "sub" / "tol")
     assert out == tmp_path / "sub" / "tol.png"
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

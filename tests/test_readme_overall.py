@@ -1,6 +1,6 @@
 """The README's overall table ("The paper's overall table, and this run"), held to its digits.
 
-The paper's columns must be :func:`xrlab.analysis.paper.overall_table` (fast). The "this run" columns
+The paper's columns must be :func:`xrlab.analysis.paper.overall_cm` (fast). The "this run" columns
 are notebook 04's ``study.overall_table(load_or_score(root), way="authors", statistic="mean")``
 on the default dataset, seed 0: generated here once (and again only when the simulator
 changes, :func:`xrlab.sim.generate.marked_current`) into ``build/readme-default`` and scored
@@ -40,7 +40,7 @@ def _pct(cell):
 
 
 def test_readme_paper_columns_are_the_papers():
-    pap = paper.overall_table().set_index(["device", "metric"])
+    pap = paper.overall_cm().set_index(["device", "metric"])
     for dev, r in _rows().items():
         for m in ("RPE", "APE"):
             assert_printed(pap.loc[(dev, m), "value_cm"], numbers(r[f"{m} paper (cm)"])[0], f"paper {dev} {m} (cm)")

@@ -92,14 +92,14 @@ def test_every_file_reads_with_the_io_readers(small):
 
 def test_unity_logs_are_left_handed_and_convert_back(small):
     """A Unity log mirrored z -> -z is a rigid motion of the true device trajectory."""
-    from xrlab.sim.fit import authors_ground_truth, authors_right_handed
+    from xrlab.analysis import study
+    from xrlab.analysis.extrinsics import authors_extrinsics
     from xrlab.core.associate import associate
     from xrlab.core.rotations import umeyama
 
     r = next(r for r in io.discover(small) if r.name == "S1_Rotation_Featurerich_50")
     for dev in ("MQ3", "AVP"):
-        ref = authors_ground_truth(io.read(r.gt_files[dev]), dev)
-        est = authors_right_handed(io.read(r.device_files[dev]))
+        ref, est = study.prepare_pair(study.read_device(r, dev), dev, authors_extrinsics(), study.AUTHORS)
         a, b = associate(ref, est, max_diff=0.05)
         R, t, _ = umeyama(b.positions, a.positions)
         assert np.linalg.det(R) > 0.999

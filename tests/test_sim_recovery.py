@@ -59,22 +59,26 @@ def test_error_levels_follow_the_profile():
     """At the default 60 s the per-scenario errors are of the paper's size, and the two fitted
     scales act on what they should (jitter -> RPE, drift -> APE)."""
     from xrlab.analysis import paper
-    from xrlab.sim.fit import score_recording
+    from xrlab.sim.fit import score_simulated
     from xrlab.sim.profiles import load_profiles
     from xrlab.sim.testbed import simulate_recording
 
+    def means(rec):
+        s = score_simulated([rec]).scores
+        return s[s.statistic == "mean"].set_index(["device", "metric"]).value_m
+
     spec = _spec("S2_Side_Featurerich_50")
-    base = {r["device"]: r for r in score_recording(simulate_recording(spec, seed=0, sensors=False))}
+    base = means(simulate_recording(spec, seed=0, sensors=False))
     ps = paper.per_scenario_table()
     for dev in ("AVP", "HL2", "ML2"):
-        for metric, key in (("RPE", "rpe_mean_m"), ("APE", "ape_mean_m")):
+        for metric in ("RPE", "APE"):
             ref = ps[(ps.device == dev) & (ps.scenario == "S-FR-50") & (ps.metric == metric)].value_cm.item()
-            assert 0.5 < 100 * base[dev][key] / ref < 2.0, (dev, metric)
+            assert 0.5 < 100 * base[(dev, metric)] / ref < 2.0, (dev, metric)
     prof = load_profiles()
     prof["AVP"]["jitter"] *= 2
     prof["HL2"]["drift"] *= 2
-    mod = {r["device"]: r for r in score_recording(simulate_recording(spec, seed=0, sensors=False, profiles=prof))}
-    assert mod["AVP"]["rpe_mean_m"] > 1.5 * base["AVP"]["rpe_mean_m"]
-    assert mod["HL2"]["ape_mean_m"] > 1.4 * base["HL2"]["ape_mean_m"]
-    assert mod["HL2"]["rpe_mean_m"] < 1.3 * base["HL2"]["rpe_mean_m"]
-    assert mod["ML2"] == base["ML2"]  # other devices' streams are untouched
+    mod = means(simulate_recording(spec, seed=0, sensors=False, profiles=prof))
+    assert mod[("AVP", "RPE")] > 1.5 * base[("AVP", "RPE")]
+    assert mod[("HL2", "APE")] > 1.4 * base[("HL2", "APE")]
+    assert mod[("HL2", "RPE")] < 1.3 * base[("HL2", "RPE")]
+    assert (mod["ML2"] == base["ML2"]).all()  # other devices' streams are untouched

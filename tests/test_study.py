@@ -83,9 +83,9 @@ def test_factor_changes_and_counts(scored):
     env = study.factor_changes(scored.scores, "environment")
     side = env[(env["motion"] == "Shift") & (env["pace_bpm"] == 50)]
     assert side["change_pct"].notna().all()
-    counts = study.effect_counts(scored.scores)
+    counts = pd.concat([study.effect_counts(scored.scores, f) for f in ("pace", "environment")])
     assert set(counts["factor"]) == {"pace", "environment"}
-    assert (counts["cells"] > 0).all()
+    assert (counts["n_cells"] > 0).all()
 
 
 def test_executors_give_identical_scores(tiny_dataset, scored):

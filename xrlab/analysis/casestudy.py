@@ -41,8 +41,11 @@ from xrlab.analysis import paper as _paper
 from xrlab.errors import XrlabError
 from xrlab.analysis.extrinsics import ensure_calibration
 from xrlab.analysis.paper import AUTHORS_AVP_TO_XR2U_M
-from xrlab.core.rotations import invert_poses, nearest_rotation
-from xrlab.analysis.study import AUTHORS, WAYS, _load_device, read_device, score_trajectory
+from xrlab.analysis.stats import bland_altman, correlate, fisher_ci, r2_identity
+from xrlab.analysis.study import AUTHORS, WAYS, prepare_pair, read_device, score_trajectory
+from xrlab.core.associate import associate
+from xrlab.core.calib import calibrate_devices
+from xrlab.core.rotations import invert_poses, nearest_rotation, rotation_angle
 
 __all__ = ["rig_transform_from_mocap", "avp_derived_truth", "case_study_errors", "agreement_table", "run_case_study",
            "MAPPINGS", "r2_interval", "per_motion_means"]
@@ -77,9 +80,6 @@ def rig_transform_from_mocap(gt_avp, gt_target, X_avp, X_target, *, max_diff=0.0
     spread : dict
         ``translation_std_m`` (3) and ``rotation_std_deg`` over the samples used.
     """
-    from xrlab.core.rotations import rotation_angle
-    from xrlab.core.associate import associate
-
     a, b = associate(gt_avp, gt_target, max_diff=max_diff)
     rel = invert_poses(a.poses()) @ b.poses()              # T_Mavp,Mtarget per sample
     T_all = invert_poses(X_avp)[None] @ rel @ X_target[None]
@@ -104,8 +104,8 @@ def _load_case(rec, extrinsics, target, settings):
         if dev not in rec.device_files or dev not in rec.gt_files:
             raise XrlabError(f"{rec.path}: the case study needs xr/ and gt/ files of AVP and {target}")
     raw_avp, raw_t = read_device(rec, "AVP"), read_device(rec, target)
-    _ref_avp, avp = _load_device(rec, "AVP", extrinsics, settings, raw_avp)
-    truth_mocap, tgt = _load_device(rec, target, extrinsics, settings, raw_t)
+    _ref_avp, avp = prepare_pair(raw_avp, "AVP", extrinsics, settings, where=rec.path)
+    truth_mocap, tgt = prepare_pair(raw_t, target, extrinsics, settings, where=rec.path)
     return raw_avp[0], raw_t[0], avp, tgt, truth_mocap
 
 
@@ -134,7 +134,7 @@ def case_study_errors(root, *, target="XR2U", settings=AUTHORS, method="mocap", 
         if dev not in extrinsics:
             raise XrlabError(f"{root}: calibration.json has no entry for {dev}")
     # the way's extrinsic moves the target's markers to its centre for the mocap truth
-    # (study._load_device); the rig transform between the two DEVICE frames always needs the full
+    # (study.prepare_pair); the rig transform between the two DEVICE frames always needs the full
     # extrinsics (a translation-only model leaves the marker axes, ~90 deg off the AVP's device
     # axes, in the product)
     X_full = {d: extrinsics[d].extrinsic for d in ("AVP", target)}
@@ -148,8 +148,6 @@ def case_study_errors(root, *, target="XR2U", settings=AUTHORS, method="mocap", 
         T_rig = _mean_pose(np.stack(Ts))
         rig = {"method": "mocap", "T_avp_target": T_rig.tolist(), "per_recording": spreads}
     elif method == "devices":
-        from xrlab.core.calib import calibrate_devices
-
         names = sorted(loaded)
         pick = calibration_recording or next((n for n in names if "rot" in n.lower()), names[0])
         _r, (_ga, _gt, avp, tgt, _m) = loaded[pick]
@@ -209,8 +207,6 @@ def r2_interval(x, y, *, groups=None, block_bootstrap=True, n_boot=1000, alpha=0
     gives ``[0, max(lo^2, hi^2)]``. Returns ``(r2, low, high)``; NaN where
     ``correlate`` gives no interval (fewer than 4 pairs).
     """
-    from xrlab.analysis.stats import correlate, fisher_ci
-
     res = correlate(x, y, block_bootstrap=block_bootstrap, n_boot=n_boot, alpha=alpha, seed=seed, groups=groups)
     lo, hi = res.ci_low, res.ci_high
     if not block_bootstrap and np.isfinite(res.r) and res.n >= 4:  # independent points: Fisher with n
@@ -239,8 +235,6 @@ def agreement_table(errors, *, granularities=("timestamp", "window", "trajectory
     paired : dict[(metric, granularity), DataFrame]
         The paired values behind each row (for the agreement plots).
     """
-    from xrlab.analysis.stats import bland_altman, r2_identity
-
     out, paired = [], {}
     for metric in ("RPE", "APE"):
         for gran in granularities:

@@ -26,12 +26,16 @@ import pandas as pd
 
 from xrlab import io as _io
 from xrlab.errors import XrlabError
+from xrlab.analysis import paper
 from xrlab.analysis.features import (
     AUTHORS_FEATURES,
     AUTHORS_IMAGE_FEATURES,
     AUTHORS_IMU_COLUMNS,
     merge_on_time,
 )
+from xrlab.analysis.features.merge import smooth_trailing
+from xrlab.analysis.stats import _pearson  # NaN for a constant series, no warning
+from xrlab.analysis.stats import average_authors_way, correlation_table, pooled
 
 __all__ = ["SENSOR_GROUP", "FEATURES", "IMAGE_FEATURES", "sensor_features", "merged_errors_and_features",
            "correlation_analysis", "sign_summary", "feature_rotation_coupling"]
@@ -118,8 +122,6 @@ def correlation_analysis(result, root, *, way="authors", metric="RPE", smooth_wi
         bootstrap interval over scenarios), ``pooled`` (one r per device x feature over all
         scenarios, block bootstrap inside scenarios, adjusted p-values), ``merge_report``.
     """
-    from xrlab.analysis.stats import average_authors_way, correlation_table, pooled
-
     merged, report = merged_errors_and_features(result, root, way=way, metric=metric, tolerance=tolerance)
     per = correlation_table(merged, metric, list(FEATURES), by=("device", "scenario"), smooth_window=smooth_window,
                             n_boot=n_boot, seed=seed)
@@ -137,8 +139,6 @@ def sign_summary(analysis, *, value="r_mean"):
     The paper's signs: negative for the image features and the keypoint count and for |Acc-Up|,
     positive for |Acc-Right|, |Acc-Front| and the angular velocities.
     """
-    from xrlab.analysis import paper
-
     w = analysis["authors_average"].pivot(index="feature", columns="device", values=value)
     per = analysis["per_scenario"]
     share = ((per["ci_low"] > 0) | (per["ci_high"] < 0)).groupby(per["feature"]).mean()
@@ -165,9 +165,6 @@ def feature_rotation_coupling(merged, features=IMAGE_FEATURES, *, smooth_window=
     Returns ``group scenario motion environment <features>`` (motion, environment from the
     scenario id ``"R-FL-50"``).
     """
-    from xrlab.analysis.features.merge import smooth_trailing
-    from xrlab.analysis.stats import _pearson  # NaN for a constant series, no warning
-
     frames = merged.drop_duplicates(["group", "scenario", "t"])
     rows = []
     for (group, scenario), g in frames.groupby(["group", "scenario"], sort=True):

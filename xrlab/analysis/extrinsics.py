@@ -44,6 +44,7 @@ __all__ = [
     "read_calibration",
     "calibration_doc",
     "write_calibration",
+    "authors_extrinsics",
     "write_authors_calibration",
     "calibrate_dataset",
     "ensure_calibration",
@@ -159,16 +160,26 @@ def write_calibration(root, extrinsics, source):
     return p
 
 
-def write_authors_calibration(root):
-    """Write the authors' published lever arms (rotation identity) as the dataset's calibration
-    file (``<root>/calibration.json``: a write into the dataset, done only when you call it)."""
+#: the ``source`` of the authors' published offsets
+_AUTHORS_SOURCE = "authors' published offsets (reference-testbed.md 3.6)"
+
+
+def authors_extrinsics():
+    """The authors' published lever arms (:data:`xrlab.analysis.paper.AUTHORS_LEVER_ARMS_M`,
+    rotation identity, no time offset) as ``{device: DeviceExtrinsics}``; ORB3's entry is the
+    identity, relative to ``gt/gt_ORB.csv``, which already carries the RealSense lever arm."""
     ext = {d: DeviceExtrinsics(d, pose_matrix(t=t), np.asarray(t, float), 0.0, {"method": "authors' grid search (published)"})
            for d, t in AUTHORS_LEVER_ARMS_M.items() if d != "ORB3"}
-    # their gt/gt_ORB.csv already carries the RealSense lever arm: the ORB3 entry is relative to it
     ext["ORB3"] = DeviceExtrinsics("ORB3", np.eye(4), np.zeros(3), 0.0,
                                    {"method": "identity relative to gt_ORB.csv",
                                     "published_lever_arm_m": list(AUTHORS_LEVER_ARMS_M["ORB3"])})
-    return write_calibration(root, ext, "authors' published offsets (reference-testbed.md 3.6)")
+    return ext
+
+
+def write_authors_calibration(root):
+    """Write :func:`authors_extrinsics` as the dataset's calibration file
+    (``<root>/calibration.json``: a write into the dataset, done only when you call it)."""
+    return write_calibration(root, authors_extrinsics(), _AUTHORS_SOURCE)
 
 
 def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):

@@ -10,7 +10,7 @@ Sources
 ======================================  ================================================================
 constant / accessor                     source
 ======================================  ================================================================
-:data:`OVERALL_CM`, :func:`overall_table`  paper Table ``tab:OverallTrackingResult`` (sec. 5); the ORB3
+:data:`OVERALL_CM`, :func:`overall_cm`  paper Table ``tab:OverallTrackingResult`` (sec. 5); the ORB3
                                         notebook variant 1.53 / 6.63 cm: reference-testbed sec. 6 and
                                         weakness 11
 :data:`PER_SCENARIO_CM`,                reference-testbed sec. 6 "Per-scenario means" = notebook cell 30
@@ -50,7 +50,7 @@ per-scenario means.
 
 Examples
 --------
->>> overall_table().query("device == 'AVP' and metric == 'RPE'").value_cm.item()
+>>> overall_cm().query("device == 'AVP' and metric == 'RPE'").value_cm.item()
 0.52
 >>> per_scenario_table().shape
 (192, 8)
@@ -80,10 +80,10 @@ __all__ = [
     "QUOTED_COUNTS", "CORRELATION_FEATURES", "AVP_POOLED_R", "CASE_STUDY", "AR_TOLERANCE_M",
     "VR_TOLERANCE_M", "TOLERANCES", "DEVICE_SPECS", "PROTOCOL", "SDK_API", "sdk_api",
     # accessors
-    "overall_table", "per_scenario_table", "quoted_changes", "quoted_counts", "correlation_signs",
+    "overall_cm", "per_scenario_table", "quoted_changes", "quoted_counts", "correlation_signs",
     "tolerances", "device_specs", "experiment_settings",
     # helpers
-    "percent_of_avp", "effect_counts", "compare_with_paper",
+    "percent_of_avp", "compare_with_paper",
 ]
 
 #: The authors' hard-coded calibration results (metres, in the marker frame; rotation identity),
@@ -410,7 +410,7 @@ QUOTED_CHANGES = (
 
 #: counts over the 48 device x condition cells of the per-scenario table (6 devices x 8 cells).
 #: The paper says "generally"; the counts are from reference-testbed sec. 6 and are reproduced
-#: by :func:`effect_counts` on :func:`per_scenario_table`.
+#: by :func:`xrlab.analysis.study.effect_counts` on :func:`per_scenario_table`.
 QUOTED_COUNTS = (
     {"factor": "pace", "comparison": "75 BPM > 50 BPM", "metric": "RPE", "n_higher": 40, "n_cells": 48},
     {"factor": "pace", "comparison": "75 BPM > 50 BPM", "metric": "APE", "n_higher": 40, "n_cells": 48},
@@ -546,7 +546,7 @@ _MOTION_SETTINGS = {
 _METRIC_CAT = pd.CategoricalDtype(list(METRICS), ordered=True)
 
 
-def overall_table(*, variant="paper", wide=False) -> pd.DataFrame:
+def overall_cm(*, variant="paper", wide=False) -> pd.DataFrame:
     """Table ``tab:OverallTrackingResult`` as a tidy frame.
 
     Parameters
@@ -748,7 +748,7 @@ def percent_of_avp(df, *, value="value_cm", by=None, reference="AVP", column="pc
 
     Examples
     --------
-    >>> t = overall_table().drop(columns="pct_of_avp")
+    >>> t = overall_cm().drop(columns="pct_of_avp")
     >>> round(percent_of_avp(t).query("device == 'MQ3' and metric == 'APE'").pct_of_avp.item(), 1)
     124.9
     """
@@ -776,50 +776,6 @@ def percent_of_avp(df, *, value="value_cm", by=None, reference="AVP", column="pc
     return out
 
 
-def effect_counts(df, factor, *, value="value_cm") -> pd.DataFrame:
-    """Count the cells where the harder condition has the larger error (as :data:`QUOTED_COUNTS`).
-
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        Long per-scenario frame with columns ``device, motion, environment, pace_bpm, metric``
-        and ``value`` (e.g. :func:`per_scenario_table` or a run's equivalent).
-    factor : {"pace", "environment"}
-        ``"pace"`` compares the fastest pace to the slowest (75 vs 50 BPM) with device, motion
-        and environment held fixed; ``"environment"`` compares Featureless to Feature-rich with
-        device, motion and pace held fixed.
-
-    Returns
-    -------
-    pandas.DataFrame
-        One row per metric: ``factor, comparison, metric, n_higher, n_cells``; cells where either
-        side is missing are not counted in ``n_cells``.
-    """
-    _require(df, ["device", "motion", "environment", "pace_bpm", "metric", value], "effect_counts")
-    if factor == "pace":
-        col, hold = "pace_bpm", ["device", "motion", "environment"]
-        paces = sorted(pd.unique(df["pace_bpm"]))
-        if len(paces) < 2:
-            raise XrlabError(f"effect_counts: need two paces, have {paces}")
-        hi, lo = paces[-1], paces[0]
-        comparison = f"{hi} BPM > {lo} BPM"
-    elif factor == "environment":
-        col, hold = "environment", ["device", "motion", "pace_bpm"]
-        hi, lo = "Featureless", "Feature-rich"
-        comparison = "Featureless > Feature-rich"
-    else:
-        raise XrlabError(f"factor must be 'pace' or 'environment', not {factor!r}")
-    rows = []
-    for metric, g in df.groupby("metric", sort=False, observed=True):
-        wide = g.pivot_table(index=hold, columns=col, values=value, aggfunc="mean")
-        if hi not in wide.columns or lo not in wide.columns:
-            raise XrlabError(f"effect_counts: {col} values {hi!r} and {lo!r} both needed, have {list(wide.columns)}")
-        ok = wide[hi].notna() & wide[lo].notna()
-        rows.append({"factor": factor, "comparison": comparison, "metric": metric,
-                     "n_higher": int((wide[hi] > wide[lo])[ok].sum()), "n_cells": int(ok.sum())})
-    return pd.DataFrame(rows)
-
-
 def compare_with_paper(run, paper=None, *, on=None, value="value_cm") -> pd.DataFrame:
     """Put a run's numbers beside the paper's: ``<keys>, paper_cm, run_cm, diff_cm, ratio``.
 
@@ -828,7 +784,7 @@ def compare_with_paper(run, paper=None, *, on=None, value="value_cm") -> pd.Data
     run : pandas.DataFrame
         The run, tidy, in cm (``value`` column); one row per key combination.
     paper : pandas.DataFrame, optional
-        Default :func:`overall_table` (then ``run`` should hold per-device overall means).
+        Default :func:`overall_cm` (then ``run`` should hold per-device overall means).
     on : list of str, optional
         Key columns; default ``device`` plus whichever of ``metric, motion, environment,
         pace_bpm, scenario_id`` both frames have.
@@ -839,7 +795,7 @@ def compare_with_paper(run, paper=None, *, on=None, value="value_cm") -> pd.Data
         Outer join on the keys (a key missing on one side gives NaN there, so nothing is hidden);
         ``ratio = run_cm / paper_cm``.
     """
-    paper = overall_table() if paper is None else paper
+    paper = overall_cm() if paper is None else paper
     if on is None:
         on = ["device"] + [c for c in ("metric", "motion", "environment", "pace_bpm", "scenario_id")
                            if c in run.columns and c in paper.columns]

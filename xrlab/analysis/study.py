@@ -39,8 +39,10 @@ from xrlab.analysis.jobs import map_jobs
 from xrlab.core.align import align, align_piecewise
 from xrlab.errors import ArgumentError, XrlabError
 from xrlab.analysis.extrinsics import calibration_doc, calibration_path, ensure_calibration
+from xrlab.analysis.stats import bootstrap_ci
 from xrlab.core.metrics import ape, rpe
 from xrlab.core.associate import associate
+from xrlab.core.offset import estimate_time_offset
 
 __all__ = [
     "ScoringSettings",
@@ -50,6 +52,7 @@ __all__ = [
     "StudyResult",
     "score_trajectory",
     "read_device",
+    "right_handed",
     "score_recording",
     "score_dataset",
     "load_or_score",
@@ -58,6 +61,11 @@ __all__ = [
     "factor_changes",
     "effect_counts",
     "quoted_comparison",
+    "qualitative_checks",
+    "prepare_pair",
+    "score_devices",
+    "LoadedRecording",
+    "score_loaded",
 ]
 
 STATISTICS = ("mean", "rmse", "median", "std", "max", "n")
@@ -196,14 +204,38 @@ def read_device(rec, dev):
         return (_io.read(rec.gt_files["ORB3"], format="tum", frame="vicon"),
                 _io.read(rec.device_files["ORB3"], format="tum"))
     est = _io.read(rec.device_files[dev], format=rec.device_format(dev))
-    return _io.read(rec.gt_files[dev], format="vicon"), est.in_frame("arkit") if est.frame == "unity" else est
+    return _io.read(rec.gt_files[dev], format="vicon"), right_handed(est)
 
 
-_read_device = read_device  # the name casestudy and older code use
+def right_handed(traj):
+    """A device log in a right-handed convention: a Unity log (left-handed, y up) mirrored
+    ``z -> -z`` to ARKit axes (:meth:`xrlab.core.trajectory.Trajectory.in_frame`); others unchanged."""
+    return traj.in_frame("arkit") if traj.frame == "unity" else traj
 
 
-def _load_device(rec, dev, extrinsics, settings, raw):
-    """(device-centred ground truth, estimate) for one way of scoring, from the raw files ``raw``."""
+def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
+    """The device-centred ground truth and the estimate that one way of scoring compares.
+
+    Parameters
+    ----------
+    raw : tuple of Trajectory
+        ``(marker poses or gt_ORB poses, device poses)`` as :func:`read_device` returns them
+        (the device's in a right-handed convention).
+    dev : str
+        Device id; ``"ORB3"``'s ground truth already carries the RealSense lever arm.
+    extrinsics : dict[str, xrlab.analysis.extrinsics.DeviceExtrinsics]
+        The dataset's calibration (marker -> device, metres; ``time_offset_s`` in seconds).
+    settings : ScoringSettings
+        Selects the full or the translation-only extrinsic (and ORB3's end alignment).
+    where : str or path
+        Named in the error when ``dev`` has no calibration.
+
+    Returns
+    -------
+    ref, est : Trajectory
+        ``ref`` = marker poses right-multiplied by the extrinsic; ``est`` shifted by the
+        calibration's ``time_offset_s`` (``t_reference = t_device + offset``) when it is not 0.
+    """
     gt, est = raw
     if dev == "ORB3":
         ref = gt
@@ -214,7 +246,7 @@ def _load_device(rec, dev, extrinsics, settings, raw):
             est = est.shifted(ref.timestamps[-1] - est.timestamps[-1])
         return ref, est
     if dev not in extrinsics:
-        raise XrlabError(f"{rec.path}: no calibration for {dev} in the dataset's calibration.json "
+        raise XrlabError(f"{where}: no calibration for {dev} in the dataset's calibration.json "
                          "(add a Calib_<Device> recording or the device's published offset)")
     cal = extrinsics[dev]
     X = cal.extrinsic if settings.extrinsic == "full" else cal.translation_only
@@ -225,8 +257,6 @@ def _load_device(rec, dev, extrinsics, settings, raw):
 
 
 def _estimate_offset(ref, est):
-    from xrlab.core.offset import estimate_time_offset
-
     try:
         off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, n_boot=0)
     except XrlabError as exc:  # too little rotation: keep the UDP-synchronised clocks, and say so in the log
@@ -243,39 +273,47 @@ def _missing_file_reason(rec, dev):
             "is there): add the motion-capture file")
 
 
-def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",)):
-    """Score every device of one scenario or case-study recording.
+def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("authors",), recording="",
+                  where=None):
+    """Score every device of one recording from its trajectories, every way in ``ways``.
 
-    A device with a ground-truth file but no log (or the reverse), an unreadable file or a
-    failed scoring step gets a log entry with ``scored=False`` and the reason in ``problem``.
+    Parameters
+    ----------
+    pairs : dict[str, tuple of Trajectory or str]
+        Device id -> ``(marker or gt_ORB poses, right-handed device poses)`` as
+        :func:`read_device` returns them, or a string saying why the device cannot be scored
+        (a missing or unreadable file): it is logged with ``scored=False``.
+    extrinsics : dict[str, xrlab.analysis.extrinsics.DeviceExtrinsics]
+        The calibration (:func:`prepare_pair`).
+    ways : sequence of ScoringSettings
+    keep_errors : sequence of str
+        Names of the ways whose per-pose/per-pair errors are returned.
+    recording : str
+        Written in the log rows.
+    where : str or path, optional
+        Named in error messages (default ``recording``).
 
     Returns
     -------
     rows : list of tuple
         ``(device, way, metric, statistic, value_m)``.
     errors : list of pandas.DataFrame
-        Per-pose/per-pair errors for the ways in ``keep_errors``.
+        Per-pose/per-pair errors for the ways in ``keep_errors`` (``t`` on the reference clock, s).
     log : list of dict
         One per device x way: ``recording device way problem scored`` and, when scored, the
         counts and offset used.
     """
     rows, errors, log = [], [], []
-    for dev in sorted(set(rec.device_files) | set(rec.gt_files)):
-        if dev in rec.device_files and dev in rec.gt_files:
-            try:  # read once, scored every way; a file that cannot be read is not retried per way
-                raw, read_problem = read_device(rec, dev), None
-            except XrlabError as exc:
-                raw, read_problem = None, str(exc)
-        else:
-            raw, read_problem = None, _missing_file_reason(rec, dev)
+    for dev in sorted(pairs):
+        raw = pairs[dev]
         for st in ways:
-            entry = {"recording": rec.name, "device": dev, "way": st.name, "problem": "", "scored": False}
-            if raw is None:  # the log keeps one row per way (notebooks select rows by way)
-                entry["problem"] = read_problem
+            entry = {"recording": recording, "device": dev, "way": st.name, "problem": "", "scored": False}
+            if isinstance(raw, str):  # the log keeps one row per way (notebooks select rows by way)
+                entry["problem"] = raw
                 log.append(entry)
                 continue
             try:
-                ref, est = _load_device(rec, dev, extrinsics, st, raw)
+                ref, est = prepare_pair(raw, dev, extrinsics, st, where=where or recording)
                 offset = 0.0
                 if st.estimate_offset and dev != "ORB3":
                     offset, note = _estimate_offset(ref, est)
@@ -295,6 +333,28 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
                         "t": np.asarray(res.timestamps_ref, dtype=float),
                         "value_m": np.asarray(res.errors, dtype=float),
                     }))
+    return rows, errors, log
+
+
+def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",)):
+    """Score every device of one scenario or case-study recording (:class:`xrlab.io.Recording`).
+
+    Each device's files are read once (:func:`read_device`) and scored every way
+    (:func:`score_devices`). A device with a ground-truth file but no log (or the reverse), an
+    unreadable file or a failed scoring step gets a log entry with ``scored=False`` and the
+    reason in ``problem``. Returns ``(rows, errors, log)`` as :func:`score_devices`.
+    """
+    pairs = {}
+    for dev in sorted(set(rec.device_files) | set(rec.gt_files)):
+        if dev in rec.device_files and dev in rec.gt_files:
+            try:  # a file that cannot be read is not retried per way
+                pairs[dev] = read_device(rec, dev)
+            except XrlabError as exc:
+                pairs[dev] = str(exc)
+        else:
+            pairs[dev] = _missing_file_reason(rec, dev)
+    rows, errors, log = score_devices(pairs, extrinsics, ways=ways, keep_errors=keep_errors, recording=rec.name,
+                                      where=rec.path)
     if not rec.device_files and not rec.gt_files:
         log.append({"recording": rec.name, "device": None, "way": None, "scored": False,
                     "problem": f"{rec.path}: no device logs in xr/ and no ground truth in gt/"})
@@ -304,6 +364,59 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
 def _score_job(rec, extrinsics, way_names, keep_errors):
     ways = [WAYS[w] for w in way_names]
     return score_recording(rec, extrinsics, ways, keep_errors)
+
+
+@dataclass(frozen=True)
+class LoadedRecording:
+    """One recording whose trajectories are already in memory (a simulated one, or files read
+    by other code), for :func:`score_loaded`.
+
+    Attributes
+    ----------
+    name : str
+        The recording's folder name (``"S2_Side_Featurerich_50"``).
+    kind : {"scenario", "case_study"}
+    group : "S1", "S2" or None
+    motion, environment : str or None
+        Any spelling :func:`xrlab.analysis.paper.canonical_motion` / ``canonical_environment`` take.
+    pace_bpm : int or None
+    pairs : dict[str, tuple of Trajectory]
+        Device id -> ``(marker or gt_ORB poses, right-handed device poses)``, as
+        :func:`read_device` returns them from files.
+    """
+
+    name: str
+    kind: str
+    group: str | None
+    motion: str | None
+    environment: str | None
+    pace_bpm: int | None
+    pairs: dict
+
+
+def score_loaded(recordings, extrinsics, *, ways=("authors",), keep_errors=()):
+    """Score recordings held in memory: the same :class:`StudyResult` as :func:`score_dataset`,
+    without files.
+
+    Parameters
+    ----------
+    recordings : iterable of LoadedRecording
+    extrinsics : dict[str, xrlab.analysis.extrinsics.DeviceExtrinsics]
+        The calibration to apply (e.g. :func:`xrlab.analysis.extrinsics.authors_extrinsics`).
+    ways, keep_errors : sequence of str
+        As for :func:`score_dataset`.
+    """
+    for w in ways:
+        checks.choice(w, "ways", tuple(WAYS))
+    recs = list(recordings)
+    results = [score_devices(r.pairs, extrinsics, ways=[WAYS[w] for w in ways], keep_errors=tuple(keep_errors),
+                             recording=r.name) for r in recs]
+    scores, errors, logs = _assemble(recs, results)
+    result = StudyResult(scores, errors, pd.DataFrame(logs))
+    not_scored = _log_omissions(logs)
+    for df in (result.scores, result.errors, result.log):
+        df.attrs["not_scored"] = [dict(e) for e in not_scored]
+    return result
 
 
 #: recording-folder prefixes of each kind (a folder starting so that does not parse was meant as one)
@@ -331,12 +444,13 @@ def _discovery_omissions(found, kinds):
 
 def _not_scored(found, kinds, log):
     """The ``attrs["not_scored"]`` list: discovery omissions, then every log row not scored."""
-    out = _discovery_omissions(found, kinds)
-    for r in log:
-        if not r.get("scored", False):
-            out.append({"recording": r["recording"], "device": r.get("device"), "way": r.get("way"),
-                        "reason": r.get("problem") or "not scored"})
-    return out
+    return _discovery_omissions(found, kinds) + _log_omissions(log)
+
+
+def _log_omissions(log):
+    """``not_scored`` entries for the log rows that were not scored."""
+    return [{"recording": r["recording"], "device": r.get("device"), "way": r.get("way"),
+             "reason": r.get("problem") or "not scored"} for r in log if not r.get("scored", False)]
 
 
 def _meta(rec):
@@ -409,6 +523,17 @@ def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress):
                          "S1_Rotation_Featurerich_50/data0/); generate one with `xrlab simulate --out DIR`")
     jobs = [(r, extrinsics, tuple(ways), tuple(keep_errors)) for r in recs]
     results = map_jobs(_score_job, jobs, executor=executor, progress=progress, desc="scoring")
+    scores, errors, logs = _assemble(recs, results)
+    not_scored = _not_scored(found, kinds, logs)
+    result = StudyResult(scores, errors, pd.DataFrame(logs))
+    for df in (result.scores, result.errors, result.log):
+        df.attrs["not_scored"] = [dict(e) for e in not_scored]
+    return result
+
+
+def _assemble(recs, results):
+    """The tidy ``scores`` and ``errors`` frames and the log rows from per-recording results
+    (:func:`score_devices`' triples, in the order of ``recs``)."""
     score_frames, error_frames, logs = [], [], []
     for rec, (rows, errs, log) in zip(recs, results):
         meta = _meta(rec)
@@ -424,11 +549,7 @@ def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress):
     scores["value_cm"] = np.where(scores["statistic"] == "n", scores["value_m"], scores["value_m"] * 100.0)
     errors = pd.concat(error_frames, ignore_index=True) if error_frames else pd.DataFrame(
         columns=["device", "way", "metric", "t", "value_m", "recording", "group", "scenario"])
-    not_scored = _not_scored(found, kinds, logs)
-    result = StudyResult(scores, errors, pd.DataFrame(logs))
-    for df in (result.scores, result.errors, result.log):
-        df.attrs["not_scored"] = [dict(e) for e in not_scored]
-    return result
+    return scores, errors, logs
 
 
 # --------------------------------------------------------------------------- cached scoring
@@ -543,8 +664,6 @@ def overall_table(scores, *, way="authors", statistic="mean", ci=False, n_boot=2
     out = g.mean().rename("value_cm").reset_index()
     out["n_scenarios"] = g.size().to_numpy()
     if ci:
-        from xrlab.analysis.stats import bootstrap_ci
-
         rng = np.random.default_rng(seed)  # one stream over the groups, in groupby order
         lo, hi = [], []
         for (_d, _m), v in g:
@@ -575,14 +694,11 @@ def factor_changes(scores, factor, *, way="authors", statistic="mean"):
     from_cm to_cm change_pct increased``; ``increased`` is NA (nullable boolean) where one of the
     two levels was not recorded.
 
-    ``scores`` may also be a per-scenario table without a ``way`` column (e.g.
+    ``scores`` may also be a per-scenario table (:func:`scenario_table`'s output, or
     :func:`xrlab.analysis.paper.per_scenario_table`), used as it is (``way`` is then None in the
     output), so the paper's changes come from the same code as the run's.
     """
-    if "way" not in scores.columns and "value_cm" in scores.columns:
-        sc = scores
-    else:
-        sc = scenario_table(scores, way=way, statistic=statistic)
+    sc = _per_scenario(scores, way, statistic)
     if factor == "pace":
         keys, col, a, b = ["device", "metric", "motion", "environment"], "pace_bpm", 50, 75
     elif factor == "environment":
@@ -598,20 +714,109 @@ def factor_changes(scores, factor, *, way="authors", statistic="mean"):
     return out.assign(factor=factor, way=way if sc is not scores else None)
 
 
-def effect_counts(scores, *, way="authors"):
-    """How many device x condition cells rise with pace and with featurelessness, per metric
-    (the paper: 40/48 for pace, 28/48 RPE and 31/48 APE for environment).
+def _per_scenario(scores, way, statistic):
+    """``scores`` itself when it is already a per-scenario table (a ``value_cm`` column and no
+    ``value_m``: :func:`scenario_table`'s output, :func:`xrlab.analysis.paper.per_scenario_table`),
+    else its :func:`scenario_table`."""
+    if "value_m" not in scores.columns and "value_cm" in scores.columns:
+        return scores
+    return scenario_table(scores, way=way, statistic=statistic)
 
-    :func:`xrlab.analysis.paper.effect_counts` (the count the notebooks and the paper's
-    :data:`~xrlab.analysis.paper.QUOTED_COUNTS` use) on this run's :func:`scenario_table`, or on
-    ``scores`` itself when it is a per-scenario table without a ``way`` column (as in
-    :func:`factor_changes`). Columns ``factor metric cells_increased cells way``, metrics sorted.
+
+def effect_counts(scores, factor, *, way="authors", statistic="mean", value="value_cm"):
+    """Count the device x condition cells where the harder condition has the larger error
+    (the paper: 40/48 for pace, 28/48 RPE and 31/48 APE for environment,
+    :data:`xrlab.analysis.paper.QUOTED_COUNTS`).
+
+    Parameters
+    ----------
+    scores : pandas.DataFrame
+        A scores frame (its :func:`scenario_table` for ``way``/``statistic`` is counted) or a
+        per-scenario table (:func:`scenario_table`'s output, or
+        :func:`xrlab.analysis.paper.per_scenario_table`), so that the paper's counts and a run's
+        come from the same code.
+    factor : {"pace", "environment"}
+        ``"pace"`` compares the fastest pace to the slowest (75 vs 50 BPM) with device, motion
+        and environment held fixed; ``"environment"`` compares Featureless to Feature-rich with
+        device, motion and pace held fixed.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per metric (in the table's order): ``factor, comparison, metric, n_higher,
+        n_cells``; cells where either side is missing are not counted in ``n_cells``.
     """
-    sc = scores if "way" not in scores.columns and "value_cm" in scores.columns else scenario_table(scores, way=way)
-    out = pd.concat([_paper.effect_counts(sc, factor).sort_values("metric", kind="stable")
-                     for factor in ("pace", "environment")], ignore_index=True)
-    out = out.rename(columns={"n_higher": "cells_increased", "n_cells": "cells"})
-    return out[["factor", "metric", "cells_increased", "cells"]].assign(way=way)
+    df = _per_scenario(scores, way, statistic)
+    missing = [c for c in ("device", "motion", "environment", "pace_bpm", "metric", value) if c not in df.columns]
+    if missing:
+        raise XrlabError(f"effect_counts: missing column(s) {', '.join(missing)}; have {', '.join(map(str, df.columns))}")
+    if factor == "pace":
+        col, hold = "pace_bpm", ["device", "motion", "environment"]
+        paces = sorted(pd.unique(df["pace_bpm"]))
+        if len(paces) < 2:
+            raise XrlabError(f"effect_counts: need two paces, have {paces}")
+        hi, lo = paces[-1], paces[0]
+        comparison = f"{hi} BPM > {lo} BPM"
+    elif factor == "environment":
+        col, hold = "environment", ["device", "motion", "pace_bpm"]
+        hi, lo = "Featureless", "Feature-rich"
+        comparison = "Featureless > Feature-rich"
+    else:
+        raise XrlabError(f"factor must be 'pace' or 'environment', not {factor!r}")
+    rows = []
+    for metric, g in df.groupby("metric", sort=False, observed=True):
+        wide = g.pivot_table(index=hold, columns=col, values=value, aggfunc="mean")
+        if hi not in wide.columns or lo not in wide.columns:
+            raise XrlabError(f"effect_counts: {col} values {hi!r} and {lo!r} both needed, have {list(wide.columns)}")
+        ok = wide[hi].notna() & wide[lo].notna()
+        rows.append({"factor": factor, "comparison": comparison, "metric": metric,
+                     "n_higher": int((wide[hi] > wide[lo])[ok].sum()), "n_cells": int(ok.sum())})
+    return pd.DataFrame(rows)
+
+
+def qualitative_checks(scores, *, way="authors", statistic="mean"):
+    """The paper's qualitative findings, checked on a run: ``check, value, target, ok``.
+
+    ``scores``: a scores frame or a per-scenario table (as :func:`effect_counts`; on the paper's
+    own :func:`xrlab.analysis.paper.per_scenario_table` every check passes).
+
+    - pace: 75 BPM > 50 BPM in >= 3/4 of the device x condition cells (RPE and APE; paper 40/48);
+    - environment: featureless hurts the two-camera devices most -- the featureless/feature-rich
+      ratio of the mean APE is largest for XR2U, and of the mean RPE for a two-camera device
+      (XR2U or ORB3); on the paper's numbers XR2U APE 1.33x, ORB3 RPE 1.16x;
+    - rotation has the lowest mean APE of the four motions for every device;
+    - the overall RPE and APE rankings (means over the per-scenario values) equal the paper's.
+    """
+    st = _per_scenario(scores, way, statistic)
+    rows = []
+    for c in effect_counts(st, "pace").set_index("metric").loc[["RPE", "APE"]].reset_index().itertuples():
+        rows.append(dict(check=f"pace: 75 > 50 BPM cells ({c.metric})", value=f"{c.n_higher}/{c.n_cells}",
+                         target=f">= {int(np.ceil(0.75 * c.n_cells))}/{c.n_cells} (paper 40/48)",
+                         ok=c.n_higher >= 0.75 * c.n_cells))
+    for metric, want in (("APE", {"XR2U"}), ("RPE", {"XR2U", "ORB3"})):
+        ratio = {}
+        for dev, g in st[st.metric == metric].groupby("device"):
+            ratio[dev] = float(g[g.environment == "Featureless"].value_cm.mean()
+                               / g[g.environment == "Feature-rich"].value_cm.mean())
+        order = sorted(ratio, key=ratio.get, reverse=True)
+        rows.append(dict(check=f"featureless/feature-rich {metric} ratio, largest",
+                         value=", ".join(f"{d} {ratio[d]:.2f}" for d in order),
+                         target=" or ".join(sorted(want)) + " first", ok=order[0] in want))
+    ape_ = st[st.metric == "APE"].groupby(["device", "motion"]).value_cm.mean().unstack()
+    lowest = ape_.idxmin(axis=1) == "Rotate"
+    rot = st[(st.metric == "APE") & (st.motion == "Rotate")].value_cm
+    trans = st[(st.metric == "APE") & (st.motion != "Rotate") & (st.device != "ORB3")].value_cm
+    rows.append(dict(check="rotate has the lowest APE (devices)", value=f"{int(lowest.sum())}/{len(lowest)}; rotate "
+                     f"{rot.min():.2f}-{rot.max():.2f} cm, XR others {trans.min():.2f}-{trans.max():.2f} cm",
+                     target="all (paper: rotate 0.43-3.78, XR others 3.71-18.19 cm)", ok=bool(lowest.all())))
+    ov = st.groupby(["device", "metric"], as_index=False).value_cm.mean()
+    pov = _paper.overall_cm()
+    for metric in ("RPE", "APE"):
+        run_rank = ov[ov.metric == metric].sort_values("value_cm").device.tolist()
+        pap_rank = [d for d in pov[pov.metric == metric].sort_values("value_cm").device if d in run_rank]
+        rows.append(dict(check=f"ranking {metric}", value=" < ".join(run_rank), target=" < ".join(pap_rank),
+                         ok=run_rank == pap_rank))
+    return pd.DataFrame(rows)
 
 
 def quoted_comparison(scores, *, way="authors"):

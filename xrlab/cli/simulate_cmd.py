@@ -15,12 +15,12 @@ from xrlab.cli._args import nonneg_int, output_dir, positive_float, positive_int
 
 
 def _scenario(text):
-    """argparse type of --scenario: a name xrlab.sim.specs.parse_scenario takes (checked before the
+    """argparse type of --scenario: a name xrlab.sim.specs.scenario_key takes (checked before the
     output folder is created)."""
-    from xrlab.sim.specs import parse_scenario
+    from xrlab.sim.specs import scenario_key
 
     try:
-        parse_scenario(text)
+        scenario_key(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text

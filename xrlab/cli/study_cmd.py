@@ -91,7 +91,7 @@ def run(args):
     else:
         from xrlab.analysis import paper
 
-        pap = paper.overall_table().set_index(["device", "metric"])["value_cm"]
+        pap = paper.overall_cm().set_index(["device", "metric"])["value_cm"]
         for title, t in tables.items():
             print(f"\n{title}")
             t = t.assign(paper_cm=[pap.get((d, m)) for d, m in zip(t["device"], t["metric"])])

@@ -41,7 +41,7 @@ from pathlib import Path
 from xrlab.errors import FormatError
 
 __all__ = ["Recording", "RecordingList", "discover", "recordings_table", "parse_recording_name",
-           "device_id", "DEVICE_IDS", "MOTIONS", "ENVIRONMENTS", "scenario_id"]
+           "device_id", "DEVICE_IDS", "MOTIONS", "ENVIRONMENTS"]
 
 #: file-name prefix (lower case) -> canonical device id
 DEVICE_IDS = {
@@ -72,8 +72,9 @@ def device_id(name):
     return DEVICE_IDS.get(str(name).lower())
 
 
-def scenario_id(motion, environment, pace_bpm):
-    """``"R-FL-50"`` style id from canonical names."""
+def _scenario_label(motion, environment, pace_bpm):
+    """``"R-FL-50"`` style id from canonical names (the recording's :attr:`Recording.scenario_id`;
+    :func:`xrlab.analysis.paper.scenario_label` takes any spelling)."""
     return f"{_MOTION_LETTER[motion]}-{_ENV_CODE[environment]}-{int(pace_bpm)}"
 
 
@@ -205,7 +206,7 @@ def parse_recording_name(name):
         pace = int(m.group(1))
         kind = "case_study" if head == "avpgt" else "scenario"
         return dict(kind=kind, group=head.upper() if kind == "scenario" else None, motion=motion, environment=env,
-                    pace_bpm=pace, scenario_id=scenario_id(motion, env, pace), device=None)
+                    pace_bpm=pace, scenario_id=_scenario_label(motion, env, pace), device=None)
     raise FormatError(name, None, f"not a recording folder name; expected {_SCENARIO_PATTERN} or {_CALIB_PATTERN}")
 
 

@@ -288,7 +288,7 @@ def overall_comparison(sim_df, paper_df=None, *, value=None, paper_value=None, r
         per device and metric (e.g. per-scenario means) are averaged unweighted, which is how
         the paper's overall table is built from its 16 scenarios.
     paper_df : pandas.DataFrame, optional
-        Same columns; default :func:`xrlab.analysis.paper.overall_table`.
+        Same columns; default :func:`xrlab.analysis.paper.overall_cm`.
     run_label, paper_label : str
         Legend entries.
 
@@ -299,7 +299,7 @@ def overall_comparison(sim_df, paper_df=None, *, value=None, paper_value=None, r
     """
     what = "overall_comparison"
     _require(sim_df, ["device", "metric"], what)
-    pdf = _paper.overall_table() if paper_df is None else paper_df
+    pdf = _paper.overall_cm() if paper_df is None else paper_df
     _require(pdf, ["device", "metric"], f"{what} (paper)")
     run = _with_cm(sim_df, value, what).groupby(["metric", "device"])["_v"].mean()
     pap = _with_cm(pdf, paper_value, f"{what} (paper)").groupby(["metric", "device"])["_v"].mean()

@@ -496,7 +496,7 @@ def add_overall(ledger, run_overall, *, where="04_overall"):
     """
     from xrlab.analysis import paper
 
-    pap = paper.overall_table().set_index(["device", "metric"])
+    pap = paper.overall_cm().set_index(["device", "metric"])
     run = run_overall.set_index(["device", "metric"])
     rv = run["value_cm"]
 
@@ -695,7 +695,7 @@ def add_camera_claims(ledger, run_overall, *, where="05_rank_correlations"):
 
     cams = paper.device_specs().set_index("device")["cameras"]
     for metric in paper.METRICS:
-        pap = paper.overall_table().query("metric == @metric").set_index("device")["value_cm"]
+        pap = paper.overall_cm().query("metric == @metric").set_index("device")["value_cm"]
         p_sign, p_r = _spearman_sign(cams, pap)
         r_sign, r_r = _spearman_sign(cams, run_overall.query("metric == @metric").set_index("device")["value_cm"])
         ledger.same("5.1", f"more tracking cameras, lower overall {metric} (Spearman sign, 6 devices)", p_sign, r_sign,

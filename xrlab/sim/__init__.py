@@ -18,27 +18,20 @@ error model), :mod:`~xrlab.sim.clocks` (clocks and the UDP sync protocol),
 :mod:`~xrlab.sim.render`, :mod:`~xrlab.sim.orb`, :mod:`~xrlab.sim.sensors`,
 :mod:`~xrlab.sim.specs` (recordings, names, seeds), :mod:`~xrlab.sim.testbed` (one recording in
 memory), :mod:`~xrlab.sim.writer` (files, via :mod:`xrlab.io`), :mod:`~xrlab.sim.generate`,
-:mod:`~xrlab.sim.fit` (the authors' scoring, paper comparison, profile fit). Device error
+:mod:`~xrlab.sim.fit` (scoring through :mod:`xrlab.analysis.study`, paper comparison, profile
+fit). Device error
 profiles are data: ``profiles.json``.
 
 Default trial length: 60 s. The paper does not give its trial length; 60 s is 12.5 bars of
 4/4 at 50 BPM and 12.5 of 6/4 at 75 BPM (8.3 / 12.5 traverses: enough for the per-scenario
-means to settle, the random part of a per-scenario APE is about +-15 %), and it keeps the
-default dataset (41 recordings, a stereo pair every 5 s) within the budget of this project's
-2-core machine: 31 s idle / 50 s beside another job, 392 MB (``make reproduce``;
-benchmarks/bench_sim.py measures it). The profiles are fitted
-at 60 s: the APE of a drifting tracker grows with the trial length, so other durations give
-other numbers (by design; the paper's numbers hold for the default).
+means to settle, the random part of a per-scenario APE is about +-15 %). The default dataset is
+41 recordings (32 scenarios, 4 case-study, 5 calibration runs) of 60 s with a stereo pair every
+5 s; ``benchmarks/bench_sim.py`` measures the time and disk space it takes to generate. The
+profiles are fitted at 60 s (:mod:`xrlab.sim.fit`): the APE of a drifting tracker grows with the
+trial length, so other durations give other numbers (by design; the paper's numbers hold for the
+default).
 """
 
-from xrlab.sim.fit import (
-    compare_with_paper,
-    paper_vs_sim,
-    print_comparison,
-    qualitative_checks,
-    quoted_comparison,
-    score_dataset,
-)
 from xrlab.sim.generate import REDUCED, generate_dataset, generate_recording  # noqa: F401
 from xrlab.sim.profiles import load_profiles  # noqa: F401
 from xrlab.sim.specs import all_specs, select_specs  # noqa: F401
@@ -46,6 +39,5 @@ from xrlab.sim.testbed import DEFAULT_DURATION_S, simulate_recording  # noqa: F4
 
 __all__ = [
     "generate_dataset", "generate_recording", "REDUCED", "DEFAULT_DURATION_S", "simulate_recording",
-    "all_specs", "select_specs", "load_profiles", "compare_with_paper", "quoted_comparison",
-    "qualitative_checks", "score_dataset", "paper_vs_sim", "print_comparison",
+    "all_specs", "select_specs", "load_profiles",
 ]

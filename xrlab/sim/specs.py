@@ -24,7 +24,7 @@ import numpy as np
 from xrlab.sim.rig import DEVICES, FILE_NAMES, GROUPS
 
 __all__ = ["MOTION_NAMES", "ENV_NAMES", "BPMS", "RecordingSpec", "all_specs", "select_specs", "rng_for",
-           "BASE_EPOCH", "parse_scenario"]
+           "BASE_EPOCH", "scenario_key"]
 
 #: internal motion name -> the authors' folder spelling
 MOTION_NAMES = {"rotate": "Rotation", "shift": "Side", "inspect": "Inspect", "patrol": "Petrol"}
@@ -97,7 +97,7 @@ def all_specs():
     return [RecordingSpec(**{**s.__dict__, "index": i}) for i, s in enumerate(out)]
 
 
-def parse_scenario(key):
+def scenario_key(key):
     """``"Rotation_Featurerich_50"`` / ``"rotate_fr_50"`` / ``("rotate", "featurerich", 50)`` ->
     ``(motion, env, bpm)`` in internal names."""
     orig = key
@@ -120,7 +120,7 @@ def parse_scenario(key):
 def select_specs(*, scenarios=None, groups=None, include_case_study=True, include_calibration=True):
     """The recordings to generate.
 
-    ``scenarios``: None (all 16) or keys for :func:`parse_scenario` (or full folder names such as
+    ``scenarios``: None (all 16) or keys for :func:`scenario_key` (or full folder names such as
     ``"S1_Rotation_Featurerich_50"``, which also pin the group); ``groups``: None (both) or a subset
     of ``("S1", "S2")``.
     """
@@ -136,7 +136,7 @@ def select_specs(*, scenarios=None, groups=None, include_case_study=True, includ
             if isinstance(s, str) and s.split("_")[0] in GROUPS:
                 pinned.add(s)
             else:
-                wanted.add(parse_scenario(s))
+                wanted.add(scenario_key(s))
     out = []
     for s in all_specs():
         if s.kind == "scenario":

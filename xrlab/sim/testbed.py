@@ -24,10 +24,11 @@ from xrlab.sim.mocap import mocap_times, sample_body
 from xrlab.sim.motion import make_motion
 from xrlab.sim.profiles import load_profiles
 from xrlab.sim.rig import FILE_NAMES, make_rig
+from xrlab.sim.sensors import forward_view, simulate_sensors
 from xrlab.sim.specs import RecordingSpec, rng_for
 from xrlab.sim.tracking import smooth_walk
 
-__all__ = ["Recording", "simulate_recording", "DEFAULT_DURATION_S"]
+__all__ = ["SimulatedRecording", "simulate_recording", "DEFAULT_DURATION_S"]
 
 #: default trial length, s (see xrlab.sim.__doc__ for why)
 DEFAULT_DURATION_S = 60.0
@@ -36,8 +37,9 @@ CALIB_MIN_DURATION_S = 30.0
 
 
 @dataclass
-class Recording:
-    """Everything one recording consists of, in memory.
+class SimulatedRecording:
+    """Everything one simulated recording consists of, in memory (files: :mod:`xrlab.sim.writer`;
+    a recording found on disk is an :class:`xrlab.io.Recording`).
 
     ``gt``: device id -> marker Trajectory (Vicon world, epoch s); ``xr``: device id -> device log
     Trajectory (as written: ARKit or Unity convention); ``sensors``: :class:`xrlab.sim.sensors.SensorData`
@@ -130,8 +132,6 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
     view = None
     if spec.sensors:
         # computed whether or not the sensor files are wanted: the devices' tracking depends on it
-        from xrlab.sim.sensors import forward_view
-
         view = forward_view(spec, motion, rig, seed=seed, duration=duration)
     for dev in spec.devices:
         prof = profiles[dev]
@@ -169,9 +169,7 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         truth["case_study"] = {"shared_weight": case_weight, "T_avpdevice_xr2udevice_internal": T.tolist()}
     sens = None
     if sensors and spec.sensors:
-        from xrlab.sim.sensors import simulate_sensors
-
         sens = simulate_sensors(spec, motion, rig, gt["AVP"], profiles, seed=seed, duration=duration,
                                 frames=frames, sample_every_s=sample_every_s, image_dir=image_dir, view=view)
         truth["realsense"] = sens.truth
-    return Recording(spec, gt, xr, sens, truth, motion, rig)
+    return SimulatedRecording(spec, gt, xr, sens, truth, motion, rig)

@@ -57,7 +57,7 @@ def _jsonable(x):
 
 
 def write_recording(rec, root):
-    """Write ``rec`` (:class:`xrlab.sim.testbed.Recording`) under ``root``; returns the trial folder.
+    """Write ``rec`` (:class:`xrlab.sim.testbed.SimulatedRecording`) under ``root``; returns the trial folder.
 
     PNG frames are not written here: :func:`xrlab.sim.testbed.simulate_recording` writes them
     while rendering (pass ``image_dir``).
