@@ -1,7 +1,9 @@
 """The numbers "XR Reality Check" (Hu et al., ISMAR 2025) publishes, as data, in one place.
 
-Every notebook that puts "paper" beside "this run" takes the paper's side from here. Nothing in
-this module computes a result; it records what the paper (``docs/paper/xr_reality_check.tex``)
+Every notebook that puts "paper" beside "this run" takes the paper's side from here. The module
+computes no result of a run (the run's tables are :mod:`xrlab.analysis.study`'s; the two helpers
+at the end, :func:`percent_of_avp` and :func:`compare_with_paper`, only put numbers side by
+side); it records what the paper (``docs/paper/xr_reality_check.tex``)
 and the authors' analysis notebook (``DataAnalysisAndVisualization.ipynb``, described in
 ``docs/reference-testbed.md`` sec. 3.4, 3.5 and 6) print, with the source of each number.
 

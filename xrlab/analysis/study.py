@@ -19,6 +19,13 @@ Two ways of scoring, each labelled in every output:
     relative-pose error over 0.1 m sub-trajectories (all pairs), both mean and RMSE, both
     groups, and bootstrap confidence intervals over scenarios.
 
+Entry points: :func:`score_dataset` and its cached form :func:`load_or_score` (a dataset's
+files), :func:`score_loaded` (recordings already in memory, e.g. the simulator's:
+:mod:`xrlab.sim.fit`); both give the same :class:`StudyResult`. Every table of a run comes from
+its ``scores`` frame: :func:`scenario_table` (the authors' "AVP and ORB3 from S2 only" rule),
+:func:`overall_table`, :func:`factor_changes`, :func:`effect_counts`,
+:func:`quoted_comparison`, :func:`qualitative_checks`.
+
 Units: every ``value_m`` is metres; ``value_cm`` is the same number in centimetres for tables.
 """
 
@@ -565,7 +572,6 @@ def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     or when it cannot be read, the dataset is scored again and the entry replaced. The file is
     written atomically, so concurrent notebooks never read a half-written one; an unwritable
     cache folder gives one :class:`~xrlab.analysis.cache.CacheWarning` and the result is returned uncached.
-    Old ``<root>/.xrlab-cache/*.pkl`` entries are never opened.
 
     Parameters
     ----------

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from xrlab.io.dataset import ENVIRONMENTS, MOTIONS
 from xrlab.sim.rig import DEVICES, FILE_NAMES, GROUPS
 
 __all__ = ["MOTION_NAMES", "ENV_NAMES", "BPMS", "RecordingSpec", "all_specs", "select_specs", "rng_for",
@@ -34,13 +35,8 @@ BPMS = (50, 75)
 BASE_EPOCH = 1740060000.0
 EPOCH_STEP = 300.0
 
-_ALIASES = {
-    "rotation": "rotate", "rotate": "rotate", "r": "rotate",
-    "side": "shift", "shift": "shift", "s": "shift",
-    "inspect": "inspect", "inspection": "inspect", "i": "inspect",
-    "petrol": "patrol", "patrol": "patrol", "p": "patrol",
-    "featurerich": "featurerich", "fr": "featurerich", "featureless": "featureless", "fl": "featureless",
-}
+#: accepted motion spelling (lower case) -> internal name: the dataset reader's, plus the codes
+_MOTION_ALIASES = {**MOTIONS, "r": "rotate", "s": "shift", "i": "inspect", "p": "patrol"}
 
 
 @dataclass(frozen=True)
@@ -110,7 +106,7 @@ def scenario_key(key):
         key = parts
     motion, env, bpm = key
     try:
-        return _ALIASES[str(motion).lower()], _ALIASES[str(env).lower()], int(bpm)
+        return _MOTION_ALIASES[str(motion).lower()], ENVIRONMENTS[str(env).lower()], int(bpm)
     except KeyError as exc:
         raise ValueError(f"scenario {orig!r}: unknown name {exc}; motions Rotation/Side/Inspect/Petrol "
                          "(or rotate/shift/inspect/patrol), environments Featurerich/Featureless (FR/FL), "
