@@ -122,3 +122,14 @@ def test_one_fit_iteration_on_one_scenario(tmp_path):
 def test_fit_refuses_the_shipped_profiles_without_overwrite():
     with pytest.raises(SystemExit):
         fit.fit_command(["--iterations", "0", "--out", str(PROFILE_PATH)])
+
+
+@pytest.mark.timeout(300)
+def test_print_comparison_scores_a_dataset_folder(tiny_dataset, capsys, tmp_path, monkeypatch):
+    """``xrlab simulate --compare``: a written dataset is scored by study.score_dataset (the
+    authors' way, the dataset's own calibration) and every device gets a run value."""
+    monkeypatch.setenv("XRLAB_CACHE", str(tmp_path))
+    t = fit.print_comparison(tiny_dataset)
+    assert "Overall (cm)" in capsys.readouterr().out
+    assert set(t["scores"].way) == {"authors"} and set(t["scores"].group) == {"S1", "S2"}
+    assert t["overall"].dropna(subset=["run_cm"]).device.nunique() == 6
