@@ -119,9 +119,15 @@ def test_one_fit_iteration_on_one_scenario(tmp_path):
                                                                             "S2_Rotation_Featurerich_50"]
 
 
-def test_fit_refuses_the_shipped_profiles_without_overwrite():
+def test_fit_refuses_the_shipped_profiles_without_overwrite_and_unknown_scenarios(tmp_path, capsys):
+    shipped = PROFILE_PATH.read_bytes()
     with pytest.raises(SystemExit):
         fit.fit_command(["--iterations", "0", "--out", str(PROFILE_PATH)])
+    assert "pass --overwrite" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        fit.fit_command(["--iterations", "0", "--scenario", "Walk_Featurerich_50", "--out", str(tmp_path / "p.json")])
+    assert "unknown name" in capsys.readouterr().err
+    assert PROFILE_PATH.read_bytes() == shipped and not (tmp_path / "p.json").exists()
 
 
 @pytest.mark.timeout(300)

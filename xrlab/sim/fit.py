@@ -191,7 +191,9 @@ def print_comparison(root_or_scores, *, progress=False, file=None):
 
 def fit_command(argv=None):
     """``python -m xrlab.sim.fit``: run :func:`fit_profiles` and write the fitted profiles."""
-    ap = argparse.ArgumentParser(prog="python -m xrlab.sim.fit", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m xrlab.sim.fit", description=(
+        "Fit the simulator's device profiles (jitter -> RPE, drift -> APE) to the paper's overall table, "
+        "scoring simulated recordings through xrlab.analysis.study, and write them to --out."))
     ap.add_argument("--out", required=True, metavar="FILE", help="profiles JSON to write")
     ap.add_argument("--overwrite", action="store_true", help="allow --out to be the shipped xrlab/sim/profiles.json")
     ap.add_argument("--iterations", type=int, default=4, help="fixed-point iterations (default 4)")
@@ -210,8 +212,11 @@ def fit_command(argv=None):
     if out.resolve() == PROFILE_PATH.resolve() and not args.overwrite:
         ap.error(f"--out {out} is the shipped profiles file; pass --overwrite to replace it")
     executor = int(args.executor) if args.executor and args.executor.isdigit() else args.executor
-    specs = (select_specs(scenarios=args.scenario, include_case_study=False, include_calibration=False)
-             if args.scenario else None)
+    try:
+        specs = (select_specs(scenarios=args.scenario, include_case_study=False, include_calibration=False)
+                 if args.scenario else None)
+    except ValueError as exc:
+        ap.error(str(exc))
     profiles, history = fit_profiles(seeds=args.seeds, duration_s=args.duration, iterations=args.iterations,
                                      devices=args.device, gain=args.gain, profiles=load_profiles(args.profiles),
                                      specs=specs, executor=executor, progress=not args.quiet)
