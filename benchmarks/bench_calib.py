@@ -74,13 +74,13 @@ def main(argv=None):
 
     def objective(t):
         """The grid's own objective at lever arm t (m): nearest association, SE(3) align, APE RMSE."""
-        return grid_search_lever_arm(ref, dev, [(v, v) for v in t], steps=1, offset=off, method="loop").rmse_m
+        return grid_search_lever_arm(ref, dev, ranges=[(v, v) for v in t], steps=1, offset=off, method="loop").rmse_m
 
     rows = []
-    grid, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges, offset=off, method="loop", progress=True), 1)
+    grid, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges=ranges, offset=off, method="loop", progress=True), 1)
     rows.append(("authors' grid search, 11^3 points (loop: transform, align, APE per point)", grid.lever_arm_m, None,
                  w, c, grid.rmse_m))
-    vec, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges, offset=off, method="vectorised"), args.repeat)
+    vec, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges=ranges, offset=off, method="vectorised"), args.repeat)
     rows.append(("same grid, objective in closed form (vectorised)", vec.lever_arm_m, None, w, c, vec.rmse_m))
     cases = [
         ("calibrate, translation-only (authors' model), offset given", dict(rotation=False, time_offset=off)),

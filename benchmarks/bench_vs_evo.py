@@ -155,18 +155,18 @@ def xr_steps():
         return associate(s["ref"], s["est"], 0.01)
 
     def al(s):
-        return align(s["e"], s["r"], "se3", check_handedness=False)[0]
+        return align(s["r"], s["e"], method="se3", check_handedness=False)[0]
 
     def al_checked(s):
-        return align(s["e"], s["r"], "se3")[0]
+        return align(s["r"], s["e"], method="se3")[0]
 
     return {
         "association": assoc,
         "se3": al,
         "se3_checked": al_checked,
-        "ape": lambda s: xm.ape(s["r"], s["ea"], "trans"),
-        "rpe_m": lambda s: xm.rpe(s["r"], s["ea"], 0.1, "m", all_pairs=True, relation="point_distance"),
-        "rpe_f": lambda s: xm.rpe(s["r"], s["ea"], 1, "f", relation="trans"),
+        "ape": lambda s: xm.ape(s["r"], s["ea"], relation="trans"),
+        "rpe_m": lambda s: xm.rpe(s["r"], s["ea"], delta=0.1, delta_unit="m", all_pairs=True, relation="point_distance"),
+        "rpe_f": lambda s: xm.rpe(s["r"], s["ea"], delta=1, delta_unit="f", relation="trans"),
     }
 
 
@@ -267,7 +267,7 @@ def angle_rows(s_xr, s_evo, n_small, n_large, measure_memory, log):
     measure = peak_mb if measure_memory else timed
 
     def xr(n):
-        return measure(lambda: xm.rpe(s_xr["r"][:n], s_xr["ea"][:n], 10.0, "deg", all_pairs=True))
+        return measure(lambda: xm.rpe(s_xr["r"][:n], s_xr["ea"][:n], delta=10.0, delta_unit="deg", all_pairs=True))
 
     def ev(n):
         pre = evo_prefix(s_evo, n)

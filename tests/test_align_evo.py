@@ -71,7 +71,7 @@ def test_equals_evo_on_real_euroc_vio(euroc_pair, method, n):
     evo_est, evo_ref = euroc_pair
     est, ref = to_xrlab(evo_est, "vio"), to_xrlab(evo_ref, "gt")
     assert len(est) > 3000
-    ours, res = align(est, ref, method, n_to_align=None if n == -1 else n)
+    ours, res = align(ref, est, method=method, n_to_align=None if n == -1 else n)
     theirs = evo_aligned(evo_est, evo_ref, method, n)
     dp, dq = max_diffs(ours, theirs)
     assert dp < TOL and dq < TOL, (dp, dq)
@@ -109,7 +109,7 @@ def random_evo_pair(seed, n=300):
 def test_equals_evo_on_randomised_data(seed, method, n):
     evo_est, evo_ref = random_evo_pair(seed)
     est, ref = to_xrlab(evo_est, "est"), to_xrlab(evo_ref, "ref")
-    ours, _ = align(est, ref, method, n_to_align=None if n == -1 else n, check_handedness=False)
+    ours, _ = align(ref, est, method=method, n_to_align=None if n == -1 else n, check_handedness=False)
     theirs = evo_aligned(evo_est, evo_ref, method, n)
     dp, dq = max_diffs(ours, theirs)
     assert dp < TOL and dq < TOL, (dp, dq)
@@ -121,7 +121,7 @@ def test_umeyama_equals_evo(seed):
     x = rng.normal(size=(50, 3))
     y = 1.7 * x @ Rotation.random(random_state=seed).as_matrix().T + rng.normal(size=3) + rng.normal(scale=0.1, size=(50, 3))
     for with_scale in (False, True):
-        R, t, c = umeyama(x, y, with_scale)
+        R, t, c = umeyama(x, y, with_scale=with_scale)
         r_e, t_e, c_e = evo_geometry.umeyama_alignment(x.T, y.T, with_scale)
         np.testing.assert_allclose(R, r_e, atol=1e-13)
         np.testing.assert_allclose(t, t_e, atol=1e-12)

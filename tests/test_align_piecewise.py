@@ -79,7 +79,7 @@ def test_piecewise_alignment_keeps_last_segment_and_reports_failures():
     ref = smooth_ref()
     est = tracker_output(ref)
     before = est.positions.copy(), ref.positions.copy()
-    out, seg = align_piecewise(est, ref, "sim3")
+    out, seg = align_piecewise(ref, est, method="sim3")
     assert list(seg.columns) == COLUMNS
     assert list(zip(seg["start_idx"], seg["end_idx"], seg["kind"], seg["status"])) == EXPECTED
     # the failed fragment says why; lost rows carry no fit numbers
@@ -104,7 +104,7 @@ def test_piecewise_alignment_keeps_last_segment_and_reports_failures():
 def test_last_segment_kept_without_final_lost_run():
     ref = smooth_ref()[:580]
     est = tracker_output(smooth_ref(), with_final_lost=False)
-    out, seg = align_piecewise(est, ref, "se3")
+    out, seg = align_piecewise(ref, est, method="se3")
     assert seg.iloc[-1]["end_idx"] == 579 and seg.iloc[-1]["kind"] == "jump"
     assert out.meta["aligned_index"][-1] == 579
     # SE(3) cannot absorb the scale, so the segments have residuals but are aligned
@@ -117,7 +117,7 @@ def test_degenerate_segment_is_failed_with_reason():
     p = est.positions.copy()
     p[215:400] = p[215] + np.outer(np.linspace(0, 3, 185), [1.0, 0.5, 0.2])  # a straight line
     est = est.replace(positions=p)
-    out, seg = align_piecewise(est, ref, "sim3")
+    out, seg = align_piecewise(ref, est, method="sim3")
     row = seg.iloc[2]
     assert row["status"] == "failed" and "collinear" in row["reason"]
     assert not np.isin(np.arange(215, 400), out.meta["aligned_index"]).any()
@@ -159,7 +159,7 @@ def test_external_tracking_state_defines_segments():
     codes[10:20] = 5
     seg2 = segment_tracking(est, tracking=codes, ok_states=(2, 5))
     pd.testing.assert_frame_equal(seg.drop(columns="reason"), seg2.drop(columns="reason"))
-    out, seg3 = align_piecewise(est, ref, tracking=codes, ok_states=(2, 5))
+    out, seg3 = align_piecewise(ref, est, tracking=codes, ok_states=(2, 5))
     assert list(seg3["status"]) == [s for *_, s in EXPECTED]
     with pytest.raises(AlignmentError, match="ok_states"):
         segment_tracking(est, tracking=codes)
@@ -173,21 +173,21 @@ def test_supplied_segments_table_and_argument_checks():
     seg = segment_tracking(est)
     seg.loc[3, "kind"] = "lost"  # the user marks the fragment as lost
     before = seg.copy()
-    out, res = align_piecewise(est, ref, segments=seg)
+    out, res = align_piecewise(ref, est, segments=seg)
     assert res.loc[3, "status"] == "lost"
     with pytest.raises(AlignmentError, match="either segments"):
-        align_piecewise(est, ref, segments=seg, jump_speed=5.0)
+        align_piecewise(ref, est, segments=seg, jump_speed=5.0)
     with pytest.raises(AlignmentError, match="equal length"):
-        align_piecewise(est[:-1], ref)
+        align_piecewise(ref, est[:-1])
     with pytest.raises(AlignmentError, match="min_poses"):
-        align_piecewise(est, ref, min_poses=2)
+        align_piecewise(ref, est, min_poses=2)
     pd.testing.assert_frame_equal(seg, before)  # the input table is not modified
 
 
 def test_all_segments_failed_gives_empty_output_and_a_full_table():
     ref = smooth_ref()
     est = tracker_output(ref)
-    out, seg = align_piecewise(est, ref, min_poses=1000)
+    out, seg = align_piecewise(ref, est, min_poses=1000)
     assert len(out) == 0 and len(out.meta["aligned_index"]) == 0
     assert set(seg["status"]) == {"failed", "lost"}
 
@@ -199,16 +199,16 @@ def test_mirrored_segment_and_mirrored_frames_are_refused():
     R = np.einsum("ij,njk,kl->nil", W, est.rotation_matrices(), W)
     mir = est.replace(positions=est.positions @ W, orientations=Rotation.from_matrix(R).as_quat())
     with pytest.raises(AlignmentError, match="MIRRORED"):
-        align_piecewise(mir, ref)
+        align_piecewise(ref, mir)
     # without the check the mirror image is aligned segment by segment, and its residual shows
     # what the check prevents: centimetres where the proper estimate fits to rounding
-    _, seg_mir = align_piecewise(mir, ref, check_handedness=False)
-    _, seg_ok = align_piecewise(est, ref)
+    _, seg_mir = align_piecewise(ref, mir, check_handedness=False)
+    _, seg_ok = align_piecewise(ref, est)
     assert list(seg_mir["status"]) == list(seg_ok["status"]) == [s for *_, s in EXPECTED]
     aligned = seg_ok["status"] == "aligned"
     assert (seg_mir.loc[aligned, "rmse_m"] > 0.01).all() and (seg_ok.loc[aligned, "rmse_m"] < 1e-9).all()
     with pytest.raises(AlignmentError, match="in_frame"):
-        align_piecewise(est.replace(frame="unity"), ref.replace(frame="arkit"))
+        align_piecewise(ref.replace(frame="arkit"), est.replace(frame="unity"))
 
 
 def test_repeated_timestamps_do_not_divide_by_zero():

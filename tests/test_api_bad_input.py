@@ -58,32 +58,32 @@ ROWS = [
     ("associate method", lambda T: xrlab.associate(T, T, method="bogus"), "method"),
     ("associate max_gap nan", lambda T: associate_with_report(T, T, max_gap=np.nan), "max_gap"),
     # align / check_mirror
-    ("align str", lambda T: xrlab.align("a", T), "est"),
-    ("align method", lambda T: xrlab.align(T, T, 3), "alignment method"),
+    ("align str", lambda T: xrlab.align(T, "a"), "est"),
+    ("align method", lambda T: xrlab.align(T, T, method=3), "alignment method"),
     ("align n_to_align", lambda T: xrlab.align(T, T, n_to_align=0), "n_to_align"),
     ("align n_to_align float", lambda T: xrlab.align(T, T, n_to_align=2.5), "n_to_align"),
-    ("align gravity_axis", lambda T: xrlab.align(T, T, "yaw", gravity_axis="up"), "gravity_axis"),
-    ("align unequal", lambda T: xrlab.align(T, T[:10]), "equal length"),
-    ("align_piecewise str", lambda T: align_piecewise("a", T), "est"),
-    ("check_mirror str", lambda T: check_mirror(T, "a"), "ref"),
+    ("align gravity_axis", lambda T: xrlab.align(T, T, method="yaw", gravity_axis="up"), "gravity_axis"),
+    ("align unequal", lambda T: xrlab.align(T[:10], T), "equal length"),
+    ("align_piecewise str", lambda T: align_piecewise(T, "a"), "est"),
+    ("check_mirror str", lambda T: check_mirror("a", T), "ref"),
     ("check_mirror max_pairs", lambda T: check_mirror(T, T, max_pairs=-1), "max_pairs"),
     ("check_mirror max_pairs nan", lambda T: check_mirror(T, T, max_pairs=np.nan), "max_pairs"),
     # ape / rpe
     ("ape str", lambda T: xrlab.ape("a", T), "ref"),
     ("ape None", lambda T: xrlab.ape(T, None), "est"),
-    ("ape relation", lambda T: xrlab.ape(T, T, "bogus"), "relation"),
+    ("ape relation", lambda T: xrlab.ape(T, T, relation="bogus"), "relation"),
     ("ape unequal", lambda T: xrlab.ape(T, T[:10]), "equal length"),
-    ("rpe delta nan", lambda T: xrlab.rpe(T, T, np.nan), "delta"),
-    ("rpe delta inf", lambda T: xrlab.rpe(T, T, np.inf), "delta"),
-    ("rpe delta 1e30", lambda T: xrlab.rpe(T, T, 1e30), "delta"),
-    ("rpe delta str", lambda T: xrlab.rpe(T, T, "1"), "delta"),
-    ("rpe delta -1", lambda T: xrlab.rpe(T, T, -1, "m"), "delta"),
-    ("rpe delta 1.5 frames", lambda T: xrlab.rpe(T, T, 1.5), "delta"),
-    ("rpe delta inf s", lambda T: xrlab.rpe(T, T, np.inf, "s"), "delta"),
-    ("rpe delta_unit", lambda T: xrlab.rpe(T, T, 1, "furlong"), "delta unit"),
-    ("rpe rel_delta_tol nan", lambda T: xrlab.rpe(T, T, 0.5, "m", all_pairs=True, rel_delta_tol=np.nan), "rel_delta_tol"),
-    ("rpe rel_delta_tol <0", lambda T: xrlab.rpe(T, T, 0.5, "m", all_pairs=True, rel_delta_tol=-1), "rel_delta_tol"),
-    ("rpe rel_delta_tol str", lambda T: xrlab.rpe(T, T, 0.5, "m", rel_delta_tol="x"), "rel_delta_tol"),
+    ("rpe delta nan", lambda T: xrlab.rpe(T, T, delta=np.nan), "delta"),
+    ("rpe delta inf", lambda T: xrlab.rpe(T, T, delta=np.inf), "delta"),
+    ("rpe delta 1e30", lambda T: xrlab.rpe(T, T, delta=1e30), "delta"),
+    ("rpe delta str", lambda T: xrlab.rpe(T, T, delta="1"), "delta"),
+    ("rpe delta -1", lambda T: xrlab.rpe(T, T, delta=-1, delta_unit="m"), "delta"),
+    ("rpe delta 1.5 frames", lambda T: xrlab.rpe(T, T, delta=1.5), "delta"),
+    ("rpe delta inf s", lambda T: xrlab.rpe(T, T, delta=np.inf, delta_unit="s"), "delta"),
+    ("rpe delta_unit", lambda T: xrlab.rpe(T, T, delta=1, delta_unit="furlong"), "delta unit"),
+    ("rpe rel_delta_tol nan", lambda T: xrlab.rpe(T, T, delta=0.5, delta_unit="m", all_pairs=True, rel_delta_tol=np.nan), "rel_delta_tol"),
+    ("rpe rel_delta_tol <0", lambda T: xrlab.rpe(T, T, delta=0.5, delta_unit="m", all_pairs=True, rel_delta_tol=-1), "rel_delta_tol"),
+    ("rpe rel_delta_tol str", lambda T: xrlab.rpe(T, T, delta=0.5, delta_unit="m", rel_delta_tol="x"), "rel_delta_tol"),
     ("rpe relation", lambda T: xrlab.rpe(T, T, relation="bogus"), "relation"),
     ("rpe_pairs delta nan", lambda T: rpe_pairs(T, np.nan), "delta"),
     # calibrate / estimate_time_offset
@@ -128,8 +128,8 @@ def test_every_xrlab_error_is_a_value_error_and_argument_error_names_the_argumen
 
 def test_valid_edge_values_are_still_accepted():
     T = _traj()
-    assert len(xrlab.rpe(T, T, np.int64(2)).pairs) > 0
-    assert len(xrlab.rpe(T, T, 2.0).pairs) > 0  # a whole float is a frame count
+    assert len(xrlab.rpe(T, T, delta=np.int64(2)).pairs) > 0
+    assert len(xrlab.rpe(T, T, delta=2.0).pairs) > 0  # a whole float is a frame count
     assert xrlab.associate(T, T, max_diff=0, offset=np.float32(0.0))[0] is not None
     assert len(T[np.arange(3)]) == 3 and len(T[T.timestamps > 1.0]) > 0
     with pytest.raises(IndexError):  # an int out of range stays an IndexError (iteration protocol)

@@ -102,17 +102,17 @@ def test_translation_only_matches_grid_search(run_norot):
     assert np.abs(cal.lever_arm_m - run.lever_arm_m).max() < 5e-4
     assert cal.std_errors["rotation_deg"] is None
     # the authors' grid (11^3 over their kind of ranges, 2/2/3 mm steps) lands on the node nearest the optimum
-    coarse = grid_search_lever_arm(run.reference, run.device, ((0.014, 0.034), (0.064, 0.084), (-0.145, -0.115)),
+    coarse = grid_search_lever_arm(run.reference, run.device, ranges=((0.014, 0.034), (0.064, 0.084), (-0.145, -0.115)),
                                    method="vectorised")
     assert not coarse.on_edge
     assert np.all(np.abs(coarse.lever_arm_m - cal.lever_arm_m) <= np.array([1.0, 1.0, 1.5]) * 1e-3 + 1e-9)
     # a fine grid around it agrees to its step (0.1 mm)
     c = cal.lever_arm_m
-    fine = grid_search_lever_arm(run.reference, run.device, [(v - 1e-3, v + 1e-3) for v in c], steps=21,
+    fine = grid_search_lever_arm(run.reference, run.device, ranges=[(v - 1e-3, v + 1e-3) for v in c], steps=21,
                                  method="vectorised")
     assert np.abs(fine.lever_arm_m - c).max() <= 2e-4
     # the least-squares point scores at least as well on the grid's own objective as the coarse grid's best
-    at_lsq = grid_search_lever_arm(run.reference, run.device, [(v, v) for v in c], steps=1, method="vectorised")
+    at_lsq = grid_search_lever_arm(run.reference, run.device, ranges=[(v, v) for v in c], steps=1, method="vectorised")
     assert at_lsq.rmse_m <= coarse.rmse_m
 
 
@@ -121,8 +121,8 @@ def test_grid_loop_equals_vectorised(run_norot):
     run = run_norot
     ref, dev = run.reference.crop(None, run.reference.timestamps[0] + 15), run.device.crop(None, run.device.timestamps[0] + 14)
     rng = ((0.02, 0.03), (0.07, 0.08), (-0.135, -0.125))
-    loop = grid_search_lever_arm(ref, dev, rng, steps=3, method="loop")
-    vec = grid_search_lever_arm(ref, dev, rng, steps=3, method="vectorised")
+    loop = grid_search_lever_arm(ref, dev, ranges=rng, steps=3, method="loop")
+    vec = grid_search_lever_arm(ref, dev, ranges=rng, steps=3, method="vectorised")
     np.testing.assert_allclose(loop.rmse_grid_m, vec.rmse_grid_m, rtol=1e-9, atol=1e-12)
     assert np.array_equal(loop.lever_arm_m, vec.lever_arm_m)
     d = json.loads(json.dumps(loop.to_dict()))  # JSON-ready, and it round-trips the result
@@ -132,12 +132,12 @@ def test_grid_loop_equals_vectorised(run_norot):
     # several runs: the N-weighted objective sum(RMSE_k N_k) / sum(N_k), as the authors'; runs of
     # different lengths (and different RMSE grids), so an unweighted mean would not pass
     ref2, dev2 = run.reference.crop(run.reference.timestamps[0] + 20, None), run.device.crop(run.device.timestamps[0] + 20, None)
-    second = grid_search_lever_arm(ref2, dev2, rng, steps=3, method="vectorised")
+    second = grid_search_lever_arm(ref2, dev2, ranges=rng, steps=3, method="vectorised")
     (n1,), (n2,) = vec.n_pairs, second.n_pairs
     assert n1 != n2
     expected = (n1 * vec.rmse_grid_m + n2 * second.rmse_grid_m) / (n1 + n2)
     for method in ("vectorised", "loop"):
-        two = grid_search_lever_arm([ref, ref2], [dev, dev2], rng, steps=3, method=method)
+        two = grid_search_lever_arm([ref, ref2], [dev, dev2], ranges=rng, steps=3, method=method)
         assert two.n_pairs == [n1, n2]
         np.testing.assert_allclose(two.rmse_grid_m, expected, rtol=1e-9)
     assert not np.allclose(expected, (vec.rmse_grid_m + second.rmse_grid_m) / 2, rtol=1e-6)
@@ -145,9 +145,9 @@ def test_grid_loop_equals_vectorised(run_norot):
 
 def test_grid_search_bad_ranges(run_norot):
     with pytest.raises(CalibrationError):
-        grid_search_lever_arm(run_norot.reference, run_norot.device, ((0.1, 0.0), (0, 1), (0, 1)))
+        grid_search_lever_arm(run_norot.reference, run_norot.device, ranges=((0.1, 0.0), (0, 1), (0, 1)))
     with pytest.raises(XrlabError):
-        grid_search_lever_arm(run_norot.reference, [run_norot.device], ((0, 1), (0, 1), (0, 1)))
+        grid_search_lever_arm(run_norot.reference, [run_norot.device], ranges=((0, 1), (0, 1), (0, 1)))
 
 
 # ----------------------------------------------------------------------------- refusals

@@ -92,17 +92,17 @@ def test_ape_definitions():
     T[:3, :3] = Rotation.from_rotvec([0, 0, 0.2]).as_matrix()
     T[:3, 3] = [0.01, 0, 0]
     est = ref.transform(T, right=True)
-    r = ape(ref, est, "trans")
+    r = ape(ref, est, relation="trans")
     np.testing.assert_allclose(r.errors, 0.01, rtol=1e-12)
     # point_distance = |p_est - p_ref| per pose (evo's translation part, which "trans" computes too)
-    np.testing.assert_allclose(ape(ref, est, "point_distance").errors,
+    np.testing.assert_allclose(ape(ref, est, relation="point_distance").errors,
                                np.linalg.norm(est.positions - ref.positions, axis=1), rtol=1e-12)
-    np.testing.assert_allclose(ape(ref, est, "angle_rad").errors, 0.2, rtol=1e-12)
-    np.testing.assert_allclose(ape(ref, est, "angle_deg").errors, np.rad2deg(0.2), rtol=1e-12)
+    np.testing.assert_allclose(ape(ref, est, relation="angle_rad").errors, 0.2, rtol=1e-12)
+    np.testing.assert_allclose(ape(ref, est, relation="angle_deg").errors, np.rad2deg(0.2), rtol=1e-12)
     # E = est^-1 ref = T^-1: |E - I|_F
     Ti = np.linalg.inv(T)
-    np.testing.assert_allclose(ape(ref, est, "full").errors, np.linalg.norm(Ti - np.eye(4)), rtol=1e-12)
-    np.testing.assert_allclose(ape(ref, est, "rot").errors, np.linalg.norm(Ti[:3, :3] - np.eye(3)), rtol=1e-12)
+    np.testing.assert_allclose(ape(ref, est, relation="full").errors, np.linalg.norm(Ti - np.eye(4)), rtol=1e-12)
+    np.testing.assert_allclose(ape(ref, est, relation="rot").errors, np.linalg.norm(Ti[:3, :3] - np.eye(3)), rtol=1e-12)
     assert r.pairs.tolist() == list(range(50)) and r.info["unit"] == "m"
     df = r.to_frame()
     assert list(df.columns) == ["t_ref", "t_est", "i", "j", "error"] and len(df) == 50
@@ -116,29 +116,29 @@ def test_ape_refuses_unassociated_input():
     with pytest.raises(MetricError, match="equal length"):
         ape(a, b)
     with pytest.raises(MetricError, match="unknown pose relation"):
-        ape(a, a, "bogus")
+        ape(a, a, relation="bogus")
 
 
 # ------------------------------------------------------------------ RPE
 def test_rpe_definitions_and_invariances():
     ref = make(200, seed=2)
     est = make(200, seed=3).replace(timestamps=ref.timestamps)
-    r = rpe(ref, est, 1, "f")
+    r = rpe(ref, est, delta=1, delta_unit="f")
     # trans = |t(E)| with E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j), computed here with 4x4 matrices
     Q, P = ref.poses(), est.poses()
     E = [np.linalg.inv(np.linalg.inv(Q[i]) @ Q[i + 1]) @ (np.linalg.inv(P[i]) @ P[i + 1]) for i in range(199)]
     np.testing.assert_allclose(r.errors, [np.linalg.norm(e[:3, 3]) for e in E], rtol=1e-9, atol=1e-15)
-    ang = rpe(ref, est, 1, "f", relation="angle_rad").errors
+    ang = rpe(ref, est, delta=1, delta_unit="f", relation="angle_rad").errors
     np.testing.assert_allclose(ang, [Rotation.from_matrix(e[:3, :3]).magnitude() for e in E], rtol=1e-9, atol=1e-15)
-    full = rpe(ref, est, 1, "f", relation="full").errors
+    full = rpe(ref, est, delta=1, delta_unit="f", relation="full").errors
     np.testing.assert_allclose(full, [np.linalg.norm(e - np.eye(4)) for e in E], rtol=1e-9, atol=1e-15)
     # invariant to a rigid change of either world frame
     T = np.eye(4)
     T[:3, :3] = Rotation.from_rotvec([0.3, -1.0, 2.0]).as_matrix()
     T[:3, 3] = [5, -2, 1]
-    np.testing.assert_allclose(rpe(ref, est.transform(T), 1, "f").errors, r.errors, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(rpe(ref, est.transform(T), delta=1, delta_unit="f").errors, r.errors, rtol=1e-9, atol=1e-14)
     # point_distance: | |dp_ref| - |dp_est| |
-    pd = rpe(ref, est, 5, "f", all_pairs=True, relation="point_distance")
+    pd = rpe(ref, est, delta=5, delta_unit="f", all_pairs=True, relation="point_distance")
     i, j = pd.pairs.T
     np.testing.assert_allclose(pd.errors, np.abs(np.linalg.norm(ref.p[i] - ref.p[j], axis=1)
                                                  - np.linalg.norm(est.p[i] - est.p[j], axis=1)))
@@ -150,26 +150,26 @@ def test_rpe_definitions_and_invariances():
 
 def test_frame_pairs():
     ref = make(10)
-    assert rpe(ref, ref, 3, "f").pairs.tolist() == [[0, 3], [3, 6], [6, 9]]
-    assert rpe(ref, ref, 4, "f", all_pairs=True).pairs[:, 0].tolist() == list(range(6))
+    assert rpe(ref, ref, delta=3, delta_unit="f").pairs.tolist() == [[0, 3], [3, 6], [6, 9]]
+    assert rpe(ref, ref, delta=4, delta_unit="f", all_pairs=True).pairs[:, 0].tolist() == list(range(6))
     with pytest.raises(MetricError, match="integer"):
-        rpe(ref, ref, 1.5, "f")
+        rpe(ref, ref, delta=1.5, delta_unit="f")
     with pytest.raises(MetricError, match="no pose pairs"):
-        rpe(ref, ref, 20, "f")
+        rpe(ref, ref, delta=20, delta_unit="f")
 
 
 def test_pairs_from_reference_and_errors():
     ref = make(200, seed=4)
     est = ref.replace(positions=ref.positions * 2.0)  # twice the path length
-    a = rpe(ref, est, 0.1, "m", pairs_from_reference=True).pairs
-    b = rpe(ref, est, 0.2, "m").pairs
+    a = rpe(ref, est, delta=0.1, delta_unit="m", pairs_from_reference=True).pairs
+    b = rpe(ref, est, delta=0.2, delta_unit="m").pairs
     np.testing.assert_array_equal(a, b)
     with pytest.raises(MetricError):
-        rpe(ref, est, 190, "deg")
+        rpe(ref, est, delta=190, delta_unit="deg")
     with pytest.raises(MetricError):
-        rpe(ref, est, -1, "m")
+        rpe(ref, est, delta=-1, delta_unit="m")
     with pytest.raises(MetricError, match="unknown delta unit"):
-        rpe(ref, est, 1, "furlong")
+        rpe(ref, est, delta=1, delta_unit="furlong")
 
 
 @settings(derandomize=True, max_examples=40, deadline=None)
@@ -183,7 +183,7 @@ def test_path_pairs_equal_brute_force(seed, n, delta, quantise, stationary):
     if stationary and n > 10:
         P[n // 3: n // 2] = P[n // 3]
     tol = delta * 0.1
-    np.testing.assert_array_equal(pairs_by_path(P, delta, tol, all_pairs=True), bf_path_all(P, delta, tol))
+    np.testing.assert_array_equal(pairs_by_path(P, delta, tol=tol, all_pairs=True), bf_path_all(P, delta, tol))
     if delta > 0:
         np.testing.assert_array_equal(pairs_by_path(P, delta), bf_path_consecutive(P, delta))
 
@@ -194,7 +194,7 @@ def test_path_pairs_exact_ties_and_runs():
     P[:, 0] = np.concatenate([np.arange(10) / 8, np.full(10, 9 / 8), 9 / 8 + np.arange(1, 21) / 8])
     for delta in (0.25, 0.1875, 1.0, 1.0625, 3.0):
         for tol in (0.0, 0.0625, 0.5):
-            np.testing.assert_array_equal(pairs_by_path(P, delta, tol, True), bf_path_all(P, delta, tol))
+            np.testing.assert_array_equal(pairs_by_path(P, delta, tol=tol, all_pairs=True), bf_path_all(P, delta, tol))
         np.testing.assert_array_equal(pairs_by_path(P, delta), bf_path_consecutive(P, delta))
 
 
@@ -204,7 +204,7 @@ def test_path_pairs_exact_ties_and_runs():
 def test_angle_pairs_equal_brute_force(seed, n, delta_deg, stationary, rot_step):
     R = make(n, seed=seed, stationary=stationary, rot_step=rot_step).rotation_matrices()
     d, tol = np.deg2rad(delta_deg), np.deg2rad(delta_deg * 0.1)
-    np.testing.assert_array_equal(pairs_by_angle(R, d, tol, all_pairs=True, chunk=37), bf_angle_all(R, d, tol))
+    np.testing.assert_array_equal(pairs_by_angle(R, d, tol=tol, all_pairs=True, chunk=37), bf_angle_all(R, d, tol))
     np.testing.assert_array_equal(pairs_by_angle(R, d), bf_angle_consecutive(R, d))
 
 
@@ -213,7 +213,7 @@ def test_angle_pairs_exact_window_edges():
     ang = np.arange(60) / 64
     R = Rotation.from_rotvec(np.column_stack([np.zeros(60), np.zeros(60), ang])).as_matrix()
     for delta, tol in ((0.25, 0.0), (0.25, 1 / 64), (0.5, 0.125)):
-        np.testing.assert_array_equal(pairs_by_angle(R, delta, tol, True), bf_angle_all(R, delta, tol))
+        np.testing.assert_array_equal(pairs_by_angle(R, delta, tol=tol, all_pairs=True), bf_angle_all(R, delta, tol))
 
 
 def test_time_pairs():
@@ -221,11 +221,11 @@ def test_time_pairs():
     # consecutive: first j with t_j - t_s >= delta
     assert pairs_by_time(t, 0.5).tolist() == [[0, 2], [2, 4], [4, 5]]
     # all pairs: nearest to delta within tol, first minimum on ties
-    assert pairs_by_time(t, 0.5, 0.1, all_pairs=True).tolist() == [[0, 2], [2, 4], [4, 5]]
-    got = pairs_by_time(t, 0.5, 0.125, all_pairs=True).tolist()  # |d - delta| <= tol inclusive
+    assert pairs_by_time(t, 0.5, tol=0.1, all_pairs=True).tolist() == [[0, 2], [2, 4], [4, 5]]
+    got = pairs_by_time(t, 0.5, tol=0.125, all_pairs=True).tolist()  # |d - delta| <= tol inclusive
     assert got == [[0, 2], [1, 3], [2, 4], [3, 4], [4, 5]]
     ref = Trajectory(t, np.zeros((6, 3)), np.tile([0, 0, 0, 1.0], (6, 1)))
-    r = rpe(ref, ref, 0.5, "s")
+    r = rpe(ref, ref, delta=0.5, delta_unit="s")
     assert r.pairs.tolist() == [[0, 2], [2, 4], [4, 5]] and r.info["delta_unit"] == "s"
 
 
@@ -247,13 +247,13 @@ def test_blocked_computation_equals_unblocked(monkeypatch):
              for rel in ("point_distance", "trans", "angle_deg", "full")]
     cases += [dict(delta=3, delta_unit="f", all_pairs=True), dict(delta=0.05, delta_unit="s", all_pairs=True)]
     full = [rpe(ref, est, **kw) for kw in cases]
-    full_ape = [ape(ref, est, rel) for rel in ("angle_rad", "full")]
+    full_ape = [ape(ref, est, relation=rel) for rel in ("angle_rad", "full")]
     monkeypatch.setattr(xm, "_CHUNK", 7)
     for kw, r in zip(cases, full):
         b = rpe(ref, est, **kw)
         np.testing.assert_array_equal(b.pairs, r.pairs)
         np.testing.assert_array_equal(b.errors, r.errors)
     P = ref.positions
-    np.testing.assert_array_equal(pairs_by_path(P, 0.05, 0.005, True), bf_path_all(P, 0.05, 0.005))
+    np.testing.assert_array_equal(pairs_by_path(P, 0.05, tol=0.005, all_pairs=True), bf_path_all(P, 0.05, 0.005))
     for rel, r in zip(("angle_rad", "full"), full_ape):
-        np.testing.assert_array_equal(ape(ref, est, rel).errors, r.errors)
+        np.testing.assert_array_equal(ape(ref, est, relation=rel).errors, r.errors)

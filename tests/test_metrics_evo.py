@@ -98,7 +98,7 @@ def pipeline(ref_evo, est_evo, max_diff, alignment):
     if alignment in ("se3", "sim3"):
         b = copy.deepcopy(b)
         b.align(a, correct_scale=alignment == "sim3")
-        e, _ = align(e, r, alignment, check_handedness=False)
+        e, _ = align(r, e, method=alignment, check_handedness=False)
         assert rel_diff(e.positions, b.positions_xyz) <= RTOL, f"aligned positions ({alignment})"
     return a, b, r, e
 
@@ -107,7 +107,7 @@ def check_ape(tag, a, b, r, e, relations=("trans", "angle_deg")):
     for rel in relations:
         m = evo_metrics.APE(EVO_REL[rel])
         m.process_data((a, b))
-        compare(f"APE {rel} {tag}", m, xm.ape(r, e, rel))
+        compare(f"APE {rel} {tag}", m, xm.ape(r, e, relation=rel))
 
 
 def check_rpe(tag, a, b, r, e, delta, unit, all_pairs, rel="trans", pairs_from_reference=False):
@@ -118,17 +118,17 @@ def check_rpe(tag, a, b, r, e, delta, unit, all_pairs, rel="trans", pairs_from_r
             (a if pairs_from_reference else b).poses_se3, delta, EVO_UNIT[unit], 0.1, all_pairs=all_pairs)
     except evo_filters.FilterException:  # no pair at all: xrlab must refuse it as well
         with pytest.raises(xm.MetricError, match="no pose pairs"):
-            xm.rpe(r, e, delta, unit, all_pairs=all_pairs, relation=rel,
+            xm.rpe(r, e, delta=delta, delta_unit=unit, all_pairs=all_pairs, relation=rel,
                    pairs_from_reference=pairs_from_reference)
         return 0
-    res = xm.rpe(r, e, delta, unit, all_pairs=all_pairs, relation=rel,
+    res = xm.rpe(r, e, delta=delta, delta_unit=unit, all_pairs=all_pairs, relation=rel,
                  pairs_from_reference=pairs_from_reference)
     np.testing.assert_array_equal(res.pairs, np.array(evo_pairs, dtype=np.int64).reshape(-1, 2), err_msg=key)
     m = evo_metrics.RPE(EVO_REL[rel], delta, EVO_UNIT[unit], 0.1, all_pairs, pairs_from_reference)
     m.process_data((a, b))
     compare(key, m, res)
     # the same metric on evo's own aligned arrays: separates the metric from alignment rounding
-    same = xm.rpe(to_xrlab(a, repeats=True), to_xrlab(b, repeats=True), delta, unit, all_pairs=all_pairs,
+    same = xm.rpe(to_xrlab(a, repeats=True), to_xrlab(b, repeats=True), delta=delta, delta_unit=unit, all_pairs=all_pairs,
                   relation=rel, pairs_from_reference=pairs_from_reference)
     np.testing.assert_array_equal(same.pairs, res.pairs, err_msg=key)
     compare(f"{setting} (evo's aligned input) {tag}", m, same)

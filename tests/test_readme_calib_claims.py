@@ -35,7 +35,7 @@ def run():
 
 def _grid_objective(run, lever_arm):
     """The grid's own objective at one lever arm (m): nearest association, SE(3) alignment, APE RMSE."""
-    return grid_search_lever_arm(run.reference, run.device, [(v, v) for v in lever_arm], steps=1, offset=OFFSET_S,
+    return grid_search_lever_arm(run.reference, run.device, ranges=[(v, v) for v in lever_arm], steps=1, offset=OFFSET_S,
                                  method="loop").rmse_m
 
 
@@ -51,7 +51,7 @@ def test_translation_only_and_grid_rows(run):
     cal = calibrate(run.reference, run.device, rotation=False, time_offset=OFFSET_S)
     assert_printed(_grid_objective(run, cal.lever_arm_m) * 1e3, m_lsq.group(1), "least-squares APE (mm)")
     # the vectorised grid evaluates the loop's objective in closed form (equal to ~1e-13 m)
-    grid = grid_search_lever_arm(run.reference, run.device, RANGES, offset=OFFSET_S, method="vectorised")
+    grid = grid_search_lever_arm(run.reference, run.device, ranges=RANGES, offset=OFFSET_S, method="vectorised")
     assert_printed(grid.rmse_m * 1e3, m_grid.group(1), "grid APE (mm)")
     assert grid.rmse_m == pytest.approx(_grid_objective(run, grid.lever_arm_m), abs=1e-12)
     assert np.abs(grid.lever_arm_m - run.lever_arm_m).max() == pytest.approx(1.2e-3, abs=1e-9)  # a grid node

@@ -257,7 +257,7 @@ def test_error_figure(kind):
 
     ref = _traj(200)
     est = ref.replace(positions=ref.positions + np.linspace(0, 0.05, 200)[:, None], name="est")
-    res = ape(ref, est) if kind == "ape" else rpe(ref, est, 0.2, "m")
+    res = ape(ref, est) if kind == "ape" else rpe(ref, est, delta=0.2, delta_unit="m")
     fig = _check(trajplots.error_figure(ref, est, res, bounds=(0, 0.1)), colorbar=True)
     cb = next(ax for ax in fig.axes if ax.get_label() == "<colorbar>")
     assert cb.get_ylim() == (0.0, 0.1) and cb.get_ylabel() == f"{kind.upper()} (m)"

@@ -51,7 +51,7 @@ def test_drift_of_euroc_vio_runs(real_dir):
         est = xrlab.read(e / "results" / "euroc_mono_stereo" / "laptop" / f"vio_{kind}" / f"laptop_vio_{kind}_MH_01"
                          / "stamped_traj_estimate.txt")
         r, s = xrlab.associate(gt, est, max_diff=0.01)
-        s, _ = xrlab.align(s, r, method="sim3")
+        s, _ = xrlab.align(r, s, method="sim3")
         res[kind] = segment_drift(r, s, lengths=[1.0, 5.0, 20.0]).stats
     for kind, st in res.items():
         # a drone VIO drifts by a few % of the distance, and relatively less over longer segments

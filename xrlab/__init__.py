@@ -8,7 +8,7 @@ The short list of names a notebook needs; everything else lives in the submodule
 >>> ref = xrlab.read("gt/MetaQuest3_2025-01-01_10-00-00.csv")        # doctest: +SKIP
 >>> est = xrlab.read("xr/MetaQuest3_2025-01-01_10-00-00.csv").in_frame("arkit")  # doctest: +SKIP
 >>> ref_m, est_m = xrlab.associate(ref, est, max_diff=0.05)          # doctest: +SKIP
->>> est_a, fit = xrlab.align(est_m, ref_m, method="se3")             # doctest: +SKIP  (fit.matrix: 4x4)
+>>> est_a, fit = xrlab.align(ref_m, est_m, method="se3")             # doctest: +SKIP  (fit.matrix: 4x4)
 >>> xrlab.ape(ref_m, est_a).stats["rmse"]                            # doctest: +SKIP
 """
 

@@ -164,7 +164,7 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
     r, e = associate(ref, est, max_diff=settings.max_diff_s, offset=offset_s, method=method, **kw)
     info = {"n_ref": len(ref), "n_est": len(est), "n_matched": len(r)}
     if device == "ORB3" and settings.orb_alignment == "piecewise_sim3":
-        e_al, segments = align_piecewise(e, r, "sim3", check_handedness=False)
+        e_al, segments = align_piecewise(r, e, method="sim3", check_handedness=False)
         info["segments"] = segments
         # failed or lost segments are left out, never replaced by the truth: keep the reference
         # poses of the aligned ones by index (a time test would keep both copies of an estimate
@@ -174,7 +174,7 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
         info["n_segments"] = int(len(segments))
         info["n_failed_segments"] = int((segments["status"] == "failed").sum())
     else:
-        e, _ = align(e, r, "se3", check_handedness=False)
+        e, _ = align(r, e, method="se3", check_handedness=False)
     a = ape(r, e, relation="point_distance")
     p = rpe(r, e, delta=settings.rpe_delta_m, delta_unit="m", all_pairs=True, relation=settings.rpe_relation)
     return a, p, info

@@ -152,16 +152,16 @@ def _prepare(args):
         _say(f"association: {report.summary()}")
     check = not args.no_handedness_check
     if args.align != "none":
-        e, res = align(e, r, args.align, gravity_axis=args.gravity_axis, check_handedness=check)
+        e, res = align(r, e, method=args.align, gravity_axis=args.gravity_axis, check_handedness=check)
         args.alignment = res  # for --save-results
         _say(f"alignment: {args.align} from {res.n_used} poses, scale {res.scale:.9g}, "
              f"fit rmse {res.rmse:.6g} m")
     elif check:  # unaligned, a mirrored estimate would still be scored: refuse it as align does
         from xrlab.core.align import REFUSED_VERDICTS, check_mirror, mirror_message
 
-        mc = check_mirror(e, r)
+        mc = check_mirror(r, e)
         if mc.verdict in REFUSED_VERDICTS:
-            raise AlignmentError(mirror_message(e, r, mc))
+            raise AlignmentError(mirror_message(r, e, mc))
     return r, e
 
 
@@ -190,7 +190,7 @@ def run_ape(args):
     from xrlab.core.metrics import ape
 
     r, e = _prepare(args)
-    res = ape(r, e, args.relation)
+    res = ape(r, e, relation=args.relation)
     save_outputs(args, res, ref=r, est=e)
     return _emit(res, args)
 
@@ -207,7 +207,7 @@ def run_rpe(args):
     if args.delta_unit == "s" and any(tr.meta.get(FILE_ORDER_KEY) for tr in (r, e)):
         raise XrlabError("--delta-unit s needs time-ordered poses, but a file's stamps go back and were kept in "
                          "file order (--stamps evo; evo has no seconds unit): pass --stamps sort")
-    res = rpe(r, e, delta, args.delta_unit, all_pairs=args.all_pairs, relation=args.relation,
+    res = rpe(r, e, delta=delta, delta_unit=args.delta_unit, all_pairs=args.all_pairs, relation=args.relation,
               pairs_from_reference=args.pairs_from_reference, rel_delta_tol=args.rel_delta_tol)
     _say(f"pairs: {len(res)} ({'all' if args.all_pairs else 'consecutive'}, delta {delta} "
          f"{args.delta_unit}, chosen on the {'reference' if args.pairs_from_reference else 'estimate'})")

@@ -185,7 +185,7 @@ def run(args):
         tr = _read(path, args, "file")
         if args.align != "none":
             r, e, rep = associate_with_report(ref, tr, args.max_diff)
-            _, res = align(e, r, args.align)
+            _, res = align(r, e, method=args.align)
             tr = res.apply(tr)
             _say(f"  aligned ({args.align}) on {rep.n_matched} pairs, fit rmse {res.rmse:.6g} m")
         trajs.append(tr)

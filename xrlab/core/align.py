@@ -4,7 +4,7 @@ yaw-only (4-DoF), and piecewise alignment across tracking loss and relocalisatio
 Every method moves ``est`` onto ``ref`` by a similarity applied on the left (a change of the
 estimate's world frame), ``p' = c R p + t`` and ``R_k' = R R_k``, as evo does. Inputs are
 *associated* trajectories of equal length (pose ``k`` of ``est`` belongs to pose ``k`` of
-``ref``); association lives in :mod:`xrlab.sync`.
+``ref``); association lives in :mod:`xrlab.core.associate`.
 
 A mirrored estimate (a left-handed device against a right-handed reference) cannot be aligned
 by any rotation, and Umeyama's determinant fix silently turns it into a wrong rotation (evo#323).
@@ -160,20 +160,20 @@ class AlignmentResult:
 
 
 # ------------------------------------------------------------------------------------ helpers
-def _check_pair(est, ref):
-    for label, tr in (("est", est), ("ref", ref)):
+def _check_pair(ref, est):
+    for label, tr in (("ref", ref), ("est", est)):
         if not isinstance(tr, Trajectory):
             raise AlignmentError(f"{label} must be an xrlab Trajectory, got {type(tr).__name__}")
     if len(est) != len(ref):
         raise AlignmentError(
             f"est {est.name!r} has {len(est)} poses and ref {ref.name!r} {len(ref)}: alignment needs "
-            "associated trajectories of equal length (associate them first, xrlab.sync)"
+            "associated trajectories of equal length (associate them first, xrlab.associate)"
         )
     if len(est) == 0:
         raise AlignmentError("cannot align empty trajectories")
 
 
-def _refuse_frame_mismatch(est, ref):
+def _refuse_frame_mismatch(ref, est):
     he, hr = _frames.handedness(est.frame), _frames.handedness(ref.frame)
     if "unknown" in (he, hr) or he == hr:
         return
@@ -185,7 +185,7 @@ def _refuse_frame_mismatch(est, ref):
     )
 
 
-def _gravity_axis(est, ref, gravity_axis):
+def _gravity_axis(ref, est, gravity_axis):
     if gravity_axis is not None:
         if gravity_axis not in ("x", "y", "z"):
             raise AlignmentError(f"gravity_axis must be 'x', 'y' or 'z', got {gravity_axis!r}")
@@ -214,7 +214,7 @@ def _n_window(n, n_to_align):
     return min(int(n_to_align), n)
 
 
-def umeyama_yaw(x, y, axis="z"):
+def umeyama_yaw(x, y, *, axis="z"):
     """Least-squares ``y ~ R x + t`` with ``R`` a rotation about one coordinate axis (4-DoF).
 
     The closed-form yaw-only Umeyama fit (rpg_trajectory_evaluation's ``posyaw`` with n > 1):
@@ -344,7 +344,7 @@ def _axis_sign_mismatch(pe, pr, Q):
     return Q @ U[:, k], why
 
 
-def check_mirror(est, ref, *, max_pairs=4000):
+def check_mirror(ref, est, *, max_pairs=4000):
     """Test from the data whether ``est`` is a mirror image of ``ref`` (a reflection, det -1).
 
     Two hypotheses are fitted in closed form, each with one proper rotation ``Q``:
@@ -381,7 +381,7 @@ def check_mirror(est, ref, *, max_pairs=4000):
 
     Parameters
     ----------
-    est, ref : Trajectory
+    ref, est : Trajectory
         Associated, equal length.
     max_pairs : int
         Cap on the relative rotations used.
@@ -390,7 +390,7 @@ def check_mirror(est, ref, *, max_pairs=4000):
     -------
     MirrorCheck
     """
-    _check_pair(est, ref)
+    _check_pair(ref, est)
     max_pairs = checks.integer(max_pairs, "max_pairs", low=10, error=AlignmentError)
     n = len(est)
     pe = est.positions - est.positions.mean(axis=0)
@@ -474,7 +474,7 @@ def _axis_name(axis):
     return "(" + ", ".join(f"{v:.2f}" for v in axis) + ")"
 
 
-def mirror_message(est, ref, mc):
+def mirror_message(ref, est, mc):
     """What is wrong and what to do, for a :func:`check_mirror` verdict in :data:`REFUSED_VERDICTS`."""
     if mc.verdict == "mismatched":
         return (
@@ -494,17 +494,17 @@ def mirror_message(est, ref, mc):
     )
 
 
-def _refuse_mirror(est, ref, mc):
-    raise AlignmentError(mirror_message(est, ref, mc))
+def _refuse_mirror(ref, est, mc):
+    raise AlignmentError(mirror_message(ref, est, mc))
 
 
 # ------------------------------------------------------------------------------------ align
-def align(est, ref, method="se3", *, n_to_align=None, gravity_axis=None, check_handedness=True):
+def align(ref, est, *, method="se3", n_to_align=None, gravity_axis=None, check_handedness=True):
     """Align ``est`` onto ``ref`` (associated, equal length) and return the moved estimate.
 
     Parameters
     ----------
-    est, ref : Trajectory
+    ref, est : Trajectory
         Pose ``k`` of ``est`` is matched to pose ``k`` of ``ref``.
     method : {'none', 'se3', 'sim3', 'scale', 'origin', 'yaw'}
         - ``"none"``: identity.
@@ -542,17 +542,17 @@ def align(est, ref, method="se3", *, n_to_align=None, gravity_axis=None, check_h
     >>> rng = np.random.default_rng(0)
     >>> ref = Trajectory(np.arange(50.0), rng.normal(size=(50, 3)), np.tile([0, 0, 0, 1.0], (50, 1)))
     >>> est = ref.transform(np.diag([1.0, -1.0, -1.0, 1.0]))       # rotated 180 deg about x
-    >>> aligned, res = align(est, ref, "se3")
+    >>> aligned, res = align(ref, est, method="se3")
     >>> bool(np.allclose(aligned.positions, ref.positions)), round(res.rmse, 9)
     (True, 0.0)
     """
-    _check_pair(est, ref)
+    _check_pair(ref, est)
     if method not in METHODS:
         raise AlignmentError(f"unknown alignment method {method!r}; choose one of {METHODS}")
     n = len(est)
     m = _n_window(n, n_to_align)
     if check_handedness:
-        _refuse_frame_mismatch(est, ref)
+        _refuse_frame_mismatch(ref, est)
     x, y = est.positions[:m], ref.positions[:m]
     R, t, c, n_used = np.eye(3), np.zeros(3), 1.0, m
     if method == "none":
@@ -567,12 +567,12 @@ def align(est, ref, method="se3", *, n_to_align=None, gravity_axis=None, check_h
         T = ref[:1].poses()[0] @ invert_poses(est[:1].poses()[0])
         R, t, n_used = T[:3, :3], T[:3, 3], 1
     elif method == "yaw":
-        R, t = umeyama_yaw(x, y, _gravity_axis(est, ref, gravity_axis))
+        R, t = umeyama_yaw(x, y, axis=_gravity_axis(ref, est, gravity_axis))
     mc = None
     if check_handedness:
-        mc = check_mirror(est, ref)
+        mc = check_mirror(ref, est)
         if mc.verdict in REFUSED_VERDICTS:
-            _refuse_mirror(est, ref, mc)
+            _refuse_mirror(ref, est, mc)
     result = AlignmentResult(method, R, np.asarray(t, dtype=float), float(c), int(n_used), np.nan, mc)
     aligned = result.apply(est)
     d = ref.positions[:m] - aligned.positions[:m]
@@ -693,7 +693,7 @@ def segment_tracking(est, *, lost_speed=0.0, min_lost_steps=3, jump_speed=3.0, t
     })
 
 
-def align_piecewise(est, ref, method="sim3", *, segments=None, min_poses=10, gravity_axis=None,
+def align_piecewise(ref, est, *, method="sim3", segments=None, min_poses=10, gravity_axis=None,
                     check_handedness=True, **segment_kw):
     """Align each tracking segment of ``est`` onto ``ref`` separately (across tracking loss and
     relocalisation jumps), as the testbed did for ORB-SLAM3 -- without its bugs.
@@ -707,7 +707,7 @@ def align_piecewise(est, ref, method="sim3", *, segments=None, min_poses=10, gra
 
     Parameters
     ----------
-    est, ref : Trajectory
+    ref, est : Trajectory
         Associated, equal length.
     method : str
         Any :data:`METHODS` entry; ``"sim3"`` is the testbed's choice (it can hide scale error),
@@ -732,11 +732,11 @@ def align_piecewise(est, ref, method="sim3", *, segments=None, min_poses=10, gra
     AlignmentError
         Unequal lengths, frame labels of opposite handedness, or a segment found mirrored.
     """
-    _check_pair(est, ref)
+    _check_pair(ref, est)
     if min_poses < 3:
         raise AlignmentError(f"min_poses must be >= 3, got {min_poses}")
     if check_handedness:
-        _refuse_frame_mismatch(est, ref)
+        _refuse_frame_mismatch(ref, est)
     if segments is None:
         segments = segment_tracking(est, **segment_kw)
     elif segment_kw:
@@ -766,15 +766,15 @@ def align_piecewise(est, ref, method="sim3", *, segments=None, min_poses=10, gra
             continue
         sl = slice(s, e + 1)
         try:
-            a, res = align(est[sl], ref[sl], method, gravity_axis=gravity_axis, check_handedness=False)
+            a, res = align(ref[sl], est[sl], method=method, gravity_axis=gravity_axis, check_handedness=False)
         except AlignmentError as err:
             status.append("failed")
             reasons[k] = f"alignment failed: {err}"
             continue
         if check_handedness:
-            mc = check_mirror(est[sl], ref[sl])
+            mc = check_mirror(ref[sl], est[sl])
             if mc.verdict in REFUSED_VERDICTS:
-                _refuse_mirror(est, ref, mc)
+                _refuse_mirror(ref, est, mc)
         status.append("aligned")
         scales[k], rmses[k] = res.scale, res.rmse
         parts.append(a)

@@ -257,7 +257,7 @@ def _path(positions, dtype):
     return out
 
 
-def kitti_segments(dist, lengths, step_frames=10):
+def kitti_segments(dist, lengths, *, step_frames=10):
     """KITTI's segment choice on a cumulative path ``dist`` (non-decreasing, float32 or 64).
 
     For ``f = 0, step, 2 step, ...`` and each length ``L`` (in the given order, as the devkit
@@ -392,7 +392,7 @@ def segment_drift(ref, est, *, lengths=ROOM_LENGTHS_M, step_frames=10, dtype="fl
         raise MetricError(f"dtype must be 'float64' or 'float32', got {dtype!r}")
     _check_pair(ref, est, "segment drift")
     dist = _path(ref.positions, dtype)
-    f, l, w = kitti_segments(dist, lengths, step)
+    f, l, w = kitti_segments(dist, lengths, step_frames=step)
     path = float(dist[-1])
     if len(f) == 0:
         raise MetricError(

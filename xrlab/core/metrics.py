@@ -395,7 +395,7 @@ def ape_components(ref, est, *, gravity_axis=None, min_speed=0.05, velocity_wind
 
 
 # --------------------------------------------------------------------------- APE
-def ape(ref, est, relation="trans", *, decompose=False, gravity_axis=None):
+def ape(ref, est, *, relation="trans", decompose=False, gravity_axis=None):
     """Absolute pose error of each associated pose pair.
 
     Parameters
@@ -456,7 +456,7 @@ def _as_pairs(i, j):
     return np.column_stack([np.asarray(i, np.int64), np.asarray(j, np.int64)]).reshape(-1, 2)
 
 
-def pairs_by_index(n, delta, all_pairs=False):
+def pairs_by_index(n, delta, *, all_pairs=False):
     """Index pairs ``delta`` frames apart among ``n`` poses (evo ``filter_pairs_by_index``).
 
     Consecutive: ``(0, d), (d, 2d), ...``; all pairs: ``(i, i + d)`` for every ``i + d < n``.
@@ -594,7 +594,7 @@ def _path_steps(positions):
     return np.linalg.norm(p[:-1] - p[1:], axis=1)
 
 
-def pairs_by_path(positions, delta, tol=0.0, all_pairs=False):
+def pairs_by_path(positions, delta, *, tol=0.0, all_pairs=False):
     """Index pairs separated by ``delta`` metres of travelled path (evo ``filter_pairs_by_path``).
 
     Consecutive (evo 1.38 rule): ids start at 0; walk the poses summing step lengths, and when
@@ -615,7 +615,7 @@ def pairs_by_path(positions, delta, tol=0.0, all_pairs=False):
     return _all_pairs_nearest(D, float(delta), float(tol))
 
 
-def pairs_by_time(timestamps, delta, tol=0.0, all_pairs=False):
+def pairs_by_time(timestamps, delta, *, tol=0.0, all_pairs=False):
     """Index pairs ``delta`` seconds apart (new in xrlab; evo refuses seconds).
 
     Defined like the metre rule with time in place of path length: consecutive pairs start at
@@ -652,7 +652,7 @@ def _relative_angles(rot, i, j):
     return np.linalg.norm((rot[i].inv() * rot[j]).as_rotvec(), axis=1)
 
 
-def pairs_by_angle(rotations, delta, tol=0.0, all_pairs=False, *, chunk=1024):
+def pairs_by_angle(rotations, delta, *, tol=0.0, all_pairs=False, chunk=1024):
     """Index pairs separated by a rotation of ``delta`` radians (evo ``filter_pairs_by_angle``).
 
     Consecutive: sum the angles between consecutive poses from the start (0); when the sum
@@ -743,7 +743,7 @@ def pairs_by_angle(rotations, delta, tol=0.0, all_pairs=False, *, chunk=1024):
     return np.concatenate(out)
 
 
-def rpe_pairs(traj, delta, delta_unit="f", all_pairs=False, rel_delta_tol=0.1):
+def rpe_pairs(traj, delta, *, delta_unit="f", all_pairs=False, rel_delta_tol=0.1):
     """The RPE index pairs chosen on one trajectory (evo ``id_pairs_from_delta``).
 
     ``tol = delta * rel_delta_tol`` (used in all-pairs modes only). For ``deg``/``rad`` the
@@ -760,17 +760,17 @@ def rpe_pairs(traj, delta, delta_unit="f", all_pairs=False, rel_delta_tol=0.1):
         raise MetricError(f"delta must be a non-negative number, got {delta!r}")
     rel_delta_tol = checks.number(rel_delta_tol, "rel_delta_tol", low=0, error=MetricError)
     if unit == "f":
-        return pairs_by_index(len(traj), delta, all_pairs)
+        return pairs_by_index(len(traj), delta, all_pairs=all_pairs)
     tol = delta * rel_delta_tol
     if unit == "m":
-        return pairs_by_path(traj.positions, delta, tol, all_pairs)
+        return pairs_by_path(traj.positions, delta, tol=tol, all_pairs=all_pairs)
     if unit == "s":
-        return pairs_by_time(traj.timestamps, delta, tol, all_pairs)
+        return pairs_by_time(traj.timestamps, delta, tol=tol, all_pairs=all_pairs)
     hi = 180.0 if unit == "deg" else math.pi
     if delta > hi:
         raise MetricError(f"an angle delta must be within [0, {hi}] {unit}, got {delta}")
     d, t = (np.deg2rad(delta), np.deg2rad(tol)) if unit == "deg" else (delta, tol)
-    return pairs_by_angle(traj.rotation_matrices(), float(d), float(t), all_pairs)
+    return pairs_by_angle(traj.rotation_matrices(), float(d), tol=float(t), all_pairs=all_pairs)
 
 
 # --------------------------------------------------------------------------- RPE
@@ -804,7 +804,7 @@ def _rpe_errors(ref, est, pairs, relation):
     return err
 
 
-def rpe(ref, est, delta=1, delta_unit="f", all_pairs=False, relation="trans",
+def rpe(ref, est, *, delta=1, delta_unit="f", all_pairs=False, relation="trans",
         pairs_from_reference=False, rel_delta_tol=0.1):
     """Relative pose error over pose pairs ``delta`` apart (evo 1.38.1 ``metrics.RPE``).
 
@@ -843,7 +843,7 @@ def rpe(ref, est, delta=1, delta_unit="f", all_pairs=False, relation="trans",
     relation = _relation(relation)
     unit = _delta_unit(delta_unit)
     _check_pair(ref, est, "RPE")
-    pairs = rpe_pairs(ref if pairs_from_reference else est, delta, unit, all_pairs, rel_delta_tol)
+    pairs = rpe_pairs(ref if pairs_from_reference else est, delta, delta_unit=unit, all_pairs=all_pairs, rel_delta_tol=rel_delta_tol)
     if len(pairs) == 0:
         raise MetricError(
             f"delta = {delta} ({unit}) produced no pose pairs among {len(ref)} poses - try a "

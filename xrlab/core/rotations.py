@@ -208,7 +208,7 @@ def nearest_rotation(M):
 _ROUNDING_RANK_TOL = 1e3
 
 
-def umeyama(x, y, with_scale=False):
+def umeyama(x, y, *, with_scale=False):
     """Least-squares similarity ``y ~ c R x + t`` (Umeyama 1991), as evo computes it.
 
     Parameters

@@ -99,7 +99,7 @@ def _rmse_loop(pairs, grid, progress):
         num = den = 0.0
         for r, d in pairs:
             gt = r.transform(T, right=True)
-            aligned, _ = align(d, gt, "se3", check_handedness=False)
+            aligned, _ = align(gt, d, method="se3", check_handedness=False)
             num += ape(gt, aligned).stats["rmse"] * len(gt)
             den += len(gt)
         out[g] = num / den
@@ -135,7 +135,7 @@ def _rmse_vectorised(pairs, grid):
     return num / den
 
 
-def grid_search_lever_arm(ref, dev, ranges=AVP_RANGES_M, steps=11, max_diff=0.05, *, offset=0.0,
+def grid_search_lever_arm(ref, dev, *, ranges=AVP_RANGES_M, steps=11, max_diff=0.05, offset=0.0,
                           method="loop", progress=False):
     """The authors' translation-only calibration: brute force over a grid of lever arms.
 

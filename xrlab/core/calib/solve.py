@@ -343,9 +343,9 @@ def _check_not_mirrored(ref_pairs, dev_pairs):
     positions and world-frame relative rotations, which a lever arm does not change)."""
     from xrlab.core.align import check_mirror, mirror_message
 
-    mc = check_mirror(dev_pairs, ref_pairs, max_pairs=1000)
+    mc = check_mirror(ref_pairs, dev_pairs, max_pairs=1000)
     if mc.verdict == "mismatched":  # positions and orientations of opposite handedness
-        raise FrameError(mirror_message(dev_pairs, ref_pairs, mc))
+        raise FrameError(mirror_message(ref_pairs, dev_pairs, mc))
     if mc.verdict == "mirrored":
         raise FrameError(
             f"the device trajectory matches the reference only through a reflection ({mc.reason}): one of them "
