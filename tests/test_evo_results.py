@@ -51,8 +51,8 @@ def _evo_result(gt, est, kind, align):
     a, b = sync.associate_trajectories(a, b, max_diff=0.01)
     a.name, b.name = "gt", "headset"
     if kind == "ape":
-        return ape(copy.deepcopy(a), copy.deepcopy(b), relation=metrics.PoseRelation.translation_part, align=align)
-    return rpe(copy.deepcopy(a), copy.deepcopy(b), delta=metrics.PoseRelation.translation_part, delta=1.0,
+        return ape(copy.deepcopy(a), copy.deepcopy(b), metrics.PoseRelation.translation_part, align=align)
+    return rpe(copy.deepcopy(a), copy.deepcopy(b), metrics.PoseRelation.translation_part, delta=1.0,
                delta_unit=metrics.Unit.meters, align=align, support_loop=True)
 
 
