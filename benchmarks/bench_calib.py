@@ -34,6 +34,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402  (text bar: tqdm.auto warns in kernels without ipywidgets)
 
 from xrlab.sim.calibration import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
 from xrlab.core.calib import calibrate, grid_search_lever_arm  # noqa: E402
@@ -77,7 +78,8 @@ def main(argv=None):
         return grid_search_lever_arm(ref, dev, ranges=[(v, v) for v in t], steps=1, offset=off, method="loop").rmse_m
 
     rows = []
-    grid, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges=ranges, offset=off, method="loop", progress=True), 1)
+    grid, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges=ranges, offset=off, method="loop",
+                                                      progress=lambda it: tqdm(it, desc="grid search", leave=False)), 1)
     rows.append(("authors' grid search, 11^3 points (loop: transform, align, APE per point)", grid.lever_arm_m, None,
                  w, c, grid.rmse_m))
     vec, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges=ranges, offset=off, method="vectorised"), args.repeat)

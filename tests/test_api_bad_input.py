@@ -14,12 +14,12 @@ import pytest
 import xrlab
 from xrlab import Trajectory
 from xrlab.core.align import align_piecewise, check_mirror
-from xrlab.core.calib import calibrate
+from xrlab.core.calib import CalibrationOptions, calibrate
 from xrlab.errors import ArgumentError, XrlabError
 from xrlab.core.metrics import rpe_pairs
 from xrlab.analysis.study import score_dataset
 from xrlab.core.associate import associate_with_report
-from xrlab.core.offset import estimate_time_offset
+from xrlab.core.offset import OffsetSearch, estimate_time_offset
 
 Q1 = [0.0, 0.0, 0.0, 1.0]
 
@@ -90,14 +90,14 @@ ROWS = [
     ("calibrate str", lambda T: calibrate("a", T), "Trajectory"),
     ("calibrate time_offset nan", lambda T: calibrate(T, T, time_offset=np.nan), "time_offset"),
     ("calibrate time_offset str", lambda T: calibrate(T, T, time_offset="soon"), "time_offset"),
-    ("calibrate robust_loss", lambda T: calibrate(T, T, robust_loss="bogus"), "robust_loss"),
+    ("calibrate robust_loss", lambda T: calibrate(T, T, options=CalibrationOptions(robust_loss="bogus")), "robust_loss"),
     ("estimate_time_offset str", lambda T: estimate_time_offset("a", T), "Trajectory"),
-    ("estimate_time_offset grid_dt nan", lambda T: estimate_time_offset(T, T, grid_dt=np.nan), "grid_dt"),
-    ("estimate_time_offset grid_dt 0", lambda T: estimate_time_offset(T, T, grid_dt=0), "grid_dt"),
+    ("estimate_time_offset grid_dt nan", lambda T: estimate_time_offset(T, T, search=OffsetSearch(grid_dt=np.nan)), "grid_dt"),
+    ("estimate_time_offset grid_dt 0", lambda T: estimate_time_offset(T, T, search=OffsetSearch(grid_dt=0)), "grid_dt"),
     ("estimate_time_offset max_offset nan", lambda T: estimate_time_offset(T, T, max_offset=np.nan), "max_offset"),
     ("estimate_time_offset max_offset str", lambda T: estimate_time_offset(T, T, max_offset="1"), "max_offset"),
     ("estimate_time_offset max_offset pair", lambda T: estimate_time_offset(T, T, max_offset=(1, np.inf)), "max_offset"),
-    ("estimate_time_offset n_boot", lambda T: estimate_time_offset(T, T, n_boot=-1), "n_boot"),
+    ("estimate_time_offset n_boot", lambda T: estimate_time_offset(T, T, search=OffsetSearch(n_boot=-1)), "n_boot"),
     # score_dataset
     ("score_dataset None", lambda T: score_dataset(None), "root"),
     ("score_dataset missing", lambda T: score_dataset("/nonexistent"), "/nonexistent"),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from xrlab.sim.calibration import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
-from xrlab.core.calib import calibrate, calibrate_devices, grid_search_lever_arm
+from xrlab.core.calib import CalibrationOptions, calibrate, calibrate_devices, grid_search_lever_arm
 from xrlab.core.calib.closed_form import hand_eye_rotation, rotvec_from_matrix
 from xrlab.core.calib.solve import _Problem, _std_errors
 from xrlab.errors import CalibrationError, FrameError, XrlabError
@@ -89,7 +89,7 @@ def test_robust_loss_resists_outliers():
     huber = calibrate(run.reference, dev)
     assert np.abs(huber.lever_arm_m - run.lever_arm_m).max() < 5e-4
     assert huber.residual_stats["n_downweighted"] >= 3 * len(k) * 0.8
-    linear = calibrate(run.reference, dev, robust_loss="linear")
+    linear = calibrate(run.reference, dev, options=CalibrationOptions(robust_loss="linear"))
     assert np.abs(linear.lever_arm_m - run.lever_arm_m).max() > np.abs(huber.lever_arm_m - run.lever_arm_m).max()
 
 
@@ -201,7 +201,7 @@ def test_no_overlap_is_refused(run_norot):
 def test_bad_arguments(run_norot):
     r, d = run_norot.reference, run_norot.device
     with pytest.raises(XrlabError):
-        calibrate(r, d, robust_loss="l2")
+        calibrate(r, d, options=CalibrationOptions(robust_loss="l2"))
     with pytest.raises(XrlabError):
         calibrate(r, d, time_offset="auto")
     with pytest.raises(XrlabError):

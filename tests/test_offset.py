@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from xrlab.errors import SyncError
-from xrlab.core.offset import TimeOffset, angular_speed_signal, estimate_time_offset, normalized_xcorr
+from xrlab.core.offset import OffsetSearch, TimeOffset, angular_speed_signal, estimate_time_offset, normalized_xcorr
 from xrlab.core.trajectory import Trajectory
 
 
@@ -103,7 +103,7 @@ def test_without_refinement_close_and_refinement_helps():
 
 def test_without_bootstrap():
     ref, dev = make_pair(0.3, seed=8)
-    r = estimate_time_offset(ref, dev, n_boot=0, max_offset=0.5)
+    r = estimate_time_offset(ref, dev, max_offset=0.5, search=OffsetSearch(n_boot=0))
     assert abs(r.offset_s - 0.3) < 2e-3 and np.isnan(r.details["bootstrap_std_s"])
     assert 0 < r.uncertainty_s == r.details["curvature_std_s"]
 
@@ -162,7 +162,7 @@ def test_unrelated_motions_raise_weak_correlation():
     ref, _ = make_pair(0.0, seed=1)
     _, other = make_pair(0.0, seed=2)
     with pytest.raises(SyncError, match="weak correlation|ambiguous"):
-        estimate_time_offset(ref, other, min_correlation=0.8)
+        estimate_time_offset(ref, other, search=OffsetSearch(min_correlation=0.8))
 
 
 def test_rejects_bad_input():
@@ -170,7 +170,7 @@ def test_rejects_bad_input():
     with pytest.raises(SyncError):
         estimate_time_offset(ref, dev[:5])
     with pytest.raises(SyncError):
-        estimate_time_offset(ref, dev, grid_dt=0.0)
+        estimate_time_offset(ref, dev, search=OffsetSearch(grid_dt=0.0))
     with pytest.raises(SyncError):
         estimate_time_offset(ref.positions, dev)
 
@@ -207,5 +207,5 @@ def test_normalized_xcorr_matches_direct_pearson():
 def test_long_run_is_fast_enough_to_finish():
     # one hour at 100 Hz vs 72 Hz: the FFT correlation keeps this tractable (timing in benchmarks/)
     ref, dev = make_pair(123.456, duration=3600.0, seed=7)
-    res = estimate_time_offset(ref, dev, refine=False, grid_dt=0.01)
+    res = estimate_time_offset(ref, dev, refine=False, search=OffsetSearch(grid_dt=0.01))
     assert abs(res.offset_s - 123.456) < 5e-3

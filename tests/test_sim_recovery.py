@@ -46,7 +46,7 @@ def test_lever_arm_recovered_from_the_calibration_run(tmp_path, name, dev):
     ref = io.read(next((trial / "gt").glob("*.csv")))
     log = io.read(next((trial / "xr").glob("*.csv")))
     log = log.in_frame("arkit") if log.frame == "unity" else log
-    cal = calibrate(ref, log, time_offset="estimate", offset_kwargs={"max_offset": 0.5})
+    cal = calibrate(ref, log, time_offset="estimate", max_offset=0.5)
     err = np.linalg.norm(np.asarray(cal.lever_arm_m) - truth["lever_arm_m"])
     assert err < 0.025
     assert np.linalg.norm(truth["lever_arm_m"]) > 0.12

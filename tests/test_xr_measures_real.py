@@ -6,7 +6,7 @@ import pytest
 
 import xrlab
 from xrlab.core.drift import segment_drift
-from xrlab.core.offset import estimate_time_offset
+from xrlab.core.offset import OffsetSearch, estimate_time_offset
 from xrlab.core.xr_measures import static_jitter, still_mask, tracking_loss, windowed_latency
 
 RUNS = {"quest2": "Quest 2", "quest_pro": "Quest Pro"}
@@ -36,7 +36,7 @@ def test_jitter_of_a_headset_held_by_a_robot(calib_run):
 def test_latency_windows_on_a_real_run(calib_run):
     tool, head = calib_run
     whole = estimate_time_offset(tool, head)
-    L = windowed_latency(tool, head, window_s=10.0, constant=whole, n_boot=50)
+    L = windowed_latency(tool, head, window_s=10.0, constant=whole, search=OffsetSearch(n_boot=50))
     ok = L.usable(0.01)
     assert ok.sum() >= 10                                    # most 10 s windows give an estimate
     assert L.spread_s(0.01) < 0.005                          # the lag varies by a few ms at most

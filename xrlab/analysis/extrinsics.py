@@ -186,7 +186,7 @@ def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
     try:
         # the recording is UDP-synchronised: a residual offset is milliseconds, so search +-0.5 s
         # (a periodic calibration motion makes an unbounded search ambiguous)
-        full = calibrate(ref, dev, rotation=True, time_offset="estimate", offset_kwargs={"max_offset": 0.5})
+        full = calibrate(ref, dev, rotation=True, time_offset="estimate", max_offset=0.5)
     except SyncError as exc:
         # too little rotation for the angular-speed correlation (a short or gentle run): the
         # recording is UDP-synchronised, so start from 0 and let the least squares refine it

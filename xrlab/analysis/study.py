@@ -225,10 +225,10 @@ def _load_device(rec, dev, extrinsics, settings, raw):
 
 
 def _estimate_offset(ref, est):
-    from xrlab.core.offset import estimate_time_offset
+    from xrlab.core.offset import OffsetSearch, estimate_time_offset
 
     try:
-        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, n_boot=0)
+        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, search=OffsetSearch(n_boot=0))
     except XrlabError as exc:  # too little rotation: keep the UDP-synchronised clocks, and say so in the log
         return 0.0, f"offset not estimated ({exc}); 0 used"
     return float(off.offset_s), ""

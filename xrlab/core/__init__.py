@@ -1,8 +1,10 @@
-"""The measuring core: numpy and scipy only, no pandas, no progress bars, no files.
+"""The measuring core: numpy and scipy, no progress bars, no files. pandas is imported only
+inside the methods that return tables (``to_frame``, :func:`~xrlab.core.align.segment_tracking`).
 
-Conventions everywhere: positions in metres, time in seconds, quaternions ``[qw, qx, qy, qz]``
-(Hamilton, unit), poses ``T_world_body`` (4x4, body to world), clock offsets
-``t_reference = t_device + offset_s``, and arguments in the order ``(ref, est, *, options)``.
+Conventions everywhere: positions in metres, time in seconds, quaternions ``x y z w`` (scalar
+last, as scipy; Hamilton, unit), poses ``T_world_body`` (4x4, body to world), clock offsets
+``t_reference = t_device + offset_s``, and arguments in the order ``(ref, est, *, options)``
+(options keyword-only).
 
 Modules, from the bottom up (a module imports only those above it in this list):
 

@@ -20,11 +20,12 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from xrlab.core import checks
 from xrlab.core import frames as _frames
 from xrlab.errors import AlignmentError
-from xrlab.core.rotations import invert_poses, pose_matrix, umeyama
+from xrlab.core.rotations import invert_poses, pose_matrix, proper_trace, umeyama
 from xrlab.core.trajectory import Trajectory
 
 __all__ = [
@@ -277,14 +278,6 @@ def umeyama_yaw(x, y, *, axis="z"):
 
 
 # ------------------------------------------------------------------------------------ mirror test
-def _proper_trace(C):
-    """max over proper rotations Q of trace(Q^T C): the sum of singular values, the last
-    with the sign of det(U) det(V)."""
-    U, D, Vt = np.linalg.svd(C)
-    s = 1.0 if np.linalg.det(U) * np.linalg.det(Vt) > 0 else -1.0
-    return float(D[0] + D[1] + s * D[2])
-
-
 def _orthogonal_fit(C, proper):
     """argmax over rotations (``proper``) or reflections Q of trace(Q^T C)."""
     U, _, Vt = np.linalg.svd(C)
@@ -299,8 +292,6 @@ def _relative_rotvecs(Re, Rr, max_pairs):
     These are invariant to a body-frame offset (hand-eye) and transform as axial vectors under a
     world change ``W``: ``v_est = det(W) W v_ref``.
     """
-    from scipy.spatial.transform import Rotation
-
     n = len(Re)
     lags = np.unique(np.geomspace(1, max(n - 1, 1), num=min(16, max(n - 1, 1))).astype(int))
     per_lag = max(1, max_pairs // max(len(lags), 1))
@@ -407,21 +398,21 @@ def check_mirror(ref, est, *, max_pairs=4000):
         n_pairs = len(ve)
         if n_pairs >= 10:
             Cv_try = (ve / np.linalg.norm(ve)).T @ (vr / np.linalg.norm(vr))
-            if 2.0 - 2.0 * _proper_trace(Cv_try) <= _ROT_FIT_MAX:
+            if 2.0 - 2.0 * proper_trace(Cv_try) <= _ROT_FIT_MAX:
                 Cv, used_rot = Cv_try, True
     n_blocks = int(blocks_pos) + int(used_rot)
     if not blocks_pos:
         return MirrorCheck("inconclusive", np.nan, np.nan, used_rot, n, n_pairs,
                            "too few poses or no position motion to test handedness")
-    r0 = 2.0 * n_blocks - 2.0 * _proper_trace(Cp + Cv)
-    r1 = 2.0 * n_blocks - 2.0 * _proper_trace(-Cp + Cv)
+    r0 = 2.0 * n_blocks - 2.0 * proper_trace(Cp + Cv)
+    r1 = 2.0 * n_blocks - 2.0 * proper_trace(-Cp + Cv)
     r0, r1 = max(r0, 0.0), max(r1, 0.0)
     evidence = "positions and relative rotations" if used_rot else "positions only"
     r_sep = np.nan
     mirrored = r1 <= _MIRROR_RATIO * r0 and r0 - r1 >= _MIRROR_MARGIN
     if used_rot:
-        pos_proper = _proper_trace(Cp) >= _proper_trace(-Cp)
-        r_sep = max(4.0 - 2.0 * (max(_proper_trace(Cp), _proper_trace(-Cp)) + _proper_trace(Cv)), 0.0)
+        pos_proper = proper_trace(Cp) >= proper_trace(-Cp)
+        r_sep = max(4.0 - 2.0 * (max(proper_trace(Cp), proper_trace(-Cp)) + proper_trace(Cv)), 0.0)
         joint = min(r0, r1)
         axis, why = None, None
         if joint - r_sep >= _MISMATCH_MARGIN and r_sep <= _MIRROR_RATIO * joint:
@@ -629,7 +620,7 @@ def segment_tracking(est, *, lost_speed=0.0, min_lost_steps=3, jump_speed=3.0, t
         ``n_poses``, ``kind`` (``"tracking"``; ``"jump"`` = a tracking segment that starts with a
         relocalisation jump; ``"lost"``) and ``reason``.
     """
-    import pandas as pd
+    import pandas as pd  # local import: the core runs on numpy/scipy; only this table needs pandas
 
     if not isinstance(est, Trajectory):
         raise AlignmentError(f"est must be an xrlab Trajectory, got {type(est).__name__}")

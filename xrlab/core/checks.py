@@ -26,11 +26,17 @@ def _shown(value):
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def trajectory(value, name, *, error=ArgumentError):
-    """``value`` if it is an :class:`xrlab.core.trajectory.Trajectory`."""
-    from xrlab.core.trajectory import Trajectory
+#: what :func:`trajectory` requires of a trajectory (the attributes of
+#: :class:`xrlab.core.trajectory.Trajectory` the core reads); tested by attribute so that this
+#: module, the lowest of the core, does not import the trajectory module
+_TRAJECTORY_ATTRIBUTES = ("timestamps", "positions", "orientations", "frame", "name", "meta", "interpolate")
 
-    if not isinstance(value, Trajectory):
+
+def trajectory(value, name, *, error=ArgumentError):
+    """``value`` if it is an :class:`xrlab.core.trajectory.Trajectory` (has its attributes
+    ``timestamps``, ``positions``, ``orientations``, ``frame``, ``name``, ``meta`` and
+    ``interpolate``; a class is refused)."""
+    if isinstance(value, type) or not all(hasattr(value, a) for a in _TRAJECTORY_ATTRIBUTES):
         _fail(error, name, f"must be an xrlab Trajectory (xrlab.read(path) gives one), got "
                                   f"{type(value).__name__}")
     return value

@@ -71,16 +71,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from xrlab.core.metrics import (
-    MetricError,
-    MetricResult,
-    _check_pair,
-    _gravity_axis_of,
-    _up_permutation,
-    _zyx_euler,
-    statistics,
-)
-from xrlab.core.rotations import matrix_from_quat
+from xrlab.core.frames import up_permutation
+from xrlab.core.metrics import MetricError, MetricResult, check_associated, gravity_axis_of, statistics
+from xrlab.core.rotations import matrix_from_quat, zyx_euler
 
 __all__ = [
     "KITTI_LENGTHS_M",
@@ -204,7 +197,7 @@ class SegmentDrift:
     def to_frame(self):
         """One row per segment: ``first, last, length_m, trans_m, rot_deg, t_err_pct,
         r_err_deg_per_m`` (+ ``yaw_deg, gravity_deg`` for rpg); the method in ``df.attrs``."""
-        import pandas as pd
+        import pandas as pd  # local import: the core runs on numpy/scipy; only this table needs pandas
 
         d = {"first": self.first, "last": self.last, "length_m": self.length, "trans_m": self.trans_m,
              "rot_deg": np.rad2deg(self.rot_rad), "t_err_pct": 100.0 * self.t_err,
@@ -390,7 +383,7 @@ def segment_drift(ref, est, *, lengths=ROOM_LENGTHS_M, step_frames=10, dtype="fl
     step = _check_step(step_frames)
     if dtype not in ("float64", "float32"):
         raise MetricError(f"dtype must be 'float64' or 'float32', got {dtype!r}")
-    _check_pair(ref, est, "segment drift")
+    check_associated(ref, est, "segment drift")
     dist = _path(ref.positions, dtype)
     f, l, w = kitti_segments(dist, lengths, step_frames=step)
     path = float(dist[-1])
@@ -435,7 +428,7 @@ def subtrajectory_drift(ref, est, *, fractions=RPG_FRACTIONS, lengths=None, tole
     SegmentDrift
         ``method="rpg"``; per length, segments from every start pose that has an end.
     """
-    _check_pair(ref, est, "sub-trajectory drift")
+    check_associated(ref, est, "sub-trajectory drift")
     if not (math.isfinite(tolerance) and tolerance > 0):
         raise MetricError(f"tolerance must be a positive fraction, got {tolerance!r}")
     dist = _path(ref.positions, "float64")
@@ -447,7 +440,7 @@ def subtrajectory_drift(ref, est, *, fractions=RPG_FRACTIONS, lengths=None, tole
             raise MetricError(f"the reference path ({path:.4g} m) is too short for sub-trajectories "
                               f"of {list(fr)} of it at 1 cm resolution")
     lengths = check_lengths(lengths)
-    axis, axis_why = _gravity_axis_of(ref, gravity_axis, default="z")
+    axis, axis_why = gravity_axis_of(ref, gravity_axis, default="z")
     F, Lst, W = [], [], []
     for k, L in enumerate(lengths):
         f, l = rpg_segments(dist, L, tolerance * L)
@@ -470,8 +463,8 @@ def subtrajectory_drift(ref, est, *, fractions=RPG_FRACTIONS, lengths=None, tole
     trans = np.sqrt(np.sum(terr * terr, axis=1))     # rotation by R_c2 keeps the norm
     tr = Rw[:, 0, 0] + Rw[:, 1, 1] + Rw[:, 2, 2]
     rot = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
-    perm = _up_permutation(axis)
-    yaw, pitch, roll = _zyx_euler(Rw[:, perm][:, :, perm])
+    perm = up_permutation(axis)
+    yaw, pitch, roll = zyx_euler(Rw[:, perm][:, :, perm])
     return SegmentDrift(
         method="rpg", lengths=lengths, first=f, last=l, length=np.asarray(lengths, np.float64)[w],
         trans_m=trans, rot_rad=rot, yaw_rad=np.abs(yaw), gravity_rad=np.sqrt(pitch ** 2 + roll ** 2),

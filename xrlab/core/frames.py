@@ -28,7 +28,7 @@ import numpy as np
 
 from xrlab.errors import FrameError
 
-__all__ = ["FRAMES", "handedness", "conversion_matrix", "convert_pq", "describe_conversion"]
+__all__ = ["FRAMES", "handedness", "conversion_matrix", "convert_pq", "describe_conversion", "up_permutation"]
 
 #: columns = the convention's x, y, z axes in the (right, up, forward) basis
 FRAMES = {
@@ -88,3 +88,10 @@ def describe_conversion(src, dst):
         parts.append(("-" if W[i, j] < 0 else "") + axes[j])
     mirror = " (a mirror: handedness changes)" if np.linalg.det(W) < 0 else ""
     return f"{src} -> {dst}: (x, y, z) -> ({', '.join(parts)}){mirror}"
+
+
+def up_permutation(axis):
+    """Axis order ``[i, j, k]`` that puts the gravity axis (``'x'``, ``'y'`` or ``'z'``) last:
+    ``v[perm]`` and ``R[perm][:, perm]`` re-express vectors and rotations with that axis as z.
+    The permutation is cyclic, so handedness is kept."""
+    return {"x": [1, 2, 0], "y": [2, 0, 1], "z": [0, 1, 2]}[axis]

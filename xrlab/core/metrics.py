@@ -34,14 +34,20 @@ import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from xrlab.core import checks
+from xrlab.core.align import GRAVITY_AXES
+from xrlab.core.frames import handedness, up_permutation
+from xrlab.core.rotations import matrix_from_quat, rotation_angle, zyx_euler
 from xrlab.errors import XrlabError
-from xrlab.core.rotations import matrix_from_quat, rotation_angle
 
 __all__ = [
     "MetricError",
     "MetricResult",
+    "check_associated",
+    "gravity_axis_of",
     "ape",
     "ape_components",
     "APE_COMPONENTS",
@@ -143,7 +149,7 @@ class MetricResult:
         ``t_ref``/``t_est`` are seconds (the end pose for RPE), ``error`` in :attr:`unit`.
         The metric's description is in ``df.attrs`` (``kind`` plus :attr:`info`).
         """
-        import pandas as pd
+        import pandas as pd  # local import: the core runs on numpy/scipy; only this table needs pandas
 
         df = pd.DataFrame({"t_ref": self.timestamps_ref, "t_est": self.timestamps_est,
                            "i": self.i.astype(np.int64), "j": self.j.astype(np.int64),
@@ -228,7 +234,9 @@ def _delta_unit(unit):
     return u
 
 
-def _check_pair(ref, est, what):
+def check_associated(ref, est, what):
+    """Refuse anything but two associated trajectories (equal length, not empty) for ``what``
+    (a metric's name, used in the :class:`MetricError` message)."""
     checks.trajectory(ref, "ref", error=MetricError)
     checks.trajectory(est, "est", error=MetricError)
     if len(ref) != len(est):
@@ -263,27 +271,14 @@ APE_COMPONENTS = (("ex", "m"), ("ey", "m"), ("ez", "m"), ("along", "m"), ("cross
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
-def _up_permutation(axis):
-    """Index order that puts the gravity axis last; cyclic, so handedness is kept."""
-    return {"x": [1, 2, 0], "y": [2, 0, 1], "z": [0, 1, 2]}[axis]
+def gravity_axis_of(ref, gravity_axis, *, default=None):
+    """The gravity (up) axis for a decomposition of errors against ``ref``.
 
-
-def _zyx_euler(R):
-    """Intrinsic Z-Y-X Euler angles ``(yaw, pitch, roll)`` with ``R = Rz(yaw) Ry(pitch) Rx(roll)``,
-    radians: Gohlke's ``euler_from_matrix(R, 'rzyx')`` (rpg's convention). ``R`` is ``(K, 3, 3)``."""
-    cy = np.sqrt(R[:, 0, 0] ** 2 + R[:, 1, 0] ** 2)
-    regular = cy > 1e-12
-    yaw = np.where(regular, np.arctan2(R[:, 1, 0], R[:, 0, 0]), np.arctan2(-R[:, 0, 1], R[:, 1, 1]))
-    pitch = np.arctan2(-R[:, 2, 0], cy)
-    roll = np.where(regular, np.arctan2(R[:, 2, 1], R[:, 2, 2]), 0.0)
-    return yaw, pitch, roll
-
-
-def _gravity_axis_of(ref, gravity_axis, *, default=None):
-    """``(axis, why)``: the given axis, else the one of ``ref``'s frame convention
-    (:data:`xrlab.core.align.GRAVITY_AXES`), else ``default`` (or a MetricError when None)."""
-    from xrlab.core.align import GRAVITY_AXES
-
+    Returns ``(axis, why)``, ``axis`` one of ``'x'``, ``'y'``, ``'z'``: ``gravity_axis`` when
+    given, else the one of ``ref``'s frame convention (:data:`xrlab.core.align.GRAVITY_AXES`),
+    else ``default``; ``why`` says which, in words. Raises :class:`MetricError` for a bad
+    ``gravity_axis``, or when neither the frame nor ``default`` defines one.
+    """
     if gravity_axis is not None:
         if gravity_axis not in _AXES:
             raise MetricError(f"gravity_axis must be 'x', 'y' or 'z', got {gravity_axis!r}")
@@ -366,8 +361,8 @@ def ape_components(ref, est, *, gravity_axis=None, min_speed=0.05, velocity_wind
     dict
         ``name -> (N,) float array`` in the order of :data:`APE_COMPONENTS`.
     """
-    _check_pair(ref, est, "APE decomposition")
-    axis, _ = _gravity_axis_of(ref, gravity_axis)
+    check_associated(ref, est, "APE decomposition")
+    axis, _ = gravity_axis_of(ref, gravity_axis)
     u = np.zeros(3)
     u[_AXES[axis]] = 1.0
     e = est.positions - ref.positions
@@ -378,16 +373,14 @@ def ape_components(ref, est, *, gravity_axis=None, min_speed=0.05, velocity_wind
     moving = sp >= min_speed
     a = np.full_like(vh, np.nan)
     a[moving] = vh[moving] / sp[moving, None]
-    from xrlab.core.frames import handedness
-
     sign = -1.0 if ref.frame != "unknown" and handedness(ref.frame) == "left" else 1.0
     c = sign * np.cross(u, a)
     out["along"] = np.einsum("ki,ki->k", e, a)
     out["cross"] = np.einsum("ki,ki->k", e, c)
     out["vertical"] = e @ u
     Rd = np.einsum("kij,klj->kil", est.rotation_matrices(), ref.rotation_matrices())   # R_est R_ref^T
-    perm = _up_permutation(axis)
-    yaw, pitch, roll = _zyx_euler(Rd[:, perm][:, :, perm])
+    perm = up_permutation(axis)
+    yaw, pitch, roll = zyx_euler(Rd[:, perm][:, :, perm])
     out["roll_deg"], out["pitch_deg"], out["yaw_deg"] = np.rad2deg(roll), np.rad2deg(pitch), np.rad2deg(yaw)
     Ru = Rd @ u
     out["tilt_deg"] = np.rad2deg(np.arctan2(np.linalg.norm(np.cross(u, Ru), axis=1), Ru @ u))
@@ -430,7 +423,7 @@ def ape(ref, est, *, relation="trans", decompose=False, gravity_axis=None):
     0.04
     """
     relation = _relation(relation)
-    _check_pair(ref, est, "APE")
+    check_associated(ref, est, "APE")
     n = len(ref)
     if relation in ("trans", "point_distance"):
         err = np.linalg.norm(est.positions - ref.positions, axis=1)
@@ -642,8 +635,6 @@ def pairs_by_time(timestamps, delta, *, tol=0.0, all_pairs=False):
 
 
 def _scipy_rotations(R):
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_matrix(R)
 
 
@@ -702,8 +693,6 @@ def pairs_by_angle(rotations, delta, *, tol=0.0, all_pairs=False, chunk=1024):
     if not all_pairs:
         steps = _relative_angles(rot, np.arange(N - 1), np.arange(1, N))
         return _chain(steps, delta)
-    from scipy.spatial import cKDTree
-
     upper = delta + tol
     lower = delta - tol
     if upper < 0:
@@ -816,7 +805,7 @@ def rpe(ref, est, *, delta=1, delta_unit="f", all_pairs=False, relation="trans",
     delta : float
         Pair spacing in ``delta_unit``.
     delta_unit : {"f", "m", "s", "deg", "rad"}
-        Frames (integer), metres of travelled path, seconds (new), degrees, radians.
+        Frames (integer), metres of travelled path, seconds, degrees, radians.
     all_pairs : bool
         Consecutive pairs (default) or all pairs (see :func:`rpe_pairs` and the
         ``pairs_by_*`` functions for each unit's exact rule).
@@ -842,7 +831,7 @@ def rpe(ref, est, *, delta=1, delta_unit="f", all_pairs=False, relation="trans",
     """
     relation = _relation(relation)
     unit = _delta_unit(delta_unit)
-    _check_pair(ref, est, "RPE")
+    check_associated(ref, est, "RPE")
     pairs = rpe_pairs(ref if pairs_from_reference else est, delta, delta_unit=unit, all_pairs=all_pairs, rel_delta_tol=rel_delta_tol)
     if len(pairs) == 0:
         raise MetricError(

@@ -17,7 +17,8 @@ world) are known, from quantities that do not depend on either:
    a joint fit with the rotations: the relative rotations of the reference over short windows
    are conjugate, by the unknown extrinsic rotation, to those of the device, so their rotation
    vectors are related by one fixed rotation ``X`` (a proper rotation even when one side is
-   left-handed). For each candidate offset ``X`` is fitted in closed form (Kabsch) and the
+   left-handed). For each candidate offset ``X`` is fitted in closed form (Kabsch:
+   :func:`~xrlab.core.rotations.nearest_rotation` of the cross-covariance) and the
    residual is minimised over the offset with :func:`scipy.optimize.minimize_scalar`.
 4. **Uncertainty** by a moving-block bootstrap: the per-sample residuals (or correlation
    products, without refinement) are summed per block of ``block_s`` seconds on a small grid of
@@ -43,14 +44,23 @@ import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import fft as sfft
+from scipy.optimize import minimize_scalar
 
 from xrlab.core import checks
 from xrlab.errors import SyncError
-from xrlab.core.rotations import quat_angle_between, quat_conjugate, quat_multiply, quat_slerp
+from xrlab.core.rotations import (
+    nearest_rotation,
+    quat_angle_between,
+    quat_conjugate,
+    quat_multiply,
+    quat_slerp_at,
+)
 from xrlab.core.trajectory import Trajectory
 
 __all__ = [
     "TimeOffset",
+    "OffsetSearch",
     "estimate_time_offset",
     "angular_speed_signal",
     "normalized_xcorr",
@@ -145,7 +155,7 @@ def angular_speed_signal(traj: Trajectory, grid_dt: float, *, window=0.1, max_ga
     if n_grid - m < 3:
         raise SyncError(f"trajectory {traj.name!r} spans {rel[-1]:.3g} s, too short for a {window} s rate window")
     tg = np.arange(n_grid) * grid_dt
-    q = _quat_at(rel, traj.orientations, tg)
+    q = quat_slerp_at(rel, traj.orientations, tg)
     values = quat_angle_between(q[:-m], q[m:]) / (m * grid_dt)
     # a window is invalid if it overlaps a gap step
     gcum = np.concatenate([[0], np.cumsum(gap)])
@@ -159,8 +169,6 @@ def angular_speed_signal(traj: Trajectory, grid_dt: float, *, window=0.1, max_ga
 
 def _xcorr_fft(a, b, nfft):
     """``c[L] = sum_i a[i + L] b[i]`` for all L, as a circular array of length ``nfft``."""
-    from scipy import fft as sfft
-
     return sfft.irfft(sfft.rfft(a, nfft) * np.conj(sfft.rfft(b, nfft)), nfft)
 
 
@@ -188,8 +196,6 @@ def normalized_xcorr(x, y, mx=None, my=None, *, min_overlap=1):
     n : ndarray (Nx + Ny - 1,)
         Overlap sample count at each lag.
     """
-    from scipy import fft as sfft
-
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     mx = np.ones(len(x), bool) if mx is None else np.asarray(mx, bool)
@@ -221,14 +227,6 @@ def normalized_xcorr(x, y, mx=None, my=None, *, min_overlap=1):
 
 
 # --------------------------------------------------------------------------- rotations
-def _quat_at(t, q, times):
-    """Slerp of quaternions ``q`` sampled at ``t`` to ``times`` (all inside ``[t0, tN]``)."""
-    j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
-    i = j - 1
-    frac = np.clip((times - t[i]) / (t[j] - t[i]), 0.0, 1.0)
-    return quat_slerp(q[i], q[j], frac)
-
-
 def _valid_at(t, gap, times):
     j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
     return (~gap[j - 1]) & (times >= t[0]) & (times <= t[-1])
@@ -244,23 +242,14 @@ def _rotvec(q):
     return v * f[:, None]
 
 
-def _kabsch(a, b):
-    """Rotation ``X`` (det +1) minimising ``sum |a_k - X b_k|^2``."""
-    M = a.T @ b
-    U, _, Vt = np.linalg.svd(M)
-    S = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        S[2, 2] = -1.0
-    return U @ S @ Vt
-
-
 class _RotationFit:
     """Objective of the joint refinement: rotation-only fit residual as a function of offset.
 
     Samples ``tau_k = lo + k step`` on the reference clock (``step >= grid_dt``, coarser for
     long runs so that at most ``max_samples`` are used), windows ``h = m step``; the relative
     rotations of both trajectories over ``[tau_k, tau_k + h]`` (device at ``tau - offset``)
-    are compared after the best rotation ``X`` between their rotation vectors (Kabsch).
+    are compared after the best rotation ``X`` between their rotation vectors (Kabsch,
+    :func:`~xrlab.core.rotations.nearest_rotation`).
     """
 
     def __init__(self, ref, dev, lo, hi, step, h, gap_r, gap_d, offset0, max_samples=40000,
@@ -278,7 +267,7 @@ class _RotationFit:
         self.grid = lo + np.arange(n + m) * step
         v = _valid_at(ref.timestamps, gap_r, self.grid)
         self.ok_r = v[:n] & v[m:]
-        q = _quat_at(ref.timestamps, ref.orientations, self.grid)
+        q = quat_slerp_at(ref.timestamps, ref.orientations, self.grid)
         self.rv_r = _rotvec(quat_multiply(quat_conjugate(q[:n]), q[m:]))
         self.tau = self.grid[:n]
         if self.ok_r.sum() < 20:
@@ -296,10 +285,10 @@ class _RotationFit:
         times = self.grid - offset  # device clock
         v = _valid_at(self.td, self.gap_d, times)
         ok = v[:n] & v[m:] & self.ok_r & self.keep
-        q = _quat_at(self.td, self.qd, np.clip(times, self.td[0], self.td[-1]))
+        q = quat_slerp_at(self.td, self.qd, np.clip(times, self.td[0], self.td[-1]))
         rv_d = _rotvec(quat_multiply(quat_conjugate(q[:n]), q[m:]))
         if X is None:
-            X = _kabsch(self.rv_r[ok], rv_d[ok])
+            X = nearest_rotation(self.rv_r[ok].T @ rv_d[ok])
         e = np.sum((self.rv_r - rv_d @ X.T) ** 2, axis=1)
         return e, ok, X
 
@@ -335,11 +324,75 @@ def _block_bootstrap(S, cnt, xs, n_boot, rng, maximise=False):
     return (float(np.std(v, ddof=1)) if len(v) > 2 else np.nan), int(len(v))
 
 
+# --------------------------------------------------------------------------- options
+@dataclass(frozen=True)
+class OffsetSearch:
+    """Tuning of :func:`estimate_time_offset` (the defaults suit mocap against a headset).
+
+    Attributes
+    ----------
+    grid_dt : float
+        Resampling step of the angular-speed signals, seconds (default 5 ms).
+    min_overlap : float
+        Minimum overlap as a fraction of the shorter series' duration (default 0.3).
+    min_correlation : float
+        A coarse peak below this Pearson r raises :class:`~xrlab.errors.SyncError`.
+    ambiguity_ratio : float
+        Raises when a second, separate correlation peak reaches this fraction of the best one
+        (periodic motion, repeated patterns); narrow the search with ``max_offset``.
+    min_rotation_rate : float
+        rad/s. Raises when the standard deviation of ``|omega|`` of either series is below this
+        (too little rotation to correlate).
+    rate_window : float
+        Differencing window of the angular speeds, seconds (see :func:`angular_speed_signal`).
+    max_gap : float, optional
+        Steps longer than this (seconds) are gaps and are masked (default ``max(0.25 s, 5 x
+        median dt)``).
+    refine_window : float, optional
+        Window ``h`` of the relative rotations in the rotation fit, seconds. Default: the window
+        over which the reference turns by about 0.5 rad at its 99th-percentile rate, clipped to
+        0.1..1 s (long windows raise the signal over the orientation noise; under ~0.5 rad
+        they stay far from the pi wrap of rotation vectors).
+    block_s : float
+        Block length of the bootstrap, seconds.
+    n_boot : int
+        Bootstrap resamples; 0 skips the bootstrap (then the uncertainty is the curvature
+        estimate, or ``grid_dt`` without refinement).
+    seed : int
+        Seed of the bootstrap.
+
+    Raises
+    ------
+    SyncError
+        A value of the wrong type or range (checked on construction).
+    """
+
+    grid_dt: float = 0.005
+    min_overlap: float = 0.3
+    min_correlation: float = 0.3
+    ambiguity_ratio: float = 0.9
+    min_rotation_rate: float = 0.05
+    rate_window: float = 0.1
+    max_gap: float | None = None
+    refine_window: float | None = None
+    block_s: float = 2.0
+    n_boot: int = 200
+    seed: int = 0
+
+    def __post_init__(self):
+        grid_dt = self.grid_dt
+        if not (isinstance(grid_dt, numbers.Real) and grid_dt > 0 and math.isfinite(grid_dt)):
+            raise SyncError(f"grid_dt must be positive seconds, got {grid_dt!r}")
+        for name in ("max_gap", "refine_window", "block_s", "rate_window"):
+            checks.number(getattr(self, name), f"{name} (seconds)", low=0.0, none=True, error=SyncError)
+        for name in ("min_overlap", "min_correlation", "ambiguity_ratio", "min_rotation_rate"):
+            checks.number(getattr(self, name), name, error=SyncError)
+        checks.integer(self.n_boot, "n_boot", low=0, error=SyncError)
+
+
 # --------------------------------------------------------------------------- main entry
-def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, grid_dt=0.005, refine=True,
-                         min_overlap=0.3, min_correlation=0.3, ambiguity_ratio=0.9, min_rotation_rate=0.05,
-                         rate_window=0.1, max_gap=None, refine_window=None, block_s=2.0, n_boot=200,
-                         seed=0) -> TimeOffset:
+def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, refine=True,
+                         search: OffsetSearch | None = None) -> TimeOffset:
     """Clock offset between a reference and a device trajectory from their rotation rates.
 
     Works before any extrinsic calibration and for any offset, including clocks with no
@@ -354,38 +407,13 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     max_offset : float or (float, float), optional
         Search only offsets with ``|offset_s| <= max_offset`` seconds (or ``lo <= offset_s <=
         hi`` for a pair), for clocks known to agree roughly. None searches every lag that leaves
-        ``min_overlap`` of overlap.
-    grid_dt : float
-        Resampling step of the angular-speed signals, seconds (default 5 ms).
+        ``search.min_overlap`` of overlap.
     refine : bool
-        Refine the parabolic peak by the rotation-only fit (recommended; about 1 s for a
-        10-minute run: at most 40,000 samples are used however long the run).
-    min_overlap : float
-        Minimum overlap as a fraction of the shorter series' duration (default 0.3).
-    min_correlation : float
-        A coarse peak below this Pearson r raises :class:`~xrlab.errors.SyncError`.
-    ambiguity_ratio : float
-        Raises when a second, separate correlation peak reaches this fraction of the best one
-        (periodic motion, repeated patterns); narrow the search with ``max_offset``.
-    min_rotation_rate : float
-        rad/s. Raises when the standard deviation of ``|omega|`` of either series is below this
-        (too little rotation to correlate).
-    rate_window : float
-        Differencing window of the angular speeds, seconds (see :func:`angular_speed_signal`).
-    max_gap : float, optional
-        Steps longer than this are gaps and are masked (default ``max(0.25 s, 5 x median dt)``).
-    refine_window : float, optional
-        Window ``h`` of the relative rotations in the rotation fit, seconds. Default: the window
-        over which the reference turns by about 0.5 rad at its 99th-percentile rate, clipped to
-        0.1..1 s (long windows raise the signal over the orientation noise; under ~0.5 rad
-        they stay far from the pi wrap of rotation vectors).
-    block_s : float
-        Block length of the bootstrap, seconds.
-    n_boot : int
-        Bootstrap resamples; 0 skips the bootstrap (then the uncertainty is the curvature
-        estimate, or ``grid_dt`` without refinement).
-    seed : int
-        Seed of the bootstrap.
+        Refine the parabolic peak by the rotation-only fit (recommended; at most 40,000 samples
+        are used however long the run).
+    search : OffsetSearch, optional
+        Grid step, acceptance thresholds, windows and bootstrap settings (default
+        ``OffsetSearch()``).
 
     Returns
     -------
@@ -420,8 +448,22 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     """
     if not isinstance(ref, Trajectory) or not isinstance(dev, Trajectory):
         raise SyncError("estimate_time_offset needs two Trajectory objects (reference, device)")
-    if not (isinstance(grid_dt, numbers.Real) and grid_dt > 0 and math.isfinite(grid_dt)):
-        raise SyncError(f"grid_dt must be positive seconds, got {grid_dt!r}")
+    s = OffsetSearch() if search is None else search
+    if not isinstance(s, OffsetSearch):
+        raise SyncError(f"search must be an OffsetSearch, got {type(s).__name__}")
+    _check_max_offset(max_offset)
+    for tr, label in ((ref, "reference"), (dev, "device")):
+        if len(tr) < 10:
+            raise SyncError(f"{label} trajectory {tr.name!r} has {len(tr)} poses; at least 10 are needed")
+    xr, mr, xd, md = _rate_signals(ref, dev, s)
+    peak = _coarse_peak(ref, dev, xr, mr, xd, md, max_offset, s)
+    rng = np.random.default_rng(s.seed)
+    if not refine:
+        return _bootstrap_xcorr(peak, xr, mr, xd, md, rng, s)
+    return _refine_by_rotation_fit(peak, ref, dev, xr, mr, rng, s)
+
+
+def _check_max_offset(max_offset):
     if isinstance(max_offset, (tuple, list)):
         if len(max_offset) != 2:
             raise SyncError(f"max_offset must be seconds or a (lo, hi) pair of seconds, got {max_offset!r}")
@@ -429,30 +471,60 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
             checks.number(v, "max_offset (lo, hi) (seconds)", error=SyncError)
     else:
         checks.number(max_offset, "max_offset (seconds)", low=0.0, none=True, error=SyncError)
-    for name, value in (("max_gap", max_gap), ("refine_window", refine_window), ("block_s", block_s),
-                        ("rate_window", rate_window)):
-        checks.number(value, f"{name} (seconds)", low=0.0, none=True, error=SyncError)
-    for name, value in (("min_overlap", min_overlap), ("min_correlation", min_correlation),
-                        ("ambiguity_ratio", ambiguity_ratio), ("min_rotation_rate", min_rotation_rate)):
-        checks.number(value, name, error=SyncError)
-    checks.integer(n_boot, "n_boot", low=0, error=SyncError)
-    for tr, label in ((ref, "reference"), (dev, "device")):
-        if len(tr) < 10:
-            raise SyncError(f"{label} trajectory {tr.name!r} has {len(tr)} poses; at least 10 are needed")
-    xr, mr = angular_speed_signal(ref, grid_dt, window=rate_window, max_gap=max_gap)
-    xd, md = angular_speed_signal(dev, grid_dt, window=rate_window, max_gap=max_gap)
+
+
+def _rate_signals(ref, dev, s):
+    """Both angular-speed signals and masks, refusing series with too little valid rotation."""
+    grid_dt = s.grid_dt
+    xr, mr = angular_speed_signal(ref, grid_dt, window=s.rate_window, max_gap=s.max_gap)
+    xd, md = angular_speed_signal(dev, grid_dt, window=s.rate_window, max_gap=s.max_gap)
     for x, m, tr, label in ((xr, mr, ref, "reference"), (xd, md, dev, "device")):
         if m.sum() < 10:
             raise SyncError(f"{label} trajectory {tr.name!r}: fewer than 10 valid {grid_dt} s cells (gaps everywhere?)")
         sd = float(np.std(x[m]))
-        if sd < min_rotation_rate:
+        if sd < s.min_rotation_rate:
             raise SyncError(
                 f"{label} trajectory {tr.name!r} has too little rotation to correlate: std of the angular "
-                f"speed {sd:.3g} rad/s < min_rotation_rate={min_rotation_rate} rad/s; record a segment with "
+                f"speed {sd:.3g} rad/s < min_rotation_rate={s.min_rotation_rate} rad/s; record a segment with "
                 "varied rotation (e.g. a few seconds of shaking the rig about several axes)"
             )
+    return xr, mr, xd, md
+
+
+@dataclass(frozen=True)
+class _Peak:
+    """The coarse correlation peak: its lag and offset (s), r, overlap and the parabolic vertex."""
+
+    lag: int
+    offset_s: float
+    r: float
+    n: int
+    parabolic_offset_s: float
+    details: dict
+
+
+def _second_peak(rr, k, peak, grid_dt):
+    """The best local maximum outside the main lobe (where r stays above peak / 2), as its index or None."""
+    below = np.flatnonzero(~(rr > 0.5 * peak))
+    left = below[below < k]
+    right = below[below > k]
+    lobe_lo = int(left[-1]) if len(left) else 0
+    lobe_hi = int(right[0]) if len(right) else len(rr) - 1
+    lobe_pad = int(round(0.25 / grid_dt))
+    outside = np.ones(len(rr), bool)
+    outside[max(0, lobe_lo - lobe_pad): lobe_hi + lobe_pad + 1] = False
+    locmax = np.zeros(len(rr), bool)
+    locmax[1:-1] = (rr[1:-1] >= rr[:-2]) & (rr[1:-1] >= rr[2:])
+    cand = np.flatnonzero(outside & locmax & np.isfinite(rr))
+    return int(cand[np.argmax(rr[cand])]) if len(cand) else None
+
+
+def _coarse_peak(ref, dev, xr, mr, xd, md, max_offset, s):
+    """Normalised cross-correlation over every allowed lag, its peak, the ambiguity test and the
+    parabolic sub-sample vertex."""
+    grid_dt = s.grid_dt
     start_diff = float(ref.timestamps[0] - dev.timestamps[0])
-    n_min = max(10, int(min_overlap * min(mr.sum(), md.sum())))
+    n_min = max(10, int(s.min_overlap * min(mr.sum(), md.sum())))
     lags, r, n = normalized_xcorr(xr, xd, mr, md, min_overlap=n_min)
     # lag L pairs ref cell i+L with dev cell i: tau_ref = tau_dev + L grid_dt, so
     # offset = L grid_dt + start_diff (cells are taken at their centres on both sides)
@@ -470,36 +542,24 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     rr = np.where(allowed, r, -np.inf)
     k = int(np.argmax(rr))
     peak = float(r[k])
-    # second peak: the best local maximum outside the main lobe (where r stays above peak/2)
-    below = np.flatnonzero(~(rr > 0.5 * peak))
-    left = below[below < k]
-    right = below[below > k]
-    lobe_lo = int(left[-1]) if len(left) else 0
-    lobe_hi = int(right[0]) if len(right) else len(rr) - 1
-    lobe_pad = int(round(0.25 / grid_dt))
-    outside = np.ones(len(rr), bool)
-    outside[max(0, lobe_lo - lobe_pad): lobe_hi + lobe_pad + 1] = False
-    locmax = np.zeros(len(rr), bool)
-    locmax[1:-1] = (rr[1:-1] >= rr[:-2]) & (rr[1:-1] >= rr[2:])
-    cand = np.flatnonzero(outside & locmax & np.isfinite(rr))
-    if len(cand):
-        k2 = int(cand[np.argmax(rr[cand])])
+    k2 = _second_peak(rr, k, peak, grid_dt)
+    if k2 is not None:
         second, second_off = float(rr[k2]), float(offsets[k2])
     else:
         second, second_off = float("nan"), float("nan")
     details = dict(start_difference_s=start_diff, coarse_offset_s=float(offsets[k]), grid_dt=grid_dt,
                    lag_samples=int(lags[k]), second_peak=second, second_peak_offset_s=second_off,
                    overlap_s=float(n[k] * grid_dt), min_overlap_cells=n_min)
-    if peak < min_correlation:
+    if peak < s.min_correlation:
         raise SyncError(
-            f"weak correlation of the angular speeds: peak r={peak:.3f} < min_correlation={min_correlation} "
+            f"weak correlation of the angular speeds: peak r={peak:.3f} < min_correlation={s.min_correlation} "
             f"(at offset {offsets[k]:.3f} s); the two trajectories may not show the same motion, or one is "
             "too noisy; check the files, or crop both to the part where they move together"
         )
-    if np.isfinite(second) and second >= ambiguity_ratio * peak:
+    if np.isfinite(second) and second >= s.ambiguity_ratio * peak:
         raise SyncError(
             f"ambiguous time offset: correlation peaks r={peak:.3f} at {offsets[k]:.3f} s and r={second:.3f} at "
-            f"{second_off:.3f} s (ratio {second / peak:.2f} >= ambiguity_ratio={ambiguity_ratio}); the motion "
+            f"{second_off:.3f} s (ratio {second / peak:.2f} >= ambiguity_ratio={s.ambiguity_ratio}); the motion "
             "repeats itself; pass max_offset to search only near the true offset, or use a less periodic motion"
         )
     # parabolic interpolation of the peak
@@ -510,50 +570,46 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
             delta = float(np.clip(0.5 * (r[k - 1] - r[k + 1]) / den, -0.5, 0.5))
     off_par = float(offsets[k] + delta * grid_dt)
     details["parabolic_offset_s"] = off_par
-    rng = np.random.default_rng(seed)
+    return _Peak(int(lags[k]), float(offsets[k]), peak, int(n[k]), off_par, details)
 
-    if not refine:
-        # bootstrap of the correlation products around the peak, blocks of block_s seconds
-        L = int(lags[k])
-        js = np.arange(-2, 3)
-        i0 = max(0, -L + 2)
-        i1 = min(len(xd), len(xr) - L - 2)
-        idx = np.arange(i0, i1)
-        both = md[idx].copy()
-        for j in js:
-            both &= mr[idx + L + j]
-        idx = idx[both]
-        xs = (js + 0.0) * grid_dt
-        zr = (xr - xr[mr].mean()) / xr[mr].std()
-        zd = (xd - xd[md].mean()) / xd[md].std()
-        P = np.stack([zr[idx + L + j] * zd[idx] for j in js], axis=1)
-        blk = (idx * grid_dt // block_s).astype(int)
-        ub, inv = np.unique(blk, return_inverse=True)
-        S = np.zeros((len(ub), len(js)))
-        np.add.at(S, inv, P)
-        cnt = np.bincount(inv, minlength=len(ub)).astype(float)
-        sd, nb = _block_bootstrap(S, cnt, xs, n_boot, rng, maximise=True)
-        unc = float(np.hypot(sd, grid_dt / np.sqrt(12))) if np.isfinite(sd) else grid_dt
-        details.update(bootstrap_std_s=sd, n_blocks=len(ub), n_boot_ok=nb)
-        return TimeOffset(off_par, unc, "angular-speed-xcorr", peak, int(n[k]), details)
 
-    # joint refinement with the rotation-only fit
-    from scipy.optimize import minimize_scalar
+def _block_sums(E, block):
+    """Sum the rows of ``E`` per block label; returns (sums (n_blocks, cols), counts, n_blocks)."""
+    ub, inv = np.unique(block, return_inverse=True)
+    S = np.zeros((len(ub), E.shape[1]))
+    np.add.at(S, inv, E)
+    cnt = np.bincount(inv, minlength=len(ub)).astype(float)
+    return S, cnt, len(ub)
 
-    gap_r = _step_gaps(ref.timestamps, max_gap)
-    gap_d = _step_gaps(dev.timestamps, max_gap)
-    h = refine_window
-    if h is None:  # rotation across the window of the order of 0.5 rad at fast moments
-        h = float(np.clip(0.5 / max(np.percentile(xr[mr], 99), 1e-6), 0.1, 1.0))
-    h = max(grid_dt, round(h / grid_dt) * grid_dt)
-    span = max(4.0 * grid_dt, 0.02)
-    margin = 3.0 * span
-    lo = max(ref.timestamps[0], dev.timestamps[0] + off_par + margin)
-    hi = min(ref.timestamps[-1], dev.timestamps[-1] + off_par - margin)
-    if hi - lo < 10 * h:
-        raise SyncError(f"overlap of {hi - lo:.3g} s is too short for the rotation fit (window {h} s); "
-                        "use refine=False")
-    obj = _RotationFit(ref, dev, lo, hi, grid_dt, h, gap_r, gap_d, off_par)
+
+def _bootstrap_xcorr(pk, xr, mr, xd, md, rng, s):
+    """Without refinement: the parabolic peak, with a block bootstrap of the correlation products
+    around it (blocks of ``block_s`` seconds) for the uncertainty."""
+    grid_dt = s.grid_dt
+    L = pk.lag
+    js = np.arange(-2, 3)
+    i0 = max(0, -L + 2)
+    i1 = min(len(xd), len(xr) - L - 2)
+    idx = np.arange(i0, i1)
+    both = md[idx].copy()
+    for j in js:
+        both &= mr[idx + L + j]
+    idx = idx[both]
+    xs = (js + 0.0) * grid_dt
+    zr = (xr - xr[mr].mean()) / xr[mr].std()
+    zd = (xd - xd[md].mean()) / xd[md].std()
+    P = np.stack([zr[idx + L + j] * zd[idx] for j in js], axis=1)
+    blk = (idx * grid_dt // s.block_s).astype(int)
+    S, cnt, n_blocks = _block_sums(P, blk)
+    sd, nb = _block_bootstrap(S, cnt, xs, s.n_boot, rng, maximise=True)
+    unc = float(np.hypot(sd, grid_dt / np.sqrt(12))) if np.isfinite(sd) else grid_dt
+    details = dict(pk.details, bootstrap_std_s=sd, n_blocks=n_blocks, n_boot_ok=nb)
+    return TimeOffset(pk.parabolic_offset_s, unc, "angular-speed-xcorr", pk.r, pk.n, details)
+
+
+def _minimise_offset(obj, off_par, span):
+    """Bounded Brent search of the correction to ``off_par``, widened once when it ends at the
+    bracket edge; returns (offset, at_edge, n_evaluations)."""
     nfev = 0
     centre, off, at_edge = off_par, off_par, True
     for widen in (1.0, 3.0):
@@ -566,6 +622,28 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
         at_edge = min(res.x - b[0], b[1] - res.x) < 0.02 * (b[1] - b[0])
         if not at_edge:
             break
+    return off, at_edge, nfev
+
+
+def _refine_by_rotation_fit(pk, ref, dev, xr, mr, rng, s):
+    """Joint refinement with the rotation-only fit, then the block-bootstrap and curvature
+    uncertainties of its optimum."""
+    grid_dt, off_par = s.grid_dt, pk.parabolic_offset_s
+    gap_r = _step_gaps(ref.timestamps, s.max_gap)
+    gap_d = _step_gaps(dev.timestamps, s.max_gap)
+    h = s.refine_window
+    if h is None:  # rotation across the window of the order of 0.5 rad at fast moments
+        h = float(np.clip(0.5 / max(np.percentile(xr[mr], 99), 1e-6), 0.1, 1.0))
+    h = max(grid_dt, round(h / grid_dt) * grid_dt)
+    span = max(4.0 * grid_dt, 0.02)
+    margin = 3.0 * span
+    lo = max(ref.timestamps[0], dev.timestamps[0] + off_par + margin)
+    hi = min(ref.timestamps[-1], dev.timestamps[-1] + off_par - margin)
+    if hi - lo < 10 * h:
+        raise SyncError(f"overlap of {hi - lo:.3g} s is too short for the rotation fit (window {h} s); "
+                        "use refine=False")
+    obj = _RotationFit(ref, dev, lo, hi, grid_dt, h, gap_r, gap_d, off_par)
+    off, at_edge, nfev = _minimise_offset(obj, off_par, span)
     # objective on a small offset grid around the optimum, X fixed, per bootstrap block
     e0, ok0, X = obj.residuals(off)
     xs = np.linspace(-grid_dt, grid_dt, 11)
@@ -577,12 +655,9 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
         okall &= ok
     E = E[okall]
     tau = obj.tau[okall]
-    blk = ((tau - tau[0]) // block_s).astype(int)
-    ub, inv = np.unique(blk, return_inverse=True)
-    S = np.zeros((len(ub), len(xs)))
-    np.add.at(S, inv, E)
-    cnt = np.bincount(inv, minlength=len(ub)).astype(float)
-    sd, nb = _block_bootstrap(S, cnt, xs, n_boot, rng)
+    blk = ((tau - tau[0]) // s.block_s).astype(int)
+    S, cnt, n_blocks = _block_sums(E, blk)
+    sd, nb = _block_bootstrap(S, cnt, xs, s.n_boot, rng)
     Jm = E.mean(axis=0)
     _, a = _parabola_min(xs, Jm)
     nsamp = len(tau)
@@ -590,14 +665,15 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     curv = float(np.sqrt((Jm.min() / 3.0) / (a * n_eff))) if a > 0 else np.nan
     cands = [v for v in (sd, curv) if np.isfinite(v)]
     unc = max(cands) if cands else grid_dt
+    details = dict(pk.details)
     details.update(
         refined_offset_s=off, refine_at_bracket_edge=bool(at_edge), bootstrap_std_s=sd, curvature_std_s=curv,
-        n_blocks=len(ub), n_boot_ok=nb, extrinsic_rotation=X, residual_rms_rad=float(np.sqrt(e0[ok0].mean())),
+        n_blocks=n_blocks, n_boot_ok=nb, extrinsic_rotation=X, residual_rms_rad=float(np.sqrt(e0[ok0].mean())),
         refine_window_s=h, refine_step_s=obj.step, objective_evaluations=nfev, outliers_excluded=int(obj.n_outliers),
     )
     if at_edge:
         # the rotation fit disagrees with the correlation by more than the bracket: keep the
         # correlation estimate, widen the uncertainty, and say so
         details["refine_note"] = "rotation-fit optimum at the bracket edge; parabolic peak kept"
-        return TimeOffset(off_par, max(unc, abs(off - off_par)), "angular-speed-xcorr", peak, int(n[k]), details)
-    return TimeOffset(off, float(unc), "angular-speed-xcorr+rotation-fit", peak, nsamp, details)
+        return TimeOffset(off_par, max(unc, abs(off - off_par)), "angular-speed-xcorr", pk.r, pk.n, details)
+    return TimeOffset(off, float(unc), "angular-speed-xcorr+rotation-fit", pk.r, nsamp, details)

@@ -11,6 +11,7 @@ Conventions used everywhere in xrlab:
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from xrlab.errors import AlignmentError
 
@@ -20,6 +21,7 @@ __all__ = [
     "quat_multiply",
     "quat_conjugate",
     "quat_slerp",
+    "quat_slerp_at",
     "quat_angle_between",
     "rotation_angle",
     "poses_from_pq",
@@ -27,6 +29,8 @@ __all__ = [
     "invert_poses",
     "umeyama",
     "nearest_rotation",
+    "proper_trace",
+    "zyx_euler",
     "pose_matrix",
 ]
 
@@ -69,8 +73,6 @@ def matrix_from_quat(q):
 
 def quat_from_matrix(R):
     """``x y z w`` unit quaternions (w >= 0) from rotation matrices ``(N, 3, 3)`` or ``(3, 3)``."""
-    from scipy.spatial.transform import Rotation
-
     R = np.asarray(R, dtype=np.float64)
     q = Rotation.from_matrix(R).as_quat()
     q = np.atleast_2d(q)
@@ -122,6 +124,31 @@ def quat_slerp(q0, q1, frac):
     w1 = np.where(small, frac, np.sin(frac * theta) / safe)
     out = w0 * q0 + w1 * q1
     return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def quat_slerp_at(t, q, times):
+    """Quaternions ``q`` sampled at increasing times ``t`` (s), slerped to ``times`` (s).
+
+    Each time is bracketed by ``t[i] <= time < t[i + 1]`` (``searchsorted(..., "right")``,
+    clipped to the first and last intervals) and the fraction is clipped to [0, 1], so times
+    outside ``[t[0], t[-1]]`` get the end samples. Needs at least two samples.
+
+    Parameters
+    ----------
+    t : ndarray (N,)
+    q : ndarray (N, 4)
+        ``x y z w``.
+    times : ndarray (M,)
+
+    Returns
+    -------
+    ndarray (M, 4)
+        Unit quaternions.
+    """
+    j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
+    i = j - 1
+    frac = np.clip((times - t[i]) / (t[j] - t[i]), 0.0, 1.0)
+    return quat_slerp(q[i], q[j], frac)
 
 
 def quat_angle_between(q0, q1):
@@ -202,6 +229,32 @@ def nearest_rotation(M):
     """
     U, _, Vt = np.linalg.svd(np.asarray(M, dtype=np.float64))
     return U @ _reflection_fix(U, Vt) @ Vt
+
+
+def proper_trace(C):
+    """``max trace(Q^T C)`` over proper rotations ``Q`` of 3x3 matrices ``C`` (shape (..., 3, 3)).
+
+    The sum of the singular values of ``C``, the smallest taken with the sign of ``det U det V``
+    (``U D V^T = svd(C)``): the attained value of the orthogonal Procrustes problem restricted to
+    det +1 (Umeyama's ``trace(D S)``). Returns a float for one matrix, else an array (...,).
+    """
+    U, D, Vt = np.linalg.svd(C)
+    s = np.where(np.linalg.det(U) * np.linalg.det(Vt) > 0, 1.0, -1.0)
+    out = D[..., 0] + D[..., 1] + s * D[..., 2]
+    return float(out) if out.ndim == 0 else out
+
+
+def zyx_euler(R):
+    """Intrinsic Z-Y-X Euler angles ``(yaw, pitch, roll)``, radians, of rotation matrices ``R``
+    (shape (K, 3, 3)) with ``R = Rz(yaw) Ry(pitch) Rx(roll)``: Gohlke's
+    ``euler_from_matrix(R, 'rzyx')`` (rpg_trajectory_evaluation's convention). At gimbal lock
+    (``cos(pitch) <= 1e-12``) roll is 0 and yaw takes the whole rotation about z."""
+    cy = np.sqrt(R[:, 0, 0] ** 2 + R[:, 1, 0] ** 2)
+    regular = cy > 1e-12
+    yaw = np.where(regular, np.arctan2(R[:, 1, 0], R[:, 0, 0]), np.arctan2(-R[:, 0, 1], R[:, 1, 1]))
+    pitch = np.arctan2(-R[:, 2, 0], cy)
+    roll = np.where(regular, np.arctan2(R[:, 2, 1], R[:, 2, 2]), 0.0)
+    return yaw, pitch, roll
 
 
 #: a second singular value below this many eps times the first counts as rank 1 (rounding level)

@@ -16,7 +16,14 @@ import numpy as np
 from xrlab.core import frames as _frames
 from xrlab.core import checks
 from xrlab.errors import ArgumentError, XrlabError
-from xrlab.core.rotations import matrix_from_quat, poses_from_pq, quat_from_matrix, quat_slerp
+from xrlab.core.rotations import (
+    matrix_from_quat,
+    poses_from_pq,
+    quat_angle_between,
+    quat_from_matrix,
+    quat_multiply,
+    quat_slerp,
+)
 
 __all__ = ["Trajectory", "QUAT_NORM_TOLERANCE", "REPEATED_TIMESTAMPS_KEY", "FILE_ORDER_KEY"]
 
@@ -240,8 +247,6 @@ class Trajectory:
 
     def angular_speeds(self):
         """``(N-1,)`` rotation rate of each step ``i -> i+1``, rad/s (frame independent)."""
-        from xrlab.core.rotations import quat_angle_between
-
         q = self.orientations
         return quat_angle_between(q[:-1], q[1:]) / np.diff(self.timestamps)
 
@@ -252,8 +257,6 @@ class Trajectory:
         ``R_i' = R R_i`` -- a change of the world frame. ``right=True``: ``T_i' = T_i @ T``, a change
         of the body frame (e.g. from the marker rigid body to the device centre).
         """
-        from xrlab.core.rotations import quat_multiply
-
         try:
             T = np.asarray(T, dtype=np.float64)
         except (TypeError, ValueError):

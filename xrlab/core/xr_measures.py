@@ -22,13 +22,18 @@ segmentation table :func:`~xrlab.core.align.segment_tracking` returns).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.distance import pdist
+from scipy.spatial.transform import Rotation
 
-from xrlab.errors import XrlabError
+from xrlab.core.align import segment_tracking
+from xrlab.core.offset import OffsetSearch, estimate_time_offset
 from xrlab.core.rotations import quat_angle_between
+from xrlab.errors import SyncError, XrlabError
 
 __all__ = [
     "MeasureError",
@@ -142,7 +147,6 @@ def _mean_quat(q):
 
 
 def _window_jitter(p, q):
-    from scipy.spatial.distance import pdist
 
     c = p - p.mean(axis=0)
     pos_rms = math.sqrt(float(np.mean(np.sum(c * c, axis=1))))
@@ -220,7 +224,6 @@ class DriftRate:
 
 
 def _rotvecs(R):
-    from scipy.spatial.transform import Rotation
 
     return Rotation.from_matrix(R).as_rotvec()
 
@@ -326,7 +329,6 @@ def tracking_loss(est, *, max_gap_s=None, segments=None, **segment_kw):
     -------
     TrackingLoss
     """
-    from xrlab.core.align import segment_tracking
 
     n = len(est)
     if n < 2:
@@ -418,7 +420,7 @@ class LatencyWindows:
 
 
 def windowed_latency(ref, dev, *, window_s=10.0, step_s=None, max_lag_s=0.1, clock_offset_s=None,
-                     constant=None, max_offset=None, **offset_kw):
+                     constant=None, max_offset=None, refine=True, search=None):
     """A lag estimate per time window, with its uncertainty, separated from the clock offset.
 
     Parameters
@@ -437,27 +439,30 @@ def windowed_latency(ref, dev, *, window_s=10.0, step_s=None, max_lag_s=0.1, clo
         The whole-recording estimate, if already computed.
     max_offset : float or (float, float), optional
         Search range of the whole-recording estimate (as in ``estimate_time_offset``).
-    **offset_kw
-        Passed to every :func:`~xrlab.core.offset.estimate_time_offset` call (``grid_dt``,
-        ``refine``, ``n_boot``, ...).
+    refine : bool
+        Rotation-fit refinement in every estimate (as in ``estimate_time_offset``).
+    search : OffsetSearch, optional
+        Settings of every :func:`~xrlab.core.offset.estimate_time_offset` call (``grid_dt``,
+        ``n_boot``, ...); the windows use ``min_overlap=0.5`` and, for windows under 15 s and no
+        ``refine_window``, ``refine_window = window_s / 15``.
 
     Returns
     -------
     LatencyWindows
     """
-    from xrlab.errors import SyncError
-    from xrlab.core.offset import estimate_time_offset
 
     if not (window_s > 0):
         raise MeasureError(f"window_s must be positive seconds, got {window_s!r}")
     step = window_s if step_s is None else step_s
     if not (step > 0):
         raise MeasureError(f"step_s must be positive seconds, got {step_s!r}")
+    search = OffsetSearch() if search is None else search
     whole = constant if constant is not None else estimate_time_offset(ref, dev, max_offset=max_offset,
-                                                                              **offset_kw)
-    win_kw = dict(offset_kw)
-    if win_kw.get("refine_window") is None and window_s < 15.0:
-        win_kw["refine_window"] = window_s / 15.0   # the rotation fit needs >= 10 of its windows
+                                                                              refine=refine, search=search)
+    win_search = dataclasses.replace(search, min_overlap=0.5)
+    if search.refine_window is None and window_s < 15.0:
+        # the rotation fit needs >= 10 of its windows
+        win_search = dataclasses.replace(win_search, refine_window=window_s / 15.0)
     c0 = whole.offset_s
     td = dev.timestamps
     centres, offs, uncs, reasons = [], [], [], []
@@ -467,8 +472,8 @@ def windowed_latency(ref, dev, *, window_s=10.0, step_s=None, max_lag_s=0.1, clo
         d = dev.crop(a, b)
         r = ref.crop(a + c0 - 2 * max_lag_s, b + c0 + 2 * max_lag_s)
         try:
-            est = estimate_time_offset(r, d, max_offset=(c0 - max_lag_s, c0 + max_lag_s), min_overlap=0.5,
-                                       **win_kw)
+            est = estimate_time_offset(r, d, max_offset=(c0 - max_lag_s, c0 + max_lag_s), refine=refine,
+                                       search=win_search)
             offs.append(est.offset_s)
             uncs.append(est.uncertainty_s)
             reasons.append("")

@@ -12,10 +12,11 @@ Synthetic calibration runs with known truth: :func:`xrlab.sim.calibration.simula
 
 from xrlab.core.calib.closed_form import hand_eye_rotation, rotation_excitation  # noqa: F401
 from xrlab.core.calib.grid import AVP_RANGES_M, GridSearchResult, grid_search_lever_arm  # noqa: F401
-from xrlab.core.calib.solve import ROBUST_LOSSES, Calibration, calibrate, calibrate_devices  # noqa: F401
+from xrlab.core.calib.solve import ROBUST_LOSSES, Calibration, CalibrationOptions, calibrate, calibrate_devices  # noqa: F401
 
 __all__ = [
     "Calibration",
+    "CalibrationOptions",
     "calibrate",
     "calibrate_devices",
     "grid_search_lever_arm",

@@ -13,12 +13,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm  # text bar: tqdm.auto warns (TqdmWarning) in kernels without ipywidgets
 
-from xrlab.errors import CalibrationError, XrlabError
-from xrlab.core.rotations import pose_matrix
-from xrlab.core.trajectory import Trajectory
+from xrlab.core.align import align
+from xrlab.core.associate import associate
 from xrlab.core.calib.closed_form import lever_arm_cross_covariance
+from xrlab.core.metrics import ape
+from xrlab.core.rotations import pose_matrix, proper_trace
+from xrlab.core.trajectory import Trajectory
+from xrlab.errors import CalibrationError, XrlabError
 
 __all__ = ["GridSearchResult", "grid_search_lever_arm", "AVP_RANGES_M"]
 
@@ -89,12 +91,9 @@ def _as_runs(ref, dev):
 
 
 def _rmse_loop(pairs, grid, progress):
-    from xrlab.core.align import align
-    from xrlab.core.metrics import ape
-
     out = np.empty(len(grid))
     T = np.eye(4)
-    for g, t in enumerate(tqdm(grid, desc="grid search", disable=not progress, leave=False)):
+    for g, t in enumerate(grid if progress is None else progress(grid)):
         T[:3, 3] = t
         num = den = 0.0
         for r, d in pairs:
@@ -126,17 +125,14 @@ def _rmse_vectorised(pairs, grid):
         sy2 = np.einsum("nik,nil->kl", Rc, Rc) / n            # quadratic term
         S = C0 + np.einsum("gk,kij->gij", grid, Ck)
         sy = sy0 + grid @ sy1 + np.einsum("gk,kl,gl->g", grid, sy2, grid)
-        U, D, Vt = np.linalg.svd(S)
-        sign = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
-        trace = D[:, 0] + D[:, 1] + sign * D[:, 2]
-        mse = np.clip(sy + sx - 2.0 * trace, 0.0, None)
+        mse = np.clip(sy + sx - 2.0 * proper_trace(S), 0.0, None)
         num += np.sqrt(mse) * n
         den += n
     return num / den
 
 
 def grid_search_lever_arm(ref, dev, *, ranges=AVP_RANGES_M, steps=11, max_diff=0.05, offset=0.0,
-                          method="loop", progress=False):
+                          method="loop", progress=None):
     """The authors' translation-only calibration: brute force over a grid of lever arms.
 
     Parameters
@@ -159,8 +155,9 @@ def grid_search_lever_arm(ref, dev, *, ranges=AVP_RANGES_M, steps=11, max_diff=0
         :func:`~xrlab.core.align.align` and :func:`~xrlab.core.metrics.ape` -- the authors' pipeline (the
         association, which depends on timestamps only, is done once). ``"vectorised"``: the same
         numbers from a closed form per grid point (see :func:`_rmse_vectorised`).
-    progress : bool
-        Show a tqdm bar (loop method).
+    progress : callable, optional
+        Wraps the iterable of grid points (loop method), e.g. ``tqdm.tqdm`` for a progress bar;
+        it must yield the same items.
 
     Returns
     -------
@@ -171,8 +168,6 @@ def grid_search_lever_arm(ref, dev, *, ranges=AVP_RANGES_M, steps=11, max_diff=0
     CalibrationError
         Bad ranges or steps. Association and alignment errors propagate.
     """
-    from xrlab.core.associate import associate
-
     refs, devs = _as_runs(ref, dev)
     ranges = np.asarray(ranges, dtype=float)
     if ranges.shape != (3, 2) or not np.all(ranges[:, 1] >= ranges[:, 0]):

@@ -27,12 +27,14 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from xrlab.core import frames as _frames
-from xrlab.errors import CalibrationError, FrameError, XrlabError
+from xrlab.core.align import check_mirror, mirror_message
+import xrlab.core.calib.closed_form as cf
+from xrlab.core.offset import estimate_time_offset
 from xrlab.core.rotations import matrix_from_quat, pose_matrix, rotation_angle
 from xrlab.core.trajectory import Trajectory
-from xrlab.core.calib import closed_form as cf
+from xrlab.errors import CalibrationError, FrameError, XrlabError
 
-__all__ = ["Calibration", "calibrate", "calibrate_devices", "ROBUST_LOSSES"]
+__all__ = ["Calibration", "CalibrationOptions", "calibrate", "calibrate_devices", "ROBUST_LOSSES"]
 
 ROBUST_LOSSES = ("linear", "huber", "soft_l1", "cauchy", "arctan")
 
@@ -224,7 +226,7 @@ class _Problem:
     """
 
     def __init__(self, ref, t_dev, p_b, R_b, *, rotation, refine_time, delta_fixed, rot_w, max_gap,
-                 delta_bounds=(-np.inf, np.inf)):
+                 delta_bounds=(-np.inf, np.inf), reference_at_pairs=None):
         self.ref, self.t, self.p_b, self.R_b = ref, t_dev, p_b, R_b
         self.rotation, self.refine_time, self.delta_fixed = rotation, refine_time, delta_fixed
         self.rot_w, self.max_gap = rot_w, max_gap
@@ -237,7 +239,9 @@ class _Problem:
             self._v_seg = np.diff(ref.positions, axis=0) / dt[:, None]
             self._w_seg = cf.rotvec_from_matrix(np.swapaxes(Rr[:-1], 1, 2) @ Rr[1:]) / dt[:, None]
         self._cache_key = None
-        self._fixed = None
+        # with a fixed offset the reference at the pairs never changes: (positions, rotation
+        # matrices) at t_dev + delta_fixed, given by the caller or interpolated on first use
+        self._fixed = None if refine_time else reference_at_pairs
         self.n_params = (12 if rotation else 9) + (1 if refine_time else 0)
 
     def set_centre(self, R_x0, p_x, R_y0, p_y, delta):
@@ -341,8 +345,6 @@ def _check_frames(ref, dev):
 def _check_not_mirrored(ref_pairs, dev_pairs):
     """Refuse a device that is a mirror image of the reference (:func:`xrlab.core.align.check_mirror`:
     positions and world-frame relative rotations, which a lever arm does not change)."""
-    from xrlab.core.align import check_mirror, mirror_message
-
     mc = check_mirror(ref_pairs, dev_pairs, max_pairs=1000)
     if mc.verdict == "mismatched":  # positions and orientations of opposite handedness
         raise FrameError(mirror_message(ref_pairs, dev_pairs, mc))
@@ -354,30 +356,55 @@ def _check_not_mirrored(ref_pairs, dev_pairs):
         )
 
 
-def _estimate_offset(ref, dev, kwargs):
-    from xrlab.core.offset import estimate_time_offset
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """Solver settings of :func:`calibrate` (the defaults suit mocap against a headset).
 
-    est = estimate_time_offset(ref, dev, **(kwargs or {}))
-    unc = float(est.uncertainty_s)
-    return float(est.offset_s), (unc if np.isfinite(unc) else None)
+    Attributes
+    ----------
+    robust_loss : {"huber", "soft_l1", "cauchy", "arctan", "linear"}
+        ``scipy.optimize.least_squares`` loss, applied to each residual component.
+    f_scale : float, optional
+        Residual size (m) where the robust loss turns; default ``3 * 1.4826 * MAD`` of the
+        closed-form start's position residuals (at least 0.1 mm).
+    max_gap : float or None
+        Reference samples further apart than this (s) are not interpolated across.
+    rotation_weight_m : float
+        Length that scales rotation residuals (full model): 1 rad of rotation misfit costs as much
+        as ``rotation_weight_m`` metres of position misfit (default 0.1 m: 1 deg ~ 1.7 mm).
+    min_rotation_deg : float
+        Refuse the calibration (:class:`~xrlab.errors.CalibrationError`) when the reference's
+        relative rotations stay below this (RMS, degrees) about the dominant axis (no rotation) or
+        off it (single axis): the hand-eye rotation, and the lever arm along that axis, are then
+        not observable.
+    time_window_s : float, optional
+        Half-width (s) of the bounds on the refined offset around its start; default
+        ``clip(5 * uncertainty, 0.05, 1.0)`` (0.2 s without an uncertainty). Hitting a bound
+        re-centres and solves again (at most 3 times).
+    max_nfev : int
+        Function-evaluation limit of each least-squares pass.
+
+    Raises
+    ------
+    XrlabError
+        An unknown ``robust_loss`` (checked on construction).
+    """
+
+    robust_loss: str = "huber"
+    f_scale: float | None = None
+    max_gap: float | None = 0.1
+    rotation_weight_m: float = 0.1
+    min_rotation_deg: float = 2.0
+    time_window_s: float | None = None
+    max_nfev: int = 200
+
+    def __post_init__(self):
+        if self.robust_loss not in ROBUST_LOSSES:
+            raise XrlabError(f"robust_loss must be one of {ROBUST_LOSSES}, got {self.robust_loss!r}")
 
 
-def calibrate(
-    ref,
-    dev,
-    *,
-    rotation=True,
-    time_offset=None,
-    refine_time_offset=None,
-    robust_loss="huber",
-    f_scale=None,
-    max_gap=0.1,
-    rotation_weight_m=0.1,
-    min_rotation_deg=2.0,
-    time_window_s=None,
-    offset_kwargs=None,
-    max_nfev=200,
-):
+def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=None, max_offset=None,
+              offset_search=None, options=None):
     """Calibrate the device frame in the reference body frame, jointly with world and clock.
 
     Solves ``T_W'M(t_dev + offset) X = Y T_WD(t_dev)`` for ``X = T_MD``, ``Y = T_W'W`` and,
@@ -403,29 +430,13 @@ def calibrate(
         Refine the offset in the least squares. Default: True for ``"estimate"``, False otherwise;
         ``time_offset=<float>, refine_time_offset=True`` starts from a known rough offset (e.g.
         the sync protocol's) and refines it.
-    robust_loss : {"huber", "soft_l1", "cauchy", "arctan", "linear"}
-        ``scipy.optimize.least_squares`` loss, applied to each residual component.
-    f_scale : float, optional
-        Residual size (m) where the robust loss turns; default ``3 * 1.4826 * MAD`` of the
-        closed-form start's position residuals (at least 0.1 mm).
-    max_gap : float or None
-        Reference samples further apart than this (s) are not interpolated across.
-    rotation_weight_m : float
-        Length that scales rotation residuals (full model): 1 rad of rotation misfit costs as much
-        as ``rotation_weight_m`` metres of position misfit (default 0.1 m: 1 deg ~ 1.7 mm).
-    min_rotation_deg : float
-        Refuse the calibration (:class:`~xrlab.errors.CalibrationError`) when the reference's
-        relative rotations stay below this (RMS, degrees) about the dominant axis (no rotation) or
-        off it (single axis): the hand-eye rotation, and the lever arm along that axis, are then
-        not observable.
-    time_window_s : float, optional
-        Half-width (s) of the bounds on the refined offset around its start; default
-        ``clip(5 * uncertainty, 0.05, 1.0)`` (0.2 s without an uncertainty). Hitting a bound
-        re-centres and solves again (at most 3 times).
-    offset_kwargs : dict, optional
-        Extra keyword arguments for ``estimate_time_offset``.
-    max_nfev : int
-        Function-evaluation limit of each least-squares pass.
+    max_offset : float or (float, float), optional
+        With ``"estimate"``: the search range of ``estimate_time_offset`` (seconds).
+    offset_search : OffsetSearch, optional
+        With ``"estimate"``: the settings of ``estimate_time_offset``.
+    options : CalibrationOptions, optional
+        Robust loss, gap, weights, observability threshold, offset window and evaluation limit
+        (default ``CalibrationOptions()``).
 
     Returns
     -------
@@ -434,7 +445,8 @@ def calibrate(
     Raises
     ------
     CalibrationError
-        Too few pairs, or motion that does not excite the rotation (see ``min_rotation_deg``).
+        Too few pairs, or motion that does not excite the rotation (see
+        ``CalibrationOptions.min_rotation_deg``).
     FrameError
         Left-handed against right-handed data.
 
@@ -455,7 +467,7 @@ def calibrate(
 
     Examples
     --------
-    >>> from xrlab.core.calib import simulate_calibration_run, calibrate
+    >>> from xrlab.sim.calibration import simulate_calibration_run
     >>> run = simulate_calibration_run(duration_s=20, seed=1)
     >>> cal = calibrate(run.reference, run.device)
     >>> bool(abs(cal.lever_arm_m - run.lever_arm_m).max() < 1e-3)
@@ -463,98 +475,35 @@ def calibrate(
     """
     if not isinstance(ref, Trajectory) or not isinstance(dev, Trajectory):
         raise XrlabError("calibrate(ref, dev) takes two Trajectory objects")
-    if robust_loss not in ROBUST_LOSSES:
-        raise XrlabError(f"robust_loss must be one of {ROBUST_LOSSES}, got {robust_loss!r}")
+    opt = CalibrationOptions() if options is None else options
+    if not isinstance(opt, CalibrationOptions):
+        raise XrlabError(f"options must be a CalibrationOptions, got {type(opt).__name__}")
     _check_frames(ref, dev)
     if len(ref) < 3 or len(dev) < 3:
         raise CalibrationError(f"calibration needs at least 3 poses per trajectory, got {len(ref)} reference and {len(dev)} device")
     notes = []
-
-    # --- time offset
-    uncertainty = None
-    if isinstance(time_offset, str):
-        if time_offset != "estimate":
-            raise XrlabError(f"time_offset must be None, 'estimate' or seconds, got {time_offset!r}")
-        delta0, uncertainty = _estimate_offset(ref, dev, offset_kwargs)
-        refine = True if refine_time_offset is None else bool(refine_time_offset)
-        notes.append(f"time offset start {delta0:.4f} s from estimate_time_offset"
-                     + (f" (+- {uncertainty:.4f} s)" if uncertainty is not None else ""))
-    else:
-        delta0 = 0.0 if time_offset is None else float(time_offset)
-        if not math.isfinite(delta0):
-            raise XrlabError(f"time_offset must be finite, got {time_offset!r}")
-        refine = bool(refine_time_offset)
-    if time_window_s is None:
+    delta0, uncertainty, refine = _start_offset(ref, dev, time_offset, refine_time_offset, max_offset,
+                                                offset_search, notes)
+    if opt.time_window_s is None:
         window = float(np.clip(5 * uncertainty, 0.05, 1.0)) if uncertainty is not None else 0.2
     else:
-        window = float(time_window_s)
+        window = float(opt.time_window_s)
     window = window if refine else 0.0
 
-    t_all = dev.timestamps
     R_b_all = dev.rotation_matrices()
-    init = {}
     passes = 0
     for attempt in range(3):
-        mask = _pair_mask(ref, t_all, delta0, window, max_gap)
-        n_pairs = int(mask.sum())
-        if n_pairs < 10:
-            raise CalibrationError(
-                f"only {n_pairs} of {len(dev)} device poses fall inside the reference (at t_dev + {delta0:.3f} s, "
-                f"no gap > {max_gap} s): check the time offset (t_reference = t_device + offset) and that both "
-                "recordings cover the same run"
-            )
-        t = t_all[mask]
-        p_b, R_b = dev.positions[mask], R_b_all[mask]
-        it = ref.interpolate(t + delta0, max_gap=max_gap)
-        p_a, R_a = it.positions, matrix_from_quat(it.orientations)
-
-        # --- closed-form start
+        t, p_b, R_b, it, p_a, R_a, mask = _pairs(ref, dev, R_b_all, delta0, window, opt.max_gap)
         if attempt == 0:
             _check_not_mirrored(it, dev[mask])
-            if rotation:
-                alpha, beta = cf.relative_rotation_vectors(R_a, R_b)
-                exc = cf.rotation_excitation(alpha)
-                cf.check_rotation_observable(exc, min_rotation_deg)
-                init["excitation_rms_deg"] = exc.rms_deg.copy()
-            cf.check_lever_arm_observable(R_a, min_rotation_deg, rotation_fixed=not rotation)
-            if rotation:
-                R_x, he_rms = cf.hand_eye_rotation(alpha, beta)
-                R_y = cf.world_rotation(R_a, R_x, R_b)
-                p_x, p_y = cf.linear_translations(p_a, R_a, p_b, R_y)
-                init["hand_eye_rms_deg"] = float(np.degrees(he_rms))
-            else:
-                R_x = np.eye(3)
-                p_x, R_y, p_y = cf.alternate_translation_only(p_a, R_a, p_b)
-            init.update(lever_arm_m=p_x.copy(), rotation_deg=float(np.degrees(rotation_angle(R_x))),
-                        time_offset_s=delta0)
-            r0 = p_a + R_a @ p_x - p_b @ R_y.T - p_y
-            init["residual_rmse_m"] = float(np.sqrt(np.mean(np.sum(r0 ** 2, 1))))
-            if f_scale is None:
-                dev_c = r0 - np.median(r0, axis=0)
-                fs = max(3.0 * 1.4826 * float(np.median(np.abs(dev_c))), 1e-4)
-            else:
-                fs = float(f_scale)
-
+            R_x, p_x, R_y, p_y, init, fs = _closed_form_start(p_a, R_a, p_b, R_b, rotation, delta0, opt)
         prob = _Problem(ref, t, p_b, R_b, rotation=rotation, refine_time=refine, delta_fixed=delta0,
-                        rot_w=rotation_weight_m, max_gap=max_gap, delta_bounds=(delta0 - window, delta0 + window))
-        if not refine:
-            prob._fixed = (p_a, R_a)  # the reference at t + delta0, already interpolated above
-        delta_centre = delta0
-        hit_bound = False
-        for _ in range(_MAX_PASSES):
-            prob.set_centre(R_x, p_x, R_y, p_y, delta_centre)
-            res = least_squares(prob.fun, prob.x0(), jac=prob.jac, method="trf",
-                                loss=robust_loss, f_scale=fs, x_scale="jac", max_nfev=max_nfev)
-            passes += 1
-            R_x, p_x, R_y, p_y, delta_new = prob.unpack(res.x)
-            rot_step = np.linalg.norm(res.x[0:3]) if rotation else 0.0
-            rot_step = max(rot_step, np.linalg.norm(res.x[6:9] if rotation else res.x[3:6]))
-            delta_centre = delta_new
-            if refine and (delta_new - (delta0 - window) < 1e-3 * window or (delta0 + window) - delta_new < 1e-3 * window):
-                hit_bound = True
-                break
-            if rot_step < _RECENTRE_RAD:
-                break
+                        rot_w=opt.rotation_weight_m, max_gap=opt.max_gap,
+                        delta_bounds=(delta0 - window, delta0 + window),
+                        reference_at_pairs=None if refine else (p_a, R_a))
+        (R_x, p_x, R_y, p_y, delta_centre, delta_new, hit_bound, res, n_passes) = _solve_window(
+            prob, (R_x, p_x, R_y, p_y), delta0, window, refine, rotation, fs, opt)
+        passes += n_passes
         if not hit_bound:
             break
         notes.append(f"offset reached the bound {delta_new:.4f} s of the search window; re-centred")
@@ -564,13 +513,105 @@ def calibrate(
             f"the time offset kept running to the edge of its search window (last {delta_new:.3f} s): the start "
             "from estimate_time_offset is probably wrong; pass a better time_offset or a larger time_window_s"
         )
+    return _result(prob, (R_x, p_x, R_y, p_y), delta_centre, t, dev, rotation, refine, fs, res, passes, init,
+                   notes, opt)
 
-    # --- final residuals and statistics at the solution (x = 0: centre = solution)
-    prob.set_centre(R_x, p_x, R_y, p_y, delta_centre)
-    x = prob.x0()
-    r = prob.fun(x)
-    J = prob.jac(x)
-    n = len(t)
+
+def _start_offset(ref, dev, time_offset, refine_time_offset, max_offset, offset_search, notes):
+    """The starting offset (s), its uncertainty (s or None) and whether the solve refines it."""
+    uncertainty = None
+    if isinstance(time_offset, str):
+        if time_offset != "estimate":
+            raise XrlabError(f"time_offset must be None, 'estimate' or seconds, got {time_offset!r}")
+        est = estimate_time_offset(ref, dev, max_offset=max_offset, search=offset_search)
+        unc = float(est.uncertainty_s)
+        delta0, uncertainty = float(est.offset_s), (unc if np.isfinite(unc) else None)
+        refine = True if refine_time_offset is None else bool(refine_time_offset)
+        notes.append(f"time offset start {delta0:.4f} s from estimate_time_offset"
+                     + (f" (+- {uncertainty:.4f} s)" if uncertainty is not None else ""))
+    else:
+        delta0 = 0.0 if time_offset is None else float(time_offset)
+        if not math.isfinite(delta0):
+            raise XrlabError(f"time_offset must be finite, got {time_offset!r}")
+        refine = bool(refine_time_offset)
+    return delta0, uncertainty, refine
+
+
+def _pairs(ref, dev, R_b_all, delta0, window, max_gap):
+    """The device poses whose reference interpolation is valid across the offset window, and the
+    reference interpolated at them (``t + delta0``)."""
+    t_all = dev.timestamps
+    mask = _pair_mask(ref, t_all, delta0, window, max_gap)
+    n_pairs = int(mask.sum())
+    if n_pairs < 10:
+        raise CalibrationError(
+            f"only {n_pairs} of {len(dev)} device poses fall inside the reference (at t_dev + {delta0:.3f} s, "
+            f"no gap > {max_gap} s): check the time offset (t_reference = t_device + offset) and that both "
+            "recordings cover the same run"
+        )
+    t = t_all[mask]
+    p_b, R_b = dev.positions[mask], R_b_all[mask]
+    it = ref.interpolate(t + delta0, max_gap=max_gap)
+    p_a, R_a = it.positions, matrix_from_quat(it.orientations)
+    return t, p_b, R_b, it, p_a, R_a, mask
+
+
+def _closed_form_start(p_a, R_a, p_b, R_b, rotation, delta0, opt):
+    """Observability checks, the closed-form ``X``, ``Y`` and the robust-loss scale ``f_scale`` (m)."""
+    init = {}
+    if rotation:
+        alpha, beta = cf.relative_rotation_vectors(R_a, R_b)
+        exc = cf.rotation_excitation(alpha)
+        cf.check_rotation_observable(exc, opt.min_rotation_deg)
+        init["excitation_rms_deg"] = exc.rms_deg.copy()
+    cf.check_lever_arm_observable(R_a, opt.min_rotation_deg, rotation_fixed=not rotation)
+    if rotation:
+        R_x, he_rms = cf.hand_eye_rotation(alpha, beta)
+        R_y = cf.world_rotation(R_a, R_x, R_b)
+        p_x, p_y = cf.linear_translations(p_a, R_a, p_b, R_y)
+        init["hand_eye_rms_deg"] = float(np.degrees(he_rms))
+    else:
+        R_x = np.eye(3)
+        p_x, R_y, p_y = cf.alternate_translation_only(p_a, R_a, p_b)
+    init.update(lever_arm_m=p_x.copy(), rotation_deg=float(np.degrees(rotation_angle(R_x))),
+                time_offset_s=delta0)
+    r0 = p_a + R_a @ p_x - p_b @ R_y.T - p_y
+    init["residual_rmse_m"] = float(np.sqrt(np.mean(np.sum(r0 ** 2, 1))))
+    if opt.f_scale is None:
+        dev_c = r0 - np.median(r0, axis=0)
+        fs = max(3.0 * 1.4826 * float(np.median(np.abs(dev_c))), 1e-4)
+    else:
+        fs = float(opt.f_scale)
+    return R_x, p_x, R_y, p_y, init, fs
+
+
+def _solve_window(prob, start, delta0, window, refine, rotation, fs, opt):
+    """Least squares within one offset window (re-centred passes); reports whether the offset
+    ran into a bound of the window."""
+    R_x, p_x, R_y, p_y = start
+    delta_centre = delta_new = delta0
+    hit_bound = False
+    passes = 0
+    for _ in range(_MAX_PASSES):
+        prob.set_centre(R_x, p_x, R_y, p_y, delta_centre)
+        res = least_squares(prob.fun, prob.x0(), jac=prob.jac, method="trf",
+                            loss=opt.robust_loss, f_scale=fs, x_scale="jac", max_nfev=opt.max_nfev)
+        passes += 1
+        R_x, p_x, R_y, p_y, delta_new = prob.unpack(res.x)
+        rot_step = np.linalg.norm(res.x[0:3]) if rotation else 0.0
+        rot_step = max(rot_step, np.linalg.norm(res.x[6:9] if rotation else res.x[3:6]))
+        delta_centre = delta_new
+        if refine and (delta_new - (delta0 - window) < 1e-3 * window or (delta0 + window) - delta_new < 1e-3 * window):
+            hit_bound = True
+            break
+        if rot_step < _RECENTRE_RAD:
+            break
+    return R_x, p_x, R_y, p_y, delta_centre, delta_new, hit_bound, res, passes
+
+
+def _residual_stats(r, n, rotation, fs, opt):
+    """Position (m) and rotation (deg) residual statistics at the solution, with the lag-1
+    autocorrelation of the position residuals."""
     r_p = r[:3 * n].reshape(n, 3)
     norms = np.linalg.norm(r_p, axis=1)
     stats = {
@@ -583,7 +624,7 @@ def calibrate(
     }
     rot_deg = None
     if rotation:
-        r_r = r[3 * n:].reshape(n, 3) / rotation_weight_m
+        r_r = r[3 * n:].reshape(n, 3) / opt.rotation_weight_m
         rot_deg = np.degrees(np.linalg.norm(r_r, axis=1))
         stats.update(rot_rmse_deg=float(np.sqrt(np.mean(rot_deg ** 2))), rot_median_deg=float(np.median(rot_deg)),
                      rot_max_deg=float(rot_deg.max()))
@@ -593,8 +634,19 @@ def calibrate(
     stats["lag1_autocorr"] = rho
     rho_c = min(max(rho, 0.0), 0.999)
     stats["std_error_inflation_ar1"] = float(np.sqrt((1 + rho_c) / (1 - rho_c)))
-    stats["n_downweighted"] = int(np.sum(np.abs(r) > fs)) if robust_loss != "linear" else 0
+    stats["n_downweighted"] = int(np.sum(np.abs(r) > fs)) if opt.robust_loss != "linear" else 0
+    return stats, r_p, rot_deg
 
+
+def _result(prob, solution, delta_centre, t, dev, rotation, refine, fs, res, passes, init, notes, opt):
+    """Residuals, statistics and standard errors at the solution (x = 0: centre = solution)."""
+    R_x, p_x, R_y, p_y = solution
+    prob.set_centre(R_x, p_x, R_y, p_y, delta_centre)
+    x = prob.x0()
+    r = prob.fun(x)
+    J = prob.jac(x)
+    n = len(t)
+    stats, r_p, rot_deg = _residual_stats(r, n, rotation, fs, opt)
     std, undetermined = _std_errors(J, r, n, rotation, refine)
     if undetermined:
         notes.append("the Jacobian at the solution is singular: no standard error (NaN) for "
@@ -605,9 +657,9 @@ def calibrate(
         extrinsic=X, world=Y, time_offset_s=float(delta_centre), time_offset_estimated=refine,
         rotation_estimated=bool(rotation), residual_rmse_m=stats["rmse"], residual_stats=stats,
         n_pairs=n, n_device=len(dev), std_errors=std, initial=init,
-        solver={"loss": robust_loss, "f_scale_m": fs, "nfev": int(res.nfev), "cost": float(res.cost),
+        solver={"loss": opt.robust_loss, "f_scale_m": fs, "nfev": int(res.nfev), "cost": float(res.cost),
                 "status": int(res.status), "message": str(res.message), "passes": passes,
-                "rotation_weight_m": rotation_weight_m, "max_gap_s": max_gap},
+                "rotation_weight_m": opt.rotation_weight_m, "max_gap_s": opt.max_gap},
         notes=notes, pair_times_s=t.copy(), position_residuals_m=r_p.copy(), rotation_residuals_deg=rot_deg,
     )
 
