@@ -1,5 +1,6 @@
 """The measuring core: numpy and scipy, no progress bars, no files. pandas is imported only
-inside the methods that return tables (``to_frame``, :func:`~xrlab.core.align.segment_tracking`).
+inside the functions that return tables (``to_frame``, ``to_dataframe``,
+:func:`~xrlab.core.align.segment_tracking`).
 
 Conventions everywhere: positions in metres, time in seconds, quaternions ``x y z w`` (scalar
 last, as scipy; Hamilton, unit), poses ``T_world_body`` (4x4, body to world), clock offsets

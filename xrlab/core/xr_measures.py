@@ -147,7 +147,6 @@ def _mean_quat(q):
 
 
 def _window_jitter(p, q):
-
     c = p - p.mean(axis=0)
     pos_rms = math.sqrt(float(np.mean(np.sum(c * c, axis=1))))
     pos_p2p = float(pdist(p).max()) if len(p) > 1 else 0.0
@@ -224,7 +223,6 @@ class DriftRate:
 
 
 def _rotvecs(R):
-
     return Rotation.from_matrix(R).as_rotvec()
 
 
@@ -329,7 +327,6 @@ def tracking_loss(est, *, max_gap_s=None, segments=None, **segment_kw):
     -------
     TrackingLoss
     """
-
     n = len(est)
     if n < 2:
         raise MeasureError(f"tracking loss: {est.name!r} has {n} poses")
@@ -450,7 +447,6 @@ def windowed_latency(ref, dev, *, window_s=10.0, step_s=None, max_lag_s=0.1, clo
     -------
     LatencyWindows
     """
-
     if not (window_s > 0):
         raise MeasureError(f"window_s must be positive seconds, got {window_s!r}")
     step = window_s if step_s is None else step_s
