@@ -49,7 +49,7 @@ from xrlab.analysis.extrinsics import calibration_doc, calibration_path, ensure_
 from xrlab.analysis.stats import bootstrap_ci
 from xrlab.core.metrics import ape, rpe
 from xrlab.core.associate import associate
-from xrlab.core.offset import estimate_time_offset
+from xrlab.core.offset import OffsetSearch, estimate_time_offset
 
 __all__ = [
     "ScoringSettings",
@@ -179,7 +179,7 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
     r, e = associate(ref, est, max_diff=settings.max_diff_s, offset=offset_s, method=method, **kw)
     info = {"n_ref": len(ref), "n_est": len(est), "n_matched": len(r)}
     if device == "ORB3" and settings.orb_alignment == "piecewise_sim3":
-        e_al, segments = align_piecewise(e, r, "sim3", check_handedness=False)
+        e_al, segments = align_piecewise(r, e, method="sim3", check_handedness=False)
         info["segments"] = segments
         # failed or lost segments are left out, never replaced by the truth: keep the reference
         # poses of the aligned ones by index (a time test would keep both copies of an estimate
@@ -189,7 +189,7 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
         info["n_segments"] = int(len(segments))
         info["n_failed_segments"] = int((segments["status"] == "failed").sum())
     else:
-        e, _ = align(e, r, "se3", check_handedness=False)
+        e, _ = align(r, e, method="se3", check_handedness=False)
     a = ape(r, e, relation="point_distance")
     p = rpe(r, e, delta=settings.rpe_delta_m, delta_unit="m", all_pairs=True, relation=settings.rpe_relation)
     return a, p, info
@@ -265,7 +265,7 @@ def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
 
 def _estimate_offset(ref, est):
     try:
-        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, n_boot=0)
+        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, search=OffsetSearch(n_boot=0))
     except XrlabError as exc:  # too little rotation: keep the UDP-synchronised clocks, and say so in the log
         return 0.0, f"offset not estimated ({exc}); 0 used"
     return float(off.offset_s), ""
