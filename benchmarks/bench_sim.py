@@ -40,7 +40,7 @@ def bench_default(out, workers):
 
     load = os.getloadavg()[0]
     c0, t0 = _cpu_children(), time.perf_counter()
-    generate_dataset(out, seed=0, progress=False, workers=workers)
+    generate_dataset(out, seed=0, progress=False, executor=workers)
     wall = time.perf_counter() - t0
     cpu = _cpu_children() - c0
     size, n = _du(out)
@@ -82,12 +82,12 @@ def bench_full(tmp, duration=60.0):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=None, help="dataset folder (default: a temporary one, removed)")
-    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--jobs", type=int, default=None, help="worker processes (default: one per CPU)")
     ap.add_argument("--compare", action="store_true", help="score the dataset and print paper vs simulation")
     ap.add_argument("--skip-default", action="store_true")
     ap.add_argument("--skip-full", action="store_true")
     args = ap.parse_args(argv)
-    workers = args.workers or os.cpu_count() or 1
+    workers = args.jobs or os.cpu_count() or 1
     tmp = tempfile.mkdtemp(prefix="bench_sim_")
     out = Path(args.out) if args.out else Path(tmp) / "dataset"
     try:

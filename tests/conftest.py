@@ -58,7 +58,7 @@ def tiny_dataset(tmp_path_factory):
     from xrlab.sim import generate_dataset
 
     root = tmp_path_factory.mktemp("tiny_dataset")
-    generate_dataset(root, seed=7, duration_s=15.0, frames="none", progress=False, workers=1,
+    generate_dataset(root, seed=7, duration_s=15.0, frames="none", progress=False, executor="serial",
                      scenarios=("Rotation_Featurerich_50", "Rotation_Featurerich_75",
                                 "Side_Featurerich_50", "Side_Featureless_50"))
     return root
@@ -72,6 +72,6 @@ def small_dataset(tmp_path_factory):
     from xrlab.sim import generate_dataset
 
     root = tmp_path_factory.mktemp("small_dataset")
-    generate_dataset(root, seed=3, duration_s=10.0, frames="none", progress=False, workers=1,
+    generate_dataset(root, seed=3, duration_s=10.0, frames="none", progress=False, executor="serial",
                      scenarios=("Rotation_Featurerich_50",), groups=("S1",), include_case_study=False)
     return root

@@ -32,7 +32,7 @@ ANGULAR = ("AngVelx", "AngVely", "AngVelz")
 def signs(tmp_path_factory):
     root = tmp_path_factory.mktemp("correlation_dataset")
     generate_dataset(root, seed=5, duration_s=30.0, frames="none", include_case_study=False, progress=False,
-                     workers=2)
+                     executor=2)
     result = study.score_dataset(root, ways=("authors",), keep_errors=("authors",), progress=False)
     analysis = correlation.correlation_analysis(result, root, n_boot=50)
     table = analysis["authors_average"].pivot(index="feature", columns="device", values="r_mean")
@@ -89,12 +89,12 @@ def test_contrast_and_entropy_signs_follow_where_the_sweep_faces(signs, tmp_path
     monkeypatch.setattr(motion, "ROTATE_FACING_DEG", 180.0)  # seen by the inline generation below
     away = tmp_path / "facing_away"
     generate_dataset(away, seed=5, duration_s=30.0, frames="none", include_case_study=False,
-                     include_calibration=False, workers=1, progress=False,
+                     include_calibration=False, executor="serial", progress=False,
                      scenarios=[f"Rotation_{env}_{bpm}" for env in ("Featurerich", "Featureless") for bpm in (50, 75)])
     # same rig, same calibration runs: the first dataset's (derived, cached) calibration, written
     # into this test's own generated dataset
     extrinsics.write_calibration(away, *extrinsics.ensure_calibration(root))
-    result = study.score_dataset(away, ways=("authors",), keep_errors=("authors",), executor="inline",
+    result = study.score_dataset(away, ways=("authors",), keep_errors=("authors",), executor="serial",
                                  progress=False)
     flipped = correlation.correlation_analysis(result, away, n_boot=50)
     feats = ["Contrast", "Entropy"]

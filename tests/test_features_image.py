@@ -231,8 +231,10 @@ def test_executors_identical(tmp_path):
         thr = image_features(paths, stereo_pairs=right, executor=ex, chunk_size=3, progress=False)
     with ProcessPoolExecutor(max_workers=2) as ex:
         proc = image_features(paths, stereo_pairs=right, executor=ex, chunk_size=2, progress=False)
+    own = image_features(paths, stereo_pairs=right, executor=2, chunk_size=4, progress=False)  # a pool of 2 built here
     pd.testing.assert_frame_equal(base, thr)
     pd.testing.assert_frame_equal(base, proc)
+    pd.testing.assert_frame_equal(base, own)
 
 
 @pytest.mark.timeout(120)

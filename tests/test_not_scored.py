@@ -44,7 +44,7 @@ def _check_entries(entries, xreal):
 
 def test_study_cli_names_every_omission(damaged, capsys):
     root, xreal = damaged
-    assert main(["study", str(root), "--json", "--inline"]) == 0  # the other devices were scored
+    assert main(["study", str(root), "--json", "--jobs", "serial"]) == 0  # the other devices were scored
     out = capsys.readouterr()
     doc = json.loads(out.out)
     assert set(doc["authors"]) == set(doc["sound"]) == {"AVP", "ORB3"}
@@ -58,7 +58,7 @@ def test_study_cli_names_every_omission(damaged, capsys):
 
 def test_frames_and_tables_carry_the_omissions(damaged):
     root, xreal = damaged
-    res = study.load_or_score(root, executor="inline", progress=False)
+    res = study.load_or_score(root, executor="serial", progress=False)
     for df in (res.scores, res.errors, res.log):
         _check_entries(df.attrs["not_scored"], xreal)
     log = res.log.set_index(["device", "way"])
@@ -69,7 +69,7 @@ def test_frames_and_tables_carry_the_omissions(damaged):
         named = table.attrs["not_scored"]
         assert {e["way"] for e in named} == {way, None} and len(named) == 3
     # the omissions survive the cache
-    again = study.load_or_score(root, executor="inline", progress=False)
+    again = study.load_or_score(root, executor="serial", progress=False)
     assert again.log.attrs["cache"]["status"] == "hit"
     assert again.scores.attrs["not_scored"] == res.scores.attrs["not_scored"]
 
@@ -79,7 +79,7 @@ def test_missing_ground_truth_is_named(small_dataset, tmp_path, monkeypatch):
     shutil.copytree(small_dataset, root)
     monkeypatch.setenv("XRLAB_CACHE", str(tmp_path / "cache"))
     next((root / REC / "data0" / "gt").glob("XReal2Ultra_*.csv")).unlink()
-    res = study.score_dataset(root, ways=("authors",), executor="inline", progress=False)
+    res = study.score_dataset(root, ways=("authors",), executor="serial", progress=False)
     (entry,) = res.scores.attrs["not_scored"]
     assert entry["device"] == "XR2U" and entry["way"] == "authors"
     assert "no ground-truth file for XR2U" in entry["reason"] and "xr/XReal2Ultra_" in entry["reason"]

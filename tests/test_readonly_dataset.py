@@ -76,9 +76,9 @@ def test_read_only_dataset_scores_the_same_and_is_unchanged(copies, tmp_path, as
     assert probe.returncode != 0 and "Permission denied" in probe.stderr
     before = _tree_digest(ro)
 
-    writable = _xrlab(as_user, "study", rw, "--json", "--inline", cache=tmp_path / "cache-rw")
+    writable = _xrlab(as_user, "study", rw, "--json", "--jobs", "serial", cache=tmp_path / "cache-rw")
     assert writable.returncode == 0, writable.stderr
-    readonly = _xrlab(as_user, "study", ro, "--json", "--inline", cache=tmp_path / "cache-ro")
+    readonly = _xrlab(as_user, "study", ro, "--json", "--jobs", "serial", cache=tmp_path / "cache-ro")
     assert readonly.returncode == 0, readonly.stderr
     assert "Traceback" not in readonly.stderr and "warning" not in readonly.stderr
     assert json.loads(readonly.stdout) == json.loads(writable.stdout)
@@ -92,7 +92,7 @@ def test_read_only_dataset_scores_the_same_and_is_unchanged(copies, tmp_path, as
     cache.mkdir()
     _chmod_tree(cache, writable=False)
     try:
-        locked = _xrlab(as_user, "study", ro, "--json", "--inline", cache=cache)
+        locked = _xrlab(as_user, "study", ro, "--json", "--jobs", "serial", cache=cache)
     finally:
         _chmod_tree(cache, writable=True)
     assert locked.returncode == 0, locked.stderr
@@ -103,12 +103,12 @@ def test_read_only_dataset_scores_the_same_and_is_unchanged(copies, tmp_path, as
     assert _tree_digest(ro) == before and not list(cache.iterdir())
 
     # writing into the dataset only on request; refused with one message on a read-only one
-    asked = _xrlab(as_user, "study", ro, "--json", "--inline", "--write-calibration", cache=tmp_path / "cache-ro")
+    asked = _xrlab(as_user, "study", ro, "--json", "--jobs", "serial", "--write-calibration", cache=tmp_path / "cache-ro")
     assert asked.returncode == 2 and "Traceback" not in asked.stderr
     assert "--write-calibration: cannot write" in asked.stderr
     assert json.loads(asked.stdout) == json.loads(writable.stdout)  # the scores were printed first
     assert _tree_digest(ro) == before
-    asked = _xrlab(as_user, "study", rw, "--json", "--inline", "--write-calibration", cache=tmp_path / "cache-rw")
+    asked = _xrlab(as_user, "study", rw, "--json", "--jobs", "serial", "--write-calibration", cache=tmp_path / "cache-rw")
     assert asked.returncode == 0 and (rw / "calibration.json").is_file()
 
 

@@ -189,7 +189,7 @@ def fake_sim(monkeypatch):
     made = []
     import xrlab.sim
 
-    def generate_dataset(path, seed=0):
+    def generate_dataset(path, seed=0, executor=None):
         made.append((Path(path), seed))
         (Path(path) / "S1_scenario").mkdir(parents=True, exist_ok=True)
 

@@ -19,7 +19,7 @@ SCEN = ["S1_Rotation_Featurerich_50", "S2_Petrol_Featureless_75"]
 def small(tmp_path_factory):
     root = tmp_path_factory.mktemp("sim")
     generate_dataset(root, seed=3, duration_s=8.0, frames="sample", sample_every_s=3.0, scenarios=SCEN,
-                     include_case_study=False, include_calibration=False, progress=False, workers=1)
+                     include_case_study=False, include_calibration=False, progress=False, executor="serial")
     for spec in select_specs(include_case_study=True, include_calibration=True, scenarios=[]):
         if spec.name in ("AVPGT_Inspect_Featurerich_50", "Calib_MetaQuest3"):
             generate_recording(spec, root, seed=3, duration_s=8.0)
@@ -122,7 +122,7 @@ def test_truth_json_holds_the_injected_values(small):
 
 def test_generation_is_deterministic_across_workers(small, tmp_path):
     generate_dataset(tmp_path, seed=3, duration_s=8.0, frames="sample", sample_every_s=3.0, scenarios=SCEN,
-                     include_case_study=False, include_calibration=False, progress=False, workers=2)
+                     include_case_study=False, include_calibration=False, progress=False, executor=2)
     a = {k: v for k, v in _digest(small).items() if k.split("/")[0] in SCEN}
     b = _digest(tmp_path)
     assert a == b and len(a) > 20

@@ -17,7 +17,7 @@ DEVICES = {"AVP", "MQ3", "HL2", "ML2", "XR2U", "ORB3"}
 
 @pytest.fixture(scope="module")
 def scored(tiny_dataset):
-    return study.score_dataset(tiny_dataset, executor="inline", progress=False)
+    return study.score_dataset(tiny_dataset, executor="serial", progress=False)
 
 
 def test_calibration_file_is_xrlab_own_and_close_to_the_truth(tiny_dataset, scored):
@@ -115,7 +115,7 @@ def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
 
 
 def test_study_cli_json(tiny_dataset, scored, capsys):
-    assert main(["study", str(tiny_dataset), "--json", "--inline"]) == 0
+    assert main(["study", str(tiny_dataset), "--json", "--jobs", "serial"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert set(doc) == {"authors", "sound", "not_scored"} and doc["not_scored"] == []
     assert set(doc["authors"]) == DEVICES and set(doc["sound"]) == DEVICES

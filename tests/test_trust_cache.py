@@ -59,9 +59,9 @@ def _frames(root, n=4):
 
 
 def _run_everything(root, camera_list, capsys):
-    res = study.load_or_score(root, executor="inline", progress=False)
+    res = study.load_or_score(root, executor="serial", progress=False)
     capsys.readouterr()
-    assert main(["study", str(root), "--json", "--inline"]) == 0
+    assert main(["study", str(root), "--json", "--jobs", "serial"]) == 0
     doc = json.loads(capsys.readouterr().out)
     feats = frame_features_from_list(camera_list, progress=False, executor="serial")
     old_dir = root / ".xrlab-cache" / "frames" / "S1_Rotation_Featurerich_50"  # notebook 08's folder

@@ -33,9 +33,11 @@ from pathlib import Path
 import numpy as np
 
 from xrlab.analysis import cache
+from xrlab.analysis.jobs import map_jobs
 from xrlab.analysis.paper import AUTHORS_LEVER_ARMS_M
 from xrlab.errors import FormatError, XrlabError
 from xrlab.core.rotations import pose_matrix
+from xrlab.io import discover
 
 __all__ = [
     "CALIBRATION_FILE",
@@ -219,14 +221,13 @@ def calibrate_dataset(root, *, executor=None, progress=True):
     ``sound`` way, so it is solved here from the scenario recordings pooled (the RealSense is
     rigid on the AVP, and the pooled motions turn about every axis): a hand-eye rotation
     (:func:`orb_body_rotation`), stored as the ORB3 entry's ``extrinsic`` = ``[R | 0]`` relative
-    to ``gt_ORB.csv``.
+    to ``gt_ORB.csv``. ``executor`` and ``progress`` are :func:`xrlab.analysis.jobs.map_jobs`'
+    (one job per ``Calib_<Device>`` recording).
 
     Returns
     -------
     dict[str, DeviceExtrinsics]
     """
-    from xrlab.io import discover
-
     found = discover(root)
     recs = [r for r in found if r.kind == "calibration"]
     if not recs:
@@ -237,8 +238,6 @@ def calibrate_dataset(root, *, executor=None, progress=True):
         if dev is None or dev not in r.device_files or dev not in r.gt_files:
             raise XrlabError(f"{r.path}: calibration recording lacks a device log or its Vicon file")
         jobs.append((str(r.path), dev, str(r.gt_files[dev]), str(r.device_files[dev]), r.device_format(dev)))
-    from xrlab.analysis.jobs import map_jobs
-
     results = map_jobs(_calibrate_one, jobs, executor=executor, progress=progress, desc="calibrating")
     ext = {e.device: e for e in results}
     scen = [r for r in found if r.kind == "scenario" and "ORB3" in r.device_files and "ORB3" in r.gt_files]
@@ -306,8 +305,6 @@ def orb_body_rotation(pairs, *, max_diff=0.02, per_recording=120):
 def calibration_inputs(root):
     """The files :func:`calibrate_dataset` reads (the ``Calib_<Device>`` recordings' logs and the
     scenario recordings' ORB3 files), sorted: what a derived calibration is keyed on."""
-    from xrlab.io import discover
-
     files = set()
     for r in discover(root):
         if r.kind == "calibration":
@@ -343,6 +340,7 @@ def ensure_calibration(root, *, executor=None, progress=True, work=None):
     modification times) or the xrlab source change, or when the entry cannot be read. The
     dataset folder is never written; an unwritable cache folder gives one
     :class:`~xrlab.analysis.cache.CacheWarning` and the calibration is returned uncached.
+    ``executor`` and ``progress`` are :func:`xrlab.analysis.jobs.map_jobs`' (one job per device).
     """
     own = Path(root) / CALIBRATION_FILE
     if own.exists():

@@ -1,52 +1,138 @@
-"""Run independent jobs on any ``concurrent.futures.Executor`` (a dask.distributed client's
-``get_executor()`` included), in order, with a progress bar. No home-made scheduler."""
+"""Run independent jobs, in order, with a progress bar: the one place where xrlab builds worker
+pools. No home-made scheduler.
+
+Every function of xrlab that runs many independent jobs (scoring recordings, calibrating devices,
+computing image features, simulating recordings) takes one ``executor=`` argument and hands it to
+:func:`map_jobs`:
+
+- ``None``: the default for this machine, a local pool of one process per CPU (never more
+  processes than jobs; in this process when there is only one job or one CPU);
+- ``"serial"``: in this process, in order;
+- an ``int`` ``n``: a local pool of ``n`` worker processes (``1``: in this process);
+- any :class:`concurrent.futures.Executor`: a ``ThreadPoolExecutor``, a ``ProcessPoolExecutor``
+  of your own, a ``dask.distributed.Client(...).get_executor()`` (a cluster). It is not shut
+  down.
+
+Results are the same whatever the executor: each job is a pure function of its arguments.
+"""
 
 from __future__ import annotations
 
+import multiprocessing
+import numbers
 import os
-from concurrent.futures import ProcessPoolExecutor
+import reprlib
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 
-__all__ = ["map_jobs", "default_executor"]
+from tqdm import tqdm  # text bar: tqdm.auto warns (TqdmWarning) in kernels without ipywidgets
+
+from xrlab.errors import ArgumentError
+
+__all__ = ["map_jobs", "SERIAL"]
+
+#: the ``executor`` value that runs every job in this process, in order
+SERIAL = "serial"
+
+_REPR = reprlib.Repr()
+_REPR.maxother = _REPR.maxstring = 80
 
 
-def default_executor(n_jobs):
-    """A local process pool sized to the machine, or None (run inline) for a single job or core."""
-    workers = min(os.cpu_count() or 1, n_jobs)
-    return ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+_ACCEPTED = f"must be None, {SERIAL!r}, a positive int (worker processes) or a concurrent.futures.Executor"
 
 
-def map_jobs(fn, jobs, *, executor=None, progress=True, desc="working"):
-    """``[fn(*job) for job in jobs]``, on ``executor`` if given (else a local process pool, or
-    inline when ``executor="inline"``); results in the order of ``jobs``.
-
-    ``fn`` must be a module-level function (picklable) for process pools and clusters.
-    """
-    from tqdm import tqdm  # text bar: tqdm.auto warns (TqdmWarning) in kernels without ipywidgets
-
-    jobs = list(jobs)
-    own = False
+def _resolve(executor, n_jobs, setup):
+    """(executor to submit to or None for this process, whether map_jobs owns it)."""
+    if isinstance(executor, Executor):
+        return executor, False
+    if isinstance(executor, str) and executor == SERIAL:
+        return None, False
     if executor is None:
-        executor = default_executor(len(jobs))
-        own = executor is not None
-    elif executor == "inline":
-        executor = None
-    bar = tqdm(total=len(jobs), desc=desc, disable=not progress or len(jobs) < 2, leave=False)
+        workers = os.cpu_count() or 1
+    elif isinstance(executor, numbers.Integral) and not isinstance(executor, bool) and executor >= 1:
+        workers = int(executor)
+    else:
+        raise ArgumentError("executor", f"{_ACCEPTED}; got {executor!r}")
+    workers = min(workers, n_jobs)
+    if workers <= 1:
+        return None, False
+    # spawn, not fork: forking a process that holds OpenCV / BLAS thread pools can deadlock. A
+    # script that runs jobs this way needs the usual `if __name__ == "__main__":` guard.
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=setup,
+                               mp_context=multiprocessing.get_context("spawn"))
+    return pool, True
+
+
+def _name(fn, job, i, n):
+    return f"job {i + 1} of {n}: {getattr(fn, '__qualname__', fn)}{_REPR.repr(tuple(job))}"
+
+
+def map_jobs(fn, jobs, *, executor=None, progress=True, desc="working", setup=None):
+    """``[fn(*job) for job in jobs]`` on ``executor`` (see the module docstring); results in the
+    order of ``jobs``.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (picklable), for process pools and clusters.
+    jobs : iterable of tuple
+        The positional arguments of each call (picklable).
+    executor : None, "serial", int or concurrent.futures.Executor
+        Where to run them (module docstring).
+    progress : bool
+        A tqdm bar over jobs (not shown for fewer than two jobs).
+    desc : str
+        The bar's label.
+    setup : callable, optional
+        A module-level function run once in each worker process of a pool built here
+        (``executor`` None or an int), e.g. to limit a library's threads there. It is not run for
+        ``"serial"`` (this process is yours) nor in an executor you pass (configure it yourself).
+
+    Raises
+    ------
+    Exception
+        The first failing job's exception (in job order), unchanged in type, with a note naming
+        the job (``exc.__notes__``); the jobs not started yet are cancelled.
+    """
+    jobs = [tuple(j) for j in jobs]
+    n = len(jobs)
+    ex, own = _resolve(executor, n, setup)
+    bar = tqdm(total=n, desc=desc, disable=not progress or n < 2, leave=False)
     try:
-        if executor is None:
-            out = []
-            for job in jobs:
-                out.append(fn(*job))
-                bar.update()
-            return out
-        if not hasattr(executor, "submit"):  # any concurrent.futures.Executor, or a look-alike
-            raise TypeError(f"executor must be a concurrent.futures.Executor, got {type(executor).__name__}")
-        futures = [executor.submit(fn, *job) for job in jobs]
-        out = []
-        for f in futures:
-            out.append(f.result())
-            bar.update()
-        return out
+        if ex is None:
+            return [_call_serial(fn, job, i, n, bar) for i, job in enumerate(jobs)]
+        return _call_pooled(ex, fn, jobs, bar)
     finally:
         bar.close()
         if own:
-            executor.shutdown()
+            ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _call_serial(fn, job, i, n, bar):
+    try:
+        out = fn(*job)
+    except Exception as exc:
+        exc.add_note(_name(fn, job, i, n))
+        raise
+    bar.update()
+    return out
+
+
+def _call_pooled(ex, fn, jobs, bar):
+    n = len(jobs)
+    futures = [ex.submit(fn, *job) for job in jobs]
+    index = {f: i for i, f in enumerate(futures)}
+    failed = []
+    for f in as_completed(futures):
+        if f.exception() is not None:
+            failed.append(index[f])
+            break
+        bar.update()
+    if failed:
+        for f in futures:
+            f.cancel()
+        # report the first failure in job order among those that have finished
+        i = min(index[f] for f in futures if f.done() and not f.cancelled() and f.exception() is not None)
+        exc = futures[i].exception()
+        exc.add_note(_name(fn, jobs[i], i, n))
+        raise exc
+    return [f.result() for f in futures]

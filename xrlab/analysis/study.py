@@ -364,11 +364,13 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
         Recording kinds to score (``"scenario"``, ``"case_study"``).
     keep_errors : sequence of str
         Ways whose per-pose errors are returned (they are large).
-    executor : concurrent.futures.Executor, optional
-        Where to run the per-recording jobs (default: a local process pool; ``"inline"`` runs in
-        this process; a ``dask.distributed`` client's ``get_executor()`` runs them on a cluster).
+    executor : None, "serial", int or concurrent.futures.Executor
+        Where to run the calibration and the per-recording jobs (:mod:`xrlab.analysis.jobs`:
+        default a local process pool; ``"serial"`` in this process; an int, that many local
+        processes; a ``dask.distributed`` client's ``get_executor()``, a cluster whose workers
+        read the dataset at the same path). The scores are identical whatever the executor.
     progress : bool
-        tqdm progress bar.
+        A progress bar over recordings (:func:`xrlab.analysis.jobs.map_jobs`).
     work : path, optional
         Folder for caches and derived files (default :func:`xrlab.config.cache_dir`); refused
         when it is a file or cannot be written.

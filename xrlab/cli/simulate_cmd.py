@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 
 from xrlab.errors import XrlabError
-from xrlab.cli._args import nonneg_int, output_dir, positive_float, positive_int
+from xrlab.cli._args import nonneg_int, output_dir, positive_float
+from xrlab.cli._executor import add_executor_options
 
 
 def _scenario(text):
@@ -43,7 +44,7 @@ def run(args):
     if args.no_calibration:
         kw["include_calibration"] = False
     try:
-        out = generate_dataset(args.out, seed=args.seed, workers=args.workers, progress=not args.quiet, **kw)
+        out = generate_dataset(args.out, seed=args.seed, executor=args.jobs, progress=not args.quiet, **kw)
     except ValueError as exc:
         raise XrlabError(str(exc)) from None
     print(f"wrote {out}")
@@ -75,7 +76,7 @@ def register(subparsers):
     p.add_argument("--no-calibration", action="store_true", help="skip the Calib_* recordings")
     p.add_argument("--reduced", action="store_true",
                    help="the small dataset the notebook tests use (xrlab.sim.REDUCED); other options override it")
-    p.add_argument("--workers", type=positive_int, default=None, help="processes (default: all CPUs)")
+    add_executor_options(p, what="simulate the recordings", scheduler=False)
     p.add_argument("--compare", action="store_true", help="score the result and print paper vs simulation")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

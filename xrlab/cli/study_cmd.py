@@ -3,7 +3,8 @@
 The dataset folder is only read: the scores are cached (data only) and a derived calibration is
 kept in the cache folder (``--work DIR``, else ``$XRLAB_CACHE``, ``$XDG_CACHE_HOME/xrlab`` or
 ``~/.cache/xrlab``); ``--write-calibration`` writes ``calibration.json`` into the dataset on
-request. Every recording/device that could not be scored is named on stderr (``not scored:``)
+request. ``--jobs N|serial`` runs the calibration and the scoring in N local processes or in this
+one, ``--scheduler ADDRESS`` on a dask.distributed cluster (the same scores). Every recording/device that could not be scored is named on stderr (``not scored:``)
 and in the JSON (``not_scored``); the exit status is 0 when the rest was scored.
 """
 
@@ -17,6 +18,7 @@ from pathlib import Path
 from xrlab.errors import XrlabError
 
 from xrlab.cli._args import comma_choices, existing_dir
+from xrlab.cli._executor import add_executor_options, open_executor
 
 #: the scoring ways `--ways` takes (the keys of xrlab.analysis.study.WAYS, kept here so that --help imports no pandas)
 WAY_CHOICES = ("authors", "sound")
@@ -28,7 +30,7 @@ def register(sub):
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     p.add_argument("--ways", default=list(WAY_CHOICES), type=comma_choices(WAY_CHOICES),
                    help="comma-separated: authors, sound (default both)")
-    p.add_argument("--inline", action="store_true", help="run in this process (no process pool)")
+    add_executor_options(p, what="calibrate and score")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--work", metavar="DIR", default=None,
                    help="folder for caches and derived files such as the calibration (default $XRLAB_CACHE, "
@@ -58,9 +60,9 @@ def run(args):
     work = cache.work_dir(args.work) if args.work is not None else None
     caught = []
     try:  # the warnings are shown even when scoring fails
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, open_executor(args) as executor:
             warnings.simplefilter("always", cache.CacheWarning)
-            res = study.load_or_score(args.root, ways=ways, executor="inline" if args.inline else None,
+            res = study.load_or_score(args.root, ways=ways, executor=executor,
                                       progress=not args.no_progress and not args.json, refresh=args.refresh,
                                       work=work)
     finally:

@@ -1,15 +1,14 @@
 """Generate the virtual testbed dataset (the default data of xrlab).
 
-:func:`generate_dataset` simulates and writes every selected recording (in parallel, one
-process per recording; deterministic for a seed whatever the number of workers, see
-:mod:`xrlab.sim.specs`) and a manifest ``xrlab_sim.json`` at the root. :data:`REDUCED` is the
+:func:`generate_dataset` simulates and writes every selected recording (one job per recording,
+on any executor of :mod:`xrlab.analysis.jobs`; deterministic for a seed whatever the executor,
+see :mod:`xrlab.sim.specs`) and a manifest ``xrlab_sim.json`` at the root. :data:`REDUCED` is the
 keyword set of a small dataset with every kind of recording, for notebook tests.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -104,7 +103,7 @@ def _job(spec, out_dir, seed, duration_s, frames, sample_every_s):
 
 
 def generate_dataset(out_dir, *, seed=0, duration_s=None, frames="sample", scenarios=None, groups=None,
-                     include_case_study=True, include_calibration=True, progress=True, workers=None,
+                     include_case_study=True, include_calibration=True, progress=True, executor=None,
                      sample_every_s=None):
     """Simulate the testbed and write it in the authors' layout under ``out_dir``.
 
@@ -127,8 +126,10 @@ def generate_dataset(out_dir, *, seed=0, duration_s=None, frames="sample", scena
         The four ``AVPGT_*`` recordings; the five ``Calib_<Device>`` runs.
     progress : bool
         A tqdm bar over recordings.
-    workers : int, optional
-        Processes (default: the number of CPUs); 1 runs in this process.
+    executor : None, "serial", int or concurrent.futures.Executor
+        Where to simulate the recordings (:func:`xrlab.analysis.jobs.map_jobs`; default a local
+        pool of one process per CPU; an int: that many processes, 1 or ``"serial"``: in this
+        process).
     sample_every_s : float, optional
 
     Returns
@@ -144,15 +145,8 @@ def generate_dataset(out_dir, *, seed=0, duration_s=None, frames="sample", scena
                          include_calibration=include_calibration)
     # longest first (scenarios with sensors), for load balancing
     specs = sorted(specs, key=lambda s: (not s.sensors, s.index))
-    workers = int(workers or os.cpu_count() or 1)
     jobs = [(s, out, int(seed), duration_s, frames, sample_every_s) for s in specs]
-    if workers <= 1:
-        map_jobs(_job, jobs, executor="inline", progress=progress, desc="simulating testbed")
-    else:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            map_jobs(_job, jobs, executor=ex, progress=progress, desc="simulating testbed")
+    map_jobs(_job, jobs, executor=executor, progress=progress, desc="simulating testbed")
     prof = load_profiles()
     manifest = {
         "generator": "xrlab.sim.generate_dataset", "seed": int(seed),

@@ -1,34 +1,43 @@
-"""Image features of many frames: chunked, cached, on any ``concurrent.futures`` executor.
+"""Image features of many frames: chunked, cached, on any executor (:mod:`xrlab.analysis.jobs`).
 
-See :mod:`xrlab.analysis.features.image` for the feature definitions.
+See :mod:`xrlab.analysis.features.image` for the feature definitions. The frames are computed in
+chunks by :func:`xrlab.analysis.jobs.map_jobs`; ``executor=`` is its argument (``"serial"``, an
+int, any ``concurrent.futures.Executor``, a ``dask.distributed.Client(...).get_executor()``
+included), except that ``None`` runs in this process for fewer than :data:`PARALLEL_MIN_FRAMES`
+frames to compute (a pool's start, ~1-2 s, would cost more) and in a local pool of at most 4
+processes above. The pools built for ``None`` or an int run one OpenCV thread per process; they
+start with ``spawn``, so a *script* calling this needs the ``if __name__ == "__main__":`` guard
+(notebooks need nothing), or ``executor="serial"``. Results are identical and in input order
+whatever the executor.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
 from xrlab.analysis.cache import entry_path
+from xrlab.analysis.jobs import SERIAL, map_jobs
 from xrlab.errors import FormatError
 from xrlab.analysis.features._cache import FeatureCache, frame_key
 from xrlab.analysis.features.image import FeatureError, ImageFeatureSettings, _compute_chunk, _is_path
+from xrlab.io import read_camera_list
 
 __all__ = ["image_features", "frame_features_from_list", "PARALLEL_MIN_FRAMES"]
 
 #: with ``executor=None``, a local process pool is used from this many frames to compute on
 PARALLEL_MIN_FRAMES = 1000
+#: with ``executor=None``, the local pool has at most this many worker processes
+_MAX_LOCAL_WORKERS = 4
 
 
-def _init_worker():
-    import cv2
-
-    cv2.setNumThreads(1)  # one OpenCV thread per worker process: no oversubscription
+def _one_cv2_thread():
+    """Worker-process setup: one OpenCV thread per worker process (no oversubscription)."""
+    cv2.setNumThreads(1)
 
 
 def _normalise_items(images_or_paths, what):
@@ -46,50 +55,26 @@ def _chunks(n, chunk_size):
     return [(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
 
 
-def _run(lefts, rights, settings, executor, progress, chunk_size, desc):
-    """Compute features of ``lefts`` (with ``rights``) in order; returns (values, failures)."""
+def _compute(lefts, rights, settings, *, executor, progress, chunk_size):
+    """Features of ``lefts`` (with ``rights``) in order, chunk by chunk on ``executor``; returns
+    (values (n, K), failures [(index, source, message)] sorted)."""
     n = len(lefts)
-    k = len(settings.columns)
-    values = np.full((n, k), np.nan)
-    failures = []
+    values = np.full((n, len(settings.columns)), np.nan)
     if n == 0:
-        return values, failures
-    own = None
-    if executor is None and n >= PARALLEL_MIN_FRAMES and (os.cpu_count() or 1) > 1:
-        workers = min(os.cpu_count() or 1, 4)
-        # spawn, not fork: forking a process that holds OpenCV / BLAS thread pools can deadlock
-        own = executor = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
-                                             mp_context=multiprocessing.get_context("spawn"))
-    elif executor == "serial":
-        executor = None
-    elif executor is not None and not isinstance(executor, Executor) and not hasattr(executor, "submit"):
-        raise FeatureError(f"executor must be a concurrent.futures.Executor, 'serial' or None, got {executor!r}")
-    if chunk_size is None:
-        workers = getattr(executor, "_max_workers", None) or (os.cpu_count() or 1)
-        chunk_size = int(np.clip(-(-n // (4 * workers)), 8, 256)) if executor is not None else 64
+        return values, []
+    if executor is None:  # small jobs are not worth a pool's start (~1-2 s)
+        executor = SERIAL if n < PARALLEL_MIN_FRAMES else min(os.cpu_count() or 1, _MAX_LOCAL_WORKERS)
+    if chunk_size is None:  # about 4 tasks per worker, between 8 and 256 frames
+        workers = executor if isinstance(executor, int) else os.cpu_count() or 1
+        chunk_size = int(np.clip(-(-n // (4 * workers)), 8, 256)) if executor != SERIAL else 64
     spans = _chunks(n, int(chunk_size))
-    bar = tqdm(total=n, desc=desc, unit="frame", disable=not progress, leave=False)
-    try:
-        if executor is None:
-            for a, b in spans:
-                v, f = _compute_chunk(lefts[a:b], None if rights is None else rights[a:b], settings)
-                values[a:b] = v
-                failures.extend((a + j, s, m) for j, s, m in f)
-                bar.update(b - a)
-        else:
-            futures = {executor.submit(_compute_chunk, lefts[a:b],
-                                       None if rights is None else rights[a:b], settings): (a, b)
-                       for a, b in spans}
-            for fut in as_completed(futures):
-                a, b = futures[fut]
-                v, f = fut.result()
-                values[a:b] = v
-                failures.extend((a + j, s, m) for j, s, m in f)
-                bar.update(b - a)
-    finally:
-        bar.close()
-        if own is not None:
-            own.shutdown(wait=True, cancel_futures=True)
+    jobs = [(lefts[a:b], None if rights is None else rights[a:b], settings) for a, b in spans]
+    parts = map_jobs(_compute_chunk, jobs, executor=executor, progress=progress, desc="image features",
+                     setup=_one_cv2_thread)
+    failures = []
+    for (a, b), (v, f) in zip(spans, parts):
+        values[a:b] = v
+        failures.extend((a + j, s, m) for j, s, m in f)
     failures.sort()
     return values, failures
 
@@ -111,16 +96,9 @@ def image_features(images_or_paths, *, timestamps=None, orb=True, stereo_pairs=N
         The right (cam1) image of each frame, same length as ``images_or_paths`` (``None`` for
         a frame without a partner gives NaN); adds ``StereoInliers``.
     progress : bool
-        Show a tqdm progress bar.
-    executor : concurrent.futures.Executor, "serial" or None
-        Where to run the chunks: any Executor (Thread/ProcessPoolExecutor, a
-        ``dask.distributed.Client(...).get_executor()``...). ``None``: in-process for fewer than
-        :data:`PARALLEL_MIN_FRAMES` frames to compute, else a local process pool (≤ 4 workers,
-        one OpenCV thread each, ~1–2 s to start). The pool uses the ``spawn`` start method
-        (forking a process that holds OpenCV/BLAS threads can deadlock), so a *script* calling
-        this must guard its entry point with ``if __name__ == "__main__":`` (notebooks need
-        nothing), or pass ``executor="serial"``. Results are identical and in order whatever
-        the executor.
+        A progress bar over chunks (:func:`xrlab.analysis.jobs.map_jobs`).
+    executor : None, "serial", int or concurrent.futures.Executor
+        Where to run the chunks (module docstring); results are identical whatever it is.
     cache_dir : path-like, optional
         Cache directory (frames must be files); see :mod:`xrlab.analysis.features._cache` for the key.
         Cache hits are not recomputed; the others are computed and added. ``attrs["cache"]``
@@ -128,7 +106,7 @@ def image_features(images_or_paths, *, timestamps=None, orb=True, stereo_pairs=N
     settings : ImageFeatureSettings, optional
         Feature definitions' parameters (Laplacian aperture, ORB and stereo settings).
     chunk_size : int, optional
-        Frames per task (default: about 4 tasks per worker, between 8 and 256).
+        Frames per task (default: about 4 tasks per worker, between 8 and 256; 64 when serial).
     on_error : {"raise", "nan"}
         An unreadable frame raises :class:`~xrlab.errors.FormatError` (default) or gives a NaN
         row; failures are listed in ``df.attrs["failed"]`` as ``(index, source, message)``.
@@ -153,6 +131,32 @@ def image_features(images_or_paths, *, timestamps=None, orb=True, stereo_pairs=N
     settings = (settings or ImageFeatureSettings()).with_(orb=bool(orb), stereo=stereo_pairs is not None)
     if on_error not in ("raise", "nan"):
         raise FeatureError(f"on_error must be 'raise' or 'nan', got {on_error!r}")
+    lefts, rights, timestamps = _inputs(images_or_paths, stereo_pairs, timestamps)
+    values = np.full((len(lefts), len(settings.columns)), np.nan)
+    todo, cache, keys, cache_info = np.arange(len(lefts)), None, None, None
+    if cache_dir is not None:
+        cache, keys, todo, cache_info = _read_cache(lefts, rights, settings, cache_dir, cache_key, values)
+    computed, failures = _compute([lefts[i] for i in todo], None if rights is None else [rights[i] for i in todo],
+                                  settings, executor=executor, progress=progress, chunk_size=chunk_size)
+    values[todo] = computed
+    failed = [(int(todo[j]), src, msg) for j, src, msg in failures]
+    if failed and on_error == "raise":
+        _raise_first(failed, lefts)
+    if cache is not None and len(todo):
+        bad = {i for i, _, _ in failed}
+        ok = [i for i in todo if i not in bad and keys[i] is not None]
+        if ok:
+            cache.update([keys[i] for i in ok], values[ok])
+    df = _table(lefts, rights, timestamps, values, settings)
+    df.attrs["settings"] = settings
+    df.attrs["failed"] = failed
+    df.attrs["cache"] = cache_info
+    return df
+
+
+def _inputs(images_or_paths, stereo_pairs, timestamps):
+    """(lefts, rights or None, timestamps or None), checked; paths as plain str (cheap to pickle,
+    stable in the output)."""
     lefts = _normalise_items(images_or_paths, "images_or_paths")
     n = len(lefts)
     rights = None
@@ -160,88 +164,63 @@ def image_features(images_or_paths, *, timestamps=None, orb=True, stereo_pairs=N
         rights = _normalise_items(stereo_pairs, "stereo_pairs")
         if len(rights) != n:
             raise FeatureError(f"stereo_pairs has {len(rights)} frames, images_or_paths has {n}")
+        rights = [os.fspath(r) if _is_path(r) else r for r in rights]
     if timestamps is not None:
         timestamps = np.asarray(timestamps, dtype=np.float64).reshape(-1)
         if len(timestamps) != n:
             raise FeatureError(f"{len(timestamps)} timestamps for {n} frames")
-    is_path = [_is_path(x) for x in lefts]
-    all_paths = all(is_path)
-    if rights is not None:
-        all_paths = all_paths and all(r is None or _is_path(r) for r in rights)
-    # keep paths as plain str (cheap to pickle, stable in the output)
-    if any(is_path):
-        lefts = [os.fspath(x) if p else x for x, p in zip(lefts, is_path)]
-    if rights is not None:
-        rights = [os.fspath(r) if _is_path(r) else r for r in rights]
+    lefts = [os.fspath(x) if _is_path(x) else x for x in lefts]
+    return lefts, rights, timestamps
 
-    values = np.full((n, len(settings.columns)), np.nan)
-    todo = np.arange(n)
-    cache = None
-    cache_info = None
-    keys = None
-    if cache_dir is not None:
-        if not all_paths:
-            raise FeatureError("cache_dir needs frames given as file paths (in-memory arrays have no "
-                               "file to key the cache on)")
-        cache = FeatureCache(cache_dir, settings)
-        keys = []
-        for i in range(n):
-            try:
-                kk = frame_key(lefts[i], cache_key)
-                if rights is not None and rights[i] is not None:
-                    kk += "||" + frame_key(rights[i], cache_key)
-            except OSError:
-                kk = None  # missing file: never cached, reported by the worker
-            keys.append(kk)
-        hit, cached = cache.get([k if k is not None else "" for k in keys])
-        values[hit] = cached[hit]
-        todo = np.flatnonzero(~hit)
-        cache_info = {"path": str(cache.path), "hits": int(hit.sum()), "misses": int((~hit).sum())}
-        if cache.reason:  # an existing file was discarded (other xrlab source, unreadable)
-            cache_info["reason"] = cache.reason
 
-    sub_l = [lefts[i] for i in todo]
-    sub_r = None if rights is None else [rights[i] for i in todo]
-    computed, failures = _run(sub_l, sub_r, settings, executor, progress, chunk_size,
-                              desc="image features")
-    values[todo] = computed
-    failed = [(int(todo[j]), src, msg) for j, src, msg in failures]
-    if failed and on_error == "raise":
-        i, src, msg = failed[0]
-        more = f" (and {len(failed) - 1} more)" if len(failed) > 1 else ""
-        if _is_path(lefts[i]):
-            raise FormatError(src, None, f"frame {i}: {msg.split(': ', 1)[-1]}{more}")
-        raise FeatureError(f"frame {i}: {msg}{more}")
-    if cache is not None and len(todo):
-        bad = {i for i, _, _ in failed}
-        ok = [i for i in todo if i not in bad and keys[i] is not None]
-        if ok:
-            cache.update([keys[i] for i in ok], values[ok])
+def _read_cache(lefts, rights, settings, cache_dir, cache_key, values):
+    """Fill ``values`` with the cache's hits; returns (cache, keys, indices to compute, info)."""
+    if not (all(_is_path(x) for x in lefts) and (rights is None or all(r is None or _is_path(r) for r in rights))):
+        raise FeatureError("cache_dir needs frames given as file paths (in-memory arrays have no "
+                           "file to key the cache on)")
+    cache = FeatureCache(cache_dir, settings)
+    keys = []
+    for i in range(len(lefts)):
+        try:
+            kk = frame_key(lefts[i], cache_key)
+            if rights is not None and rights[i] is not None:
+                kk += "||" + frame_key(rights[i], cache_key)
+        except OSError:
+            kk = None  # missing file: never cached, reported by the worker
+        keys.append(kk)
+    hit, cached = cache.get([k if k is not None else "" for k in keys])
+    values[hit] = cached[hit]
+    info = {"path": str(cache.path), "hits": int(hit.sum()), "misses": int((~hit).sum())}
+    if cache.reason:  # an existing file was discarded (other xrlab source, unreadable)
+        info["reason"] = cache.reason
+    return cache, keys, np.flatnonzero(~hit), info
 
+
+def _raise_first(failed, lefts):
+    """Raise the first failure: FormatError for a file, FeatureError for an array."""
+    i, src, msg = failed[0]
+    more = f" (and {len(failed) - 1} more)" if len(failed) > 1 else ""
+    if _is_path(lefts[i]):
+        raise FormatError(src, None, f"frame {i}: {msg.split(': ', 1)[-1]}{more}")
+    raise FeatureError(f"frame {i}: {msg}{more}")
+
+
+def _table(lefts, rights, timestamps, values, settings):
+    """The output frame: ``t``, ``path``, ``path_right`` when they apply, then the features."""
     cols = {}
     if timestamps is not None:
         cols["t"] = timestamps
-    if any(is_path):
-        cols["path"] = [x if p else None for x, p in zip(lefts, is_path)]
+    if any(_is_path(x) for x in lefts):
+        cols["path"] = [x if _is_path(x) else None for x in lefts]
     if rights is not None and any(r is not None and _is_path(r) for r in rights):
         cols["path_right"] = [r if (r is not None and _is_path(r)) else None for r in rights]
-    df = pd.DataFrame(cols)
     feat = pd.DataFrame(values, columns=list(settings.columns))
-    df = pd.concat([df, feat], axis=1) if len(cols) else feat
-    df.attrs["settings"] = settings
-    df.attrs["failed"] = failed
-    df.attrs["cache"] = cache_info
-    return df
+    return pd.concat([pd.DataFrame(cols), feat], axis=1) if len(cols) else feat
 
 
 def _frame_source(frames):
     """(timestamps, files, list_path) of a FrameList, a (timestamps, paths) pair or a list file."""
     if isinstance(frames, (str, os.PathLike)):
-        try:
-            from xrlab.io import read_camera_list
-        except ImportError:
-            raise FeatureError("reading a camera list file needs xrlab.io.read_camera_list, which is "
-                               "not available; pass (timestamps, paths) instead") from None
         res = read_camera_list(frames)
         fl = res[0] if isinstance(res, tuple) else res
         t, files, _ = _frame_source(fl)
