@@ -44,16 +44,14 @@ def scheduler_address(text):
     return str(text).strip()
 
 
-def add_executor_options(parser, *, what, scheduler=True):
-    """Add ``--jobs`` (and ``--scheduler``), mutually exclusive, to ``parser``; ``what`` names the work."""
+def add_executor_options(parser, *, jobs_help, scheduler_help=None):
+    """Add ``--jobs`` (and ``--scheduler`` when ``scheduler_help`` is given), mutually exclusive."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--jobs", metavar="N|serial", type=jobs_value, default=None,
-                       help=f"{what} in N local worker processes, or 'serial' in this process "
-                            "(default: one process per CPU)")
-    if scheduler:
+    group.add_argument("--jobs", metavar="N|serial", type=jobs_value, default=None, help=jobs_help)
+    if scheduler_help is not None:
         group.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address, default=None,
-                           help=f"{what} on a dask.distributed cluster, e.g. tcp://HOST:8786 (needs "
-                                "`pip install distributed`; every worker must see the dataset at the same path)")
+                           help=scheduler_help + " (needs `pip install distributed`; every worker must see the "
+                                                 "dataset at the same path)")
 
 
 @contextlib.contextmanager

@@ -162,6 +162,10 @@ def register(subparsers):
     p.add_argument("--work", metavar="DIR", default=None,
                    help="folder for caches and derived files (default $XRLAB_CACHE, else $XDG_CACHE_HOME/xrlab, "
                         "else ~/.cache/xrlab); the dataset is only written when this command generates it")
-    add_executor_options(p, what="generate the dataset (--jobs only) and score the study before the notebooks,")
+    add_executor_options(p, jobs_help="generate the dataset in N local processes (or 'serial'), then score the "
+                                      "study the same way before the notebooks, which read it from the cache "
+                                      "(default: both one process per CPU, the scoring in the first notebook)",
+                         scheduler_help="score the study on a dask.distributed cluster before the notebooks, "
+                                        "which read it from the cache")
     p.set_defaults(func=run)
     return p

@@ -76,7 +76,8 @@ def register(subparsers):
     p.add_argument("--no-calibration", action="store_true", help="skip the Calib_* recordings")
     p.add_argument("--reduced", action="store_true",
                    help="the small dataset the notebook tests use (xrlab.sim.REDUCED); other options override it")
-    add_executor_options(p, what="simulate the recordings", scheduler=False)
+    add_executor_options(p, jobs_help="simulate in N local processes, or 'serial' in this one "
+                                      "(default: one process per CPU)")
     p.add_argument("--compare", action="store_true", help="score the result and print paper vs simulation")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

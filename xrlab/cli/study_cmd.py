@@ -30,7 +30,9 @@ def register(sub):
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     p.add_argument("--ways", default=list(WAY_CHOICES), type=comma_choices(WAY_CHOICES),
                    help="comma-separated: authors, sound (default both)")
-    add_executor_options(p, what="calibrate and score")
+    add_executor_options(p, jobs_help="calibrate and score in N local processes, or 'serial' in this one "
+                                      "(default: one process per CPU)",
+                         scheduler_help="calibrate and score on a dask.distributed cluster, e.g. tcp://HOST:8786")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--work", metavar="DIR", default=None,
                    help="folder for caches and derived files such as the calibration (default $XRLAB_CACHE, "
