@@ -1,5 +1,6 @@
 """Image features: equal to a plain numpy reference; cache; executors (threads, processes, dask)."""
 
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
@@ -229,7 +230,8 @@ def test_executors_identical(tmp_path):
     assert "StereoInliers" in base.columns and (base["StereoInliers"] > 0).any()
     with ThreadPoolExecutor(max_workers=2) as ex:
         thr = image_features(paths, stereo_pairs=right, executor=ex, chunk_size=3, progress=False)
-    with ProcessPoolExecutor(max_workers=2) as ex:
+    # spawn: a forked worker can deadlock in OpenCV once this process has run OpenCV's threads
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as ex:
         proc = image_features(paths, stereo_pairs=right, executor=ex, chunk_size=2, progress=False)
     own = image_features(paths, stereo_pairs=right, executor=2, chunk_size=4, progress=False)  # a pool of 2 built here
     pd.testing.assert_frame_equal(base, thr)
