@@ -34,7 +34,7 @@ from xrlab.analysis.features import (
     merge_on_time,
 )
 from xrlab.analysis.features.merge import smooth_trailing
-from xrlab.analysis.stats import _pearson  # NaN for a constant series, no warning
+from xrlab.analysis.stats import pearson_r  # NaN for a constant series, no warning
 from xrlab.analysis.stats import average_authors_way, correlation_table, pooled
 
 __all__ = ["SENSOR_GROUP", "FEATURES", "IMAGE_FEATURES", "sensor_features", "merged_errors_and_features",
@@ -177,6 +177,6 @@ def feature_rotation_coupling(merged, features=IMAGE_FEATURES, *, smooth_window=
         for f in features:
             x = sm[f]
             ok = np.isfinite(x) & np.isfinite(w)
-            row[f] = _pearson(x[ok].to_numpy(), w[ok].to_numpy()) if ok.sum() > 2 else np.nan
+            row[f] = pearson_r(x[ok].to_numpy(), w[ok].to_numpy()) if ok.sum() > 2 else np.nan
         rows.append(row)
     return pd.DataFrame(rows)

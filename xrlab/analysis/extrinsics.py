@@ -32,11 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
+from xrlab import io
 from xrlab.analysis import cache
 from xrlab.analysis.jobs import map_jobs
 from xrlab.analysis.paper import AUTHORS_LEVER_ARMS_M
-from xrlab.errors import FormatError, XrlabError
+from xrlab.core.associate import associate
+from xrlab.core.calib import calibrate
+from xrlab.core.calib.closed_form import hand_eye_rotation, relative_rotation_vectors
 from xrlab.core.rotations import pose_matrix
+from xrlab.errors import FormatError, SyncError, XrlabError
 from xrlab.io import discover
 
 __all__ = [
@@ -186,14 +190,10 @@ def write_authors_calibration(root):
 
 def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
     """Full and translation-only calibration of one Calib_<Device> recording (module level: picklable)."""
-    from xrlab import io
-    from xrlab.core.calib import calibrate
-
     ref = io.read(gt_path, format="vicon")
     dev = io.read(dev_path, format=dev_format)
     if dev.frame == "unity":
         dev = dev.in_frame("arkit")
-    from xrlab.errors import SyncError
 
     offset_start = "data-driven estimate (xrlab.core.offset), refined"
     try:
@@ -287,10 +287,6 @@ def orb_body_rotation(pairs, *, max_diff=0.02, per_recording=120):
         ``method``, ``n_relative_rotations``, ``rms_deg`` (fit residual), ``recordings`` (used),
         ``skipped`` (``[orb_traj_path, reason]`` of the pairs that could not be associated).
     """
-    from xrlab import io
-    from xrlab.core.calib.closed_form import hand_eye_rotation, relative_rotation_vectors
-    from xrlab.core.associate import associate
-
     alphas, betas, skipped = [], [], []
     for gt_path, orb_path in pairs:
         ref = io.read(gt_path, format="tum")

@@ -65,9 +65,11 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
+from xrlab.analysis.features.merge import smooth_trailing
 from xrlab.errors import XrlabError
 
 __all__ = [
+    "pearson_r",
     "StatsError",
     "CorrelationResult",
     "BootstrapResult",
@@ -250,7 +252,9 @@ def fisher_ci(r, n, alpha=0.05, *, spearman=False):
     return math.tanh(z - q * se), math.tanh(z + q * se)
 
 
-def _pearson(x, y):
+def pearson_r(x, y):
+    """Pearson's r of two equal-length 1-D float arrays, clipped to [-1, 1]; NaN (no warning) when
+    either series is constant. No NaN handling: drop missing pairs first."""
     dx = x - x.mean()
     dy = y - y.mean()
     den = math.sqrt(float(dx @ dx) * float(dy @ dy))
@@ -559,7 +563,7 @@ def correlate(x, y, method="pearson", *, block_bootstrap=True, n_boot=2000, bloc
     if spearman:
         x = _st.rankdata(x)
         y = _st.rankdata(y)
-    r = _pearson(x, y) if n >= 2 else float("nan")
+    r = pearson_r(x, y) if n >= 2 else float("nan")
     if n < 4 or not np.isfinite(r):
         return CorrelationResult(r, nan, nan, nan, n, nan, method, "none", None, 0, n_bad)
     n_eff = effective_sample_size(x, y)
@@ -657,12 +661,6 @@ def _add_adjusted(table, adjust, family):
     return table
 
 
-def _smooth(x, window):
-    from xrlab.analysis.features.merge import smooth_trailing
-
-    return smooth_trailing(x, window)
-
-
 _RESULT_COLS = ["method", "r", "ci_low", "ci_high", "p_value", "n", "n_eff", "ci_method", "block_len",
                 "n_boot", "n_omitted"]
 
@@ -704,8 +702,8 @@ def _correlate_by_group(df, error_col, feature_cols, by, method, smooth_window, 
             for f in feats:
                 xv = sub[f].to_numpy(np.float64)
                 if smooth_window:
-                    xv = (_smooth(xv, smooth_window) if segments is None
-                          else np.concatenate([_smooth(xv[a:b], smooth_window) for a, b in segments]))
+                    xv = (smooth_trailing(xv, smooth_window) if segments is None
+                          else np.concatenate([smooth_trailing(xv[a:b], smooth_window) for a, b in segments]))
                 res = correlate(xv, yv, method, **extra, **correlate_kwargs)
                 row = dict(zip(by, key))
                 if len(errors) > 1:
@@ -932,7 +930,7 @@ def r2_regression(y, x, *, nan_policy="omit"):
     mis-scaled x can still score 1.
     """
     x, y, _, _ = _pairs(x, y, nan_policy)
-    r = _pearson(x, y) if len(x) >= 2 else float("nan")
+    r = pearson_r(x, y) if len(x) >= 2 else float("nan")
     return r * r
 
 
