@@ -11,7 +11,8 @@ from scipy.spatial.transform import Rotation
 
 import xrlab
 from xrlab.core.drift import KITTI_LENGTHS_M, ROOM_LENGTHS_M, segment_drift, subtrajectory_drift
-from xrlab.core.metrics import MetricError, ape, ape_components
+from xrlab.core.metrics import ape, ape_components
+from xrlab.errors import MetricError
 from xrlab.core.associate import associate_by_index
 from xrlab.core.trajectory import Trajectory
 

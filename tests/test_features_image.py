@@ -8,9 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xrlab.errors import FormatError
+from xrlab.errors import FeatureError, FormatError
 from xrlab.analysis.features import (
-    FeatureError,
     ImageFeatureSettings,
     compute_frame_features,
     frame_features_from_list,

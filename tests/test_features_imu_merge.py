@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from xrlab.errors import FeatureError
 from xrlab.analysis.features import (
     AUTHORS_IMU_COLUMNS,
-    FeatureError,
     imu_features,
     imu_features_from_series,
     leading_nan_count,

@@ -12,8 +12,9 @@ from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
 from xrlab.core import metrics as xm
-from xrlab.core.metrics import MetricError, ape, pairs_by_angle, pairs_by_path, pairs_by_time, rpe, statistics
+from xrlab.core.metrics import ape, pairs_by_angle, pairs_by_path, pairs_by_time, rpe, statistics
 from xrlab.core.trajectory import Trajectory
+from xrlab.errors import MetricError
 
 
 def make(n=300, seed=0, stationary=True, noise=0.0, rot_step=0.03):

@@ -26,6 +26,7 @@ from evo.core.trajectory import PoseTrajectory3D  # noqa: E402
 from evo.tools import file_interface  # noqa: E402
 
 from xrlab.core import metrics as xm  # noqa: E402
+from xrlab.errors import MetricError  # noqa: E402
 from xrlab.core.align import align  # noqa: E402
 from xrlab.core.associate import REPEATED_TIMESTAMPS_KEY, associate  # noqa: E402
 from xrlab.core.trajectory import Trajectory  # noqa: E402
@@ -117,7 +118,7 @@ def check_rpe(tag, a, b, r, e, delta, unit, all_pairs, rel="trans", pairs_from_r
         evo_pairs = evo_metrics.id_pairs_from_delta(
             (a if pairs_from_reference else b).poses_se3, delta, EVO_UNIT[unit], 0.1, all_pairs=all_pairs)
     except evo_filters.FilterException:  # no pair at all: xrlab must refuse it as well
-        with pytest.raises(xm.MetricError, match="no pose pairs"):
+        with pytest.raises(MetricError, match="no pose pairs"):
             xm.rpe(r, e, delta, unit, all_pairs=all_pairs, relation=rel,
                    pairs_from_reference=pairs_from_reference)
         return 0

@@ -11,8 +11,8 @@ from scipy import stats as st
 from statsmodels.stats.multitest import multipletests
 
 from xrlab.analysis import stats as xs
+from xrlab.errors import StatsError
 from xrlab.analysis.stats import (
-    StatsError,
     adjust_pvalues,
     average_authors_way,
     bland_altman,

@@ -14,6 +14,7 @@ import pytest
 
 import xrlab
 from xrlab.analysis import cache, study
+from xrlab.errors import CacheWarning
 
 
 @pytest.fixture
@@ -117,7 +118,7 @@ def test_unwritable_cache_warns_and_returns_the_result(fake, monkeypatch, tmp_pa
     blocker = tmp_path / "a-file"
     blocker.write_text("x")
     monkeypatch.setenv("XRLAB_CACHE", str(blocker / "cache"))
-    with pytest.warns(cache.CacheWarning, match="not written"):
+    with pytest.warns(CacheWarning, match="not written"):
         res = study.load_or_score(root, progress=False)
     assert res.scores["n"].tolist() == [1] and res.log.attrs["cache"]["written"] is False
     assert not list(root.rglob(".xrlab-cache"))
@@ -158,7 +159,7 @@ def test_frames_and_attrs_round_trip_exactly(tmp_path):
     assert cache.load_frames(tmp_path / "e.npz", {"k": 2}) == (None, "stale: k changed")
     # a value that is not data is refused (warning), never pickled
     bad = pd.DataFrame({"x": [object()]})
-    with pytest.warns(cache.CacheWarning, match="cannot store"):
+    with pytest.warns(CacheWarning, match="cannot store"):
         assert not cache.save_frames(tmp_path / "bad.npz", {"bad": bad}, stamp)
     assert not (tmp_path / "bad.npz").exists()
 

@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from xrlab.errors import SyncError
+from xrlab.errors import PacketError, SyncError
 from xrlab.netsync import protocol as P
 from xrlab.netsync.protocol import SyncClient, SyncPacket, SyncServer
 from xrlab.netsync.relay import PathImpairment, UdpRelay
@@ -64,7 +64,7 @@ def test_packet_roundtrip_and_rejections():
         "bad_value": raw[:32] + struct.pack("<d", float("nan")) + raw[40:],
     }
     for reason, data in cases.items():
-        with pytest.raises(P.PacketError) as ei:
+        with pytest.raises(PacketError) as ei:
             SyncPacket.unpack(data)
         assert ei.value.reason == reason
 

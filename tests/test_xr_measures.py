@@ -7,8 +7,8 @@ import pytest
 
 from xrlab.sim.inject import head_motion_with_still, inject_drift, inject_jitter, inject_latency, lag_ramp
 from xrlab.core.trajectory import Trajectory
+from xrlab.errors import MeasureError
 from xrlab.core.xr_measures import (
-    MeasureError,
     drift_rate,
     runs,
     static_jitter,

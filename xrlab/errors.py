@@ -4,6 +4,8 @@ Every error a user can cause derives from :class:`XrlabError`, so a notebook or 
 one type; it is a ``ValueError`` (bad input, not a bug), so code written against plain Python
 conventions catches it too. :class:`FormatError` names the file and the line (1-based) and says
 what to do; :class:`ArgumentError` names the function argument (or CLI option) that is wrong.
+The one warning class, :class:`CacheWarning`, is a ``UserWarning``: a cache that cannot be
+written costs time, never a result.
 """
 
 from __future__ import annotations
@@ -17,6 +19,12 @@ __all__ = [
     "FrameError",
     "CalibrationError",
     "SyncError",
+    "PacketError",
+    "MetricError",
+    "MeasureError",
+    "StatsError",
+    "FeatureError",
+    "CacheWarning",
 ]
 
 
@@ -88,3 +96,43 @@ class CalibrationError(XrlabError, ValueError):
 
 class SyncError(XrlabError, ValueError):
     """A clock-offset estimate the data or the protocol exchange cannot support."""
+
+
+class PacketError(XrlabError, ValueError):
+    """A datagram that is not a valid sync packet (:mod:`xrlab.netsync.protocol`).
+
+    Parameters
+    ----------
+    reason : str
+        The server counter it is filed under (``"bad_size"``, ``"bad_magic"``, ``"bad_version"``,
+        ``"bad_kind"``, ``"bad_value"``).
+    message : str
+        What is wrong with the datagram.
+    """
+
+    def __init__(self, reason, message):
+        self.reason = reason
+        super().__init__(message)
+
+    def __reduce__(self):
+        return (type(self), (self.reason, str(self)), self.__dict__)
+
+
+class MetricError(XrlabError, ValueError):
+    """A metric that cannot be computed from the given input (lengths, delta, no pairs...)."""
+
+
+class MeasureError(XrlabError, ValueError):
+    """An XR measure that cannot be computed from the given input."""
+
+
+class StatsError(XrlabError, ValueError):
+    """Input a statistic cannot use (mismatched lengths, NaN with ``nan_policy='raise'``...)."""
+
+
+class FeatureError(XrlabError, ValueError):
+    """Input that the feature extractors cannot use (wrong image type, mismatched lengths...)."""
+
+
+class CacheWarning(UserWarning):
+    """A cache entry could not be written (the result was computed and is returned uncached)."""

@@ -30,10 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from xrlab.config import cache_dir
-from xrlab.errors import XrlabError
+from xrlab.errors import CacheWarning, XrlabError
 
 __all__ = [
-    "CacheWarning",
     "FORMAT",
     "package_hash",
     "tree_fingerprint",
@@ -51,10 +50,6 @@ __all__ = [
 
 #: version of the entry layout written by this module (part of every stamp)
 FORMAT = 2
-
-
-class CacheWarning(UserWarning):
-    """A cache entry could not be written (the result was computed and is returned uncached)."""
 
 
 # --------------------------------------------------------------------------- keys

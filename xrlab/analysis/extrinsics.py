@@ -342,7 +342,7 @@ def ensure_calibration(root, *, executor=None, progress=True, work=None):
     :func:`xrlab.config.cache_dir`) and recomputed when the calibration recordings (paths, sizes,
     modification times) or the xrlab source change, or when the entry cannot be read. The
     dataset folder is never written; an unwritable cache folder gives one
-    :class:`~xrlab.analysis.cache.CacheWarning` and the calibration is returned uncached.
+    :class:`~xrlab.errors.CacheWarning` and the calibration is returned uncached.
     """
     own = Path(root) / CALIBRATION_FILE
     if own.exists():

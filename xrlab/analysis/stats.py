@@ -65,10 +65,9 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-from xrlab.errors import XrlabError
+from xrlab.errors import StatsError
 
 __all__ = [
-    "StatsError",
     "CorrelationResult",
     "BootstrapResult",
     "OlsResult",
@@ -89,10 +88,6 @@ __all__ = [
     "bland_altman",
     "bootstrap_ci",
 ]
-
-
-class StatsError(XrlabError, ValueError):
-    """Input a statistic cannot use (mismatched lengths, NaN with ``nan_policy='raise'``...)."""
 
 
 # --------------------------------------------------------------------------------------------

@@ -443,7 +443,7 @@ def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     used and the whole xrlab source (:func:`xrlab.analysis.cache.package_hash`) are unchanged; otherwise,
     or when it cannot be read, the dataset is scored again and the entry replaced. The file is
     written atomically, so concurrent notebooks never read a half-written one; an unwritable
-    cache folder gives one :class:`~xrlab.analysis.cache.CacheWarning` and the result is returned uncached.
+    cache folder gives one :class:`~xrlab.errors.CacheWarning` and the result is returned uncached.
     Old ``<root>/.xrlab-cache/*.pkl`` entries are never opened.
 
     Parameters

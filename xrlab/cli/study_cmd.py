@@ -14,7 +14,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from xrlab.errors import XrlabError
+from xrlab.errors import CacheWarning, XrlabError
 
 from xrlab.cli._args import comma_choices, existing_dir
 
@@ -59,12 +59,12 @@ def run(args):
     caught = []
     try:  # the warnings are shown even when scoring fails
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", cache.CacheWarning)
+            warnings.simplefilter("always", CacheWarning)
             res = study.load_or_score(args.root, ways=ways, executor="inline" if args.inline else None,
                                       progress=not args.no_progress and not args.json, refresh=args.refresh,
                                       work=work)
     finally:
-        _report_warnings(caught, cache.CacheWarning)
+        _report_warnings(caught, CacheWarning)
     doc, tables = {}, {}
     if "authors" in ways:
         t = study.overall_table(res.scores, way="authors")

@@ -71,8 +71,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from xrlab.errors import MetricError
 from xrlab.core.metrics import (
-    MetricError,
     MetricResult,
     _check_pair,
     _gravity_axis_of,
@@ -106,7 +106,7 @@ RPG_TOLERANCE = 0.2
 
 def check_lengths(lengths):
     """Validated segment lengths as a tuple of floats (metres): non-empty, positive, finite,
-    no repeats. Raises :class:`~xrlab.core.metrics.MetricError` naming the bad value."""
+    no repeats. Raises :class:`~xrlab.errors.MetricError` naming the bad value."""
     try:
         vals = [float(v) for v in lengths]
     except (TypeError, ValueError):

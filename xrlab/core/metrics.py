@@ -36,11 +36,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from xrlab.core import checks
-from xrlab.errors import XrlabError
+from xrlab.errors import MetricError
 from xrlab.core.rotations import matrix_from_quat, rotation_angle
 
 __all__ = [
-    "MetricError",
     "MetricResult",
     "ape",
     "ape_components",
@@ -57,10 +56,6 @@ __all__ = [
     "DELTA_UNITS",
     "STAT_KEYS",
 ]
-
-
-class MetricError(XrlabError, ValueError):
-    """A metric that cannot be computed from the given input (lengths, delta, no pairs...)."""
 
 
 #: statistic names, in the order of :attr:`MetricResult.stats`

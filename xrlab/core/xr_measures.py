@@ -27,11 +27,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from xrlab.errors import XrlabError
+from xrlab.errors import MeasureError
 from xrlab.core.rotations import quat_angle_between
 
 __all__ = [
-    "MeasureError",
     "STILL_MAX_SPEED",
     "STILL_MAX_ANGULAR_SPEED_DEG",
     "still_mask",
@@ -45,10 +44,6 @@ __all__ = [
     "LatencyWindows",
     "windowed_latency",
 ]
-
-
-class MeasureError(XrlabError, ValueError):
-    """An XR measure that cannot be computed from the given input."""
 
 
 #: m/s: the reference is "still" below this speed. A rig (robot arm, tripod) holds a headset

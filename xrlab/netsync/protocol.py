@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from xrlab.errors import SyncError
+from xrlab.errors import PacketError, SyncError
 
 __all__ = [
     "DEFAULT_SERVER_PORT",
@@ -80,7 +80,6 @@ __all__ = [
     "KIND_REQUEST",
     "KIND_REPLY",
     "KIND_REPORT",
-    "PacketError",
     "SyncPacket",
     "registration_message",
     "parse_registration",
@@ -122,14 +121,6 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 
 
 # --------------------------------------------------------------------------- messages
-class PacketError(ValueError):
-    """A datagram that is not a valid packet; ``reason`` is the counter it is filed under."""
-
-    def __init__(self, reason, message):
-        self.reason = reason
-        super().__init__(message)
-
-
 @dataclass(frozen=True)
 class SyncPacket:
     """One packet of the NTP-style exchange (see the module docstring for the layout)."""

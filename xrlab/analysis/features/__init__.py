@@ -10,7 +10,6 @@ IMU rates, and their merge with per-pose errors on time.
 from xrlab.analysis.features.extract import PARALLEL_MIN_FRAMES, frame_features_from_list, image_features
 from xrlab.analysis.features.image import (
     INTENSITY_COLUMNS,
-    FeatureError,
     ImageFeatureSettings,
     compute_frame_features,
     intensity_features,
@@ -39,7 +38,7 @@ AUTHORS_FEATURES = AUTHORS_IMAGE_FEATURES + AUTHORS_IMU_COLUMNS
 
 __all__ = [
     "AUTHORS_FEATURES", "AUTHORS_IMAGE_FEATURES", "AUTHORS_IMU_COLUMNS", "INTENSITY_COLUMNS", "PARALLEL_MIN_FRAMES",
-    "FeatureError", "ImageFeatureSettings", "MergeReport",
+    "ImageFeatureSettings", "MergeReport",
     "image_features", "frame_features_from_list", "intensity_features", "orb_keypoint_count",
     "stereo_inliers", "compute_frame_features", "read_grey",
     "imu_features", "imu_features_from_series", "resample_to",

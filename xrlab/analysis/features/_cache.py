@@ -17,7 +17,7 @@ no extra I/O) or ``"<absolute path>|<blake2b of the bytes>"`` (``key="content"``
 keys with ``"||"``. A changed file gets a new key and is recomputed; its stale entry is dropped
 when the cache is rewritten. Writes are atomic (:func:`xrlab.analysis.cache.atomic_write`), so a crash or
 two concurrent writers leave a valid file (the last writer wins); an unwritable folder gives one
-:class:`~xrlab.analysis.cache.CacheWarning` and the features are returned uncached.
+:class:`~xrlab.errors.CacheWarning` and the features are returned uncached.
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ class FeatureCache:
     def update(self, keys, values):
         """Add or replace entries and drop stale entries of the same files; rewrite the file.
 
-        Returns ``True`` on success, ``False`` (with a :class:`~xrlab.analysis.cache.CacheWarning`) when
+        Returns ``True`` on success, ``False`` (with a :class:`~xrlab.errors.CacheWarning`) when
         the directory is not writable.
         """
         keys = list(keys)

@@ -15,9 +15,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from xrlab.analysis.cache import entry_path
-from xrlab.errors import FormatError
+from xrlab.errors import FeatureError, FormatError
 from xrlab.analysis.features._cache import FeatureCache, frame_key
-from xrlab.analysis.features.image import FeatureError, ImageFeatureSettings, _compute_chunk, _is_path
+from xrlab.analysis.features.image import ImageFeatureSettings, _compute_chunk, _is_path
 
 __all__ = ["image_features", "frame_features_from_list", "PARALLEL_MIN_FRAMES"]
 

@@ -61,10 +61,9 @@ from dataclasses import asdict, dataclass, replace
 import cv2
 import numpy as np
 
-from xrlab.errors import FormatError, XrlabError
+from xrlab.errors import FeatureError, FormatError, XrlabError
 
 __all__ = [
-    "FeatureError",
     "ImageFeatureSettings",
     "INTENSITY_COLUMNS",
     "intensity_features",
@@ -80,10 +79,6 @@ FEATURE_VERSION = 1
 INTENSITY_COLUMNS = ("Brightness", "Contrast", "Entropy", "Laplacian")
 
 _LEVELS = np.arange(256, dtype=np.float64)
-
-
-class FeatureError(XrlabError, ValueError):
-    """Input that the feature extractors cannot use (wrong image type, mismatched lengths...)."""
 
 
 @dataclass(frozen=True)

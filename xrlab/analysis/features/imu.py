@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from xrlab.analysis.features.image import FeatureError
+from xrlab.errors import FeatureError
+
 
 __all__ = ["imu_features", "imu_features_from_series", "resample_to", "AUTHORS_IMU_COLUMNS"]
 

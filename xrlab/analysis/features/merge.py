@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 
-from xrlab.analysis.features.image import FeatureError
+from xrlab.errors import FeatureError
+
 
 __all__ = ["MergeReport", "merge_on_time", "smooth_trailing", "leading_nan_count", "nan_runs"]
 
