@@ -17,6 +17,7 @@ import time
 import numpy as np
 import pytest
 
+from xrlab.core.offset import TimeOffset
 from xrlab.errors import PacketError, SyncError
 from xrlab.netsync import protocol as P
 from xrlab.netsync.protocol import SyncClient, SyncPacket, SyncServer
@@ -84,7 +85,7 @@ def test_ntp_formula_and_asymmetry():
 def test_authors_estimators():
     diffs = np.array([10.0, 1.0, 2.0, 3.0, 4.0])  # odd count: Swift suffix(from: count/2) = last 3
     assert P.offset_last_half_mean(diffs).offset_s == pytest.approx(3.0)
-    assert P.offset_last_half_mean(diffs).n_samples == 3
+    assert P.offset_last_half_mean(diffs).n == 3
     assert P.offset_mean(diffs).offset_s == pytest.approx(4.0)
     assert P.offset_median(diffs).offset_s == pytest.approx(3.0)
     assert P.offset_trimmed_mean(diffs, 0.2).offset_s == pytest.approx(3.0)
@@ -105,8 +106,9 @@ def test_lowest_delay_estimator_ignores_queued_samples():
     assert abs(est.offset_s - true) < 5e-4
     assert abs(P.offset_mean(offsets).offset_s - true) > 1e-3  # a plain mean is pulled away
     assert est.details["max_error_bound_s"] == pytest.approx(delay.min() / 2)
-    assert est.method == "lowest_delay_median" and est.n_samples == 8
-    assert est.to_reference(1.0) == pytest.approx(1.0 + est.offset_s)
+    assert est.method == "lowest_delay_median" and est.n == 8
+    assert isinstance(est, TimeOffset) and est.correlation_peak is None
+    np.testing.assert_array_equal(est.apply([1.0, 2.5]), np.array([1.0, 2.5]) + est.offset_s)
     with pytest.raises(SyncError):
         P.offset_lowest_delay([1.0, 2.0], [0.1])
 
@@ -188,7 +190,7 @@ def test_authors_exact_addressing_to_device_port():
             est = c.authors_sync(averaging="last_half")
         assert est.method == "last_half_mean" and est.details["stop_received"]
         assert len(est.details["diffs_s"]) == 12  # 0.6 s / 0.05 s
-        assert est.n_samples == 6
+        assert est.n == 6
         assert -0.2 < est.offset_s - true <= 1e-3  # loopback: biased by the (small) one-way delay
         assert srv.clients()[0]["status"] == "synced"
 
@@ -309,7 +311,7 @@ def test_relay_smoke_real_sockets_ntp_beats_the_authors_stream():
     err_auth = auth.offset_s - true
     print(f"\nrelay 5 ms +-3 ms 10% loss: NTP-style error {err_ntp * 1e3:+.3f} ms (rtt {ntp.rtt_s * 1e3:.2f} ms, "
           f"{ntp.details['received']}/{ntp.details['sent']} replies); authors' AVP error {err_auth * 1e3:+.3f} ms "
-          f"({auth.n_samples} samples); relay {counters}")
+          f"({auth.n} samples); relay {counters}")
     assert counters["up_dropped"] > 0 and counters["down_dropped"] > 0 and counters["up_reordered"] > 0
     assert 0.6 * 400 < ntp.details["received"] < 0.95 * 400
     assert ntp.rtt_s > 0.004  # the relay never delivers early: at least (5 - 3) ms each way

@@ -139,7 +139,7 @@ def _client(args):
             est = c.ntp_sync(n=args.n, interval=args.interval, k=args.k)
         else:
             est = c.authors_sync(averaging=args.averaging, timeout=args.timeout)
-    out = dict(offset_s=est.offset_s, uncertainty_s=est.uncertainty_s, n_samples=est.n_samples,
+    out = dict(offset_s=est.offset_s, uncertainty_s=est.uncertainty_s, n_samples=est.n,
                method=est.method, rtt_s=est.rtt_s)
     for key in ("min_delay_s", "max_error_bound_s", "stop_received", "sent", "received"):
         if key in est.details:

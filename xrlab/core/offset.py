@@ -59,39 +59,56 @@ __all__ = [
 
 @dataclass(frozen=True)
 class TimeOffset:
-    """A clock offset estimated from the data.
+    """A clock offset between a device and the reference, from the data or from the network.
+
+    Made by :func:`estimate_time_offset` (from the motion) and by the estimators of
+    :mod:`xrlab.netsync.protocol` (from a UDP exchange).
 
     Attributes
     ----------
     offset_s : float
         Seconds, with ``t_reference = t_device + offset_s``.
     uncertainty_s : float
-        One standard deviation, seconds: the larger of the block-bootstrap and the curvature
-        estimates (see the module docstring).
+        One standard deviation, seconds. From the motion: the larger of the block-bootstrap and
+        the curvature estimates (see the module docstring). From the network: the statistical
+        spread of the samples used, without the bias the method cannot see (the one-way delay
+        for the authors' stream, half the path asymmetry for the NTP-style exchange, bounded by
+        ``details["max_error_bound_s"]`` = half the lowest round trip).
     method : str
-        ``"angular-speed-xcorr"`` or ``"angular-speed-xcorr+rotation-fit"``.
-    correlation_peak : float
+        From the motion ``"angular-speed-xcorr"`` or ``"angular-speed-xcorr+rotation-fit"``; from
+        the network ``"mean"`` (authors' Unity), ``"last_half_mean"`` (authors' AVP),
+        ``"median"``, ``"trimmed_mean"``, ``"lowest_delay_median"`` (NTP-style).
+    correlation_peak : float or None
         Normalised cross-correlation (Pearson r, -1..1) of the two angular-speed signals at the
-        coarse peak.
+        coarse peak; None for a network estimate.
     n : int
-        Number of grid samples in the overlap at the peak (or in the refinement objective).
+        Samples used: grid samples in the overlap at the peak (or in the refinement objective),
+        or the network samples the estimator kept.
     details : dict
-        Intermediate values: ``start_difference_s``, ``coarse_offset_s``, ``parabolic_offset_s``,
-        ``second_peak`` and ``second_peak_offset_s``, ``overlap_s``, ``grid_dt``,
-        ``bootstrap_std_s``, ``curvature_std_s``, ``extrinsic_rotation`` (3x3, maps device
-        rotation vectors to reference ones), ``residual_rms_rad``, ``n_blocks`` ...
+        Intermediate values. From the motion: ``start_difference_s``, ``coarse_offset_s``,
+        ``parabolic_offset_s``, ``second_peak`` and ``second_peak_offset_s``, ``overlap_s``,
+        ``grid_dt``, ``bootstrap_std_s``, ``curvature_std_s``, ``extrinsic_rotation`` (3x3, maps
+        device rotation vectors to reference ones), ``residual_rms_rad``, ``n_blocks`` ... From
+        the network: the raw samples and counts.
+    rtt_s : float or None
+        Median round-trip delay of the network samples, seconds; None when not measured (the
+        motion, the authors' one-way stream).
     """
 
     offset_s: float
     uncertainty_s: float
     method: str
-    correlation_peak: float
+    correlation_peak: float | None
     n: int
     details: dict = field(default_factory=dict, repr=False)
+    rtt_s: float | None = None
 
-    def apply(self, dev: Trajectory) -> Trajectory:
-        """``dev`` with its timestamps moved onto the reference clock (``t + offset_s``)."""
-        return dev.shifted(self.offset_s)
+    def apply(self, dev):
+        """``dev`` on the reference clock (``t + offset_s``): a :class:`Trajectory` with its
+        timestamps moved, or device timestamps (array_like, seconds) as a float64 array."""
+        if isinstance(dev, Trajectory):
+            return dev.shifted(self.offset_s)
+        return np.asarray(dev, dtype=np.float64) + self.offset_s
 
 
 # --------------------------------------------------------------------------- signals
@@ -403,7 +420,7 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, g
     Notes
     -----
     The convention ``t_reference = t_device + offset_s`` is the same as
-    :class:`xrlab.netsync.protocol.OffsetEstimate`. The estimate assumes the two clocks tick at
+    the network estimates of :mod:`xrlab.netsync.protocol`. The estimate assumes the two clocks tick at
     the same rate over the run (no skew).
 
     Examples

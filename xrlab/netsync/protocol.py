@@ -58,10 +58,11 @@ import socket
 import struct
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from xrlab.core.offset import TimeOffset
 from xrlab.errors import PacketError, SyncError
 
 __all__ = [
@@ -86,7 +87,6 @@ __all__ = [
     "timestamp_message",
     "parse_timestamp",
     "start_collection_message",
-    "OffsetEstimate",
     "ntp_offsets",
     "offset_mean",
     "offset_last_half_mean",
@@ -194,40 +194,10 @@ def start_collection_message(names) -> bytes:
 
 
 # --------------------------------------------------------------------------- estimators
-@dataclass(frozen=True)
-class OffsetEstimate:
-    """A clock offset measured over the network.
-
-    Attributes
-    ----------
-    offset_s : float
-        Seconds, ``t_reference = t_device + offset_s``.
-    uncertainty_s : float
-        One standard deviation of the estimator (statistical spread of the samples it used).
-        It does not include the bias the method cannot see: the one-way delay for the
-        authors' stream, half the path asymmetry for the NTP-style exchange (bounded by
-        ``details["max_error_bound_s"]`` = half the lowest round trip).
-    n_samples : int
-        Samples used by the estimator.
-    method : str
-        ``"mean"`` (authors' Unity), ``"last_half_mean"`` (authors' AVP), ``"median"``,
-        ``"trimmed_mean"``, ``"lowest_delay_median"`` (NTP-style).
-    rtt_s : float or None
-        Median round-trip delay of the samples, seconds (None when not measured).
-    details : dict
-        Raw samples and counts.
-    """
-
-    offset_s: float
-    uncertainty_s: float
-    n_samples: int
-    method: str
-    rtt_s: float | None = None
-    details: dict = field(default_factory=dict, repr=False)
-
-    def to_reference(self, t_device):
-        """Device times (s) on the reference clock."""
-        return np.asarray(t_device, dtype=np.float64) + self.offset_s
+def _network_offset(offset_s, uncertainty_s, n, method, rtt_s=None, details=None) -> TimeOffset:
+    """A :class:`~xrlab.core.offset.TimeOffset` measured over the network (no correlation peak)."""
+    return TimeOffset(offset_s=offset_s, uncertainty_s=uncertainty_s, method=method, correlation_peak=None, n=n,
+                      details={} if details is None else details, rtt_s=rtt_s)
 
 
 def _as_samples(x, what="offset samples"):
@@ -260,17 +230,17 @@ def ntp_offsets(t1, t2, t3, t4):
     return ((t2 - t1) + (t3 - t4)) / 2.0, (t4 - t1) - (t3 - t2)
 
 
-def offset_mean(diffs) -> OffsetEstimate:
+def offset_mean(diffs) -> TimeOffset:
     """The authors' Unity estimator: mean of all ``diff = server_ts - local_now`` (s)."""
     a = _as_samples(diffs)
-    return OffsetEstimate(float(a.mean()), _sem(a), len(a), "mean")
+    return _network_offset(float(a.mean()), _sem(a), len(a), "mean")
 
 
-def offset_last_half_mean(diffs) -> OffsetEstimate:
+def offset_last_half_mean(diffs) -> TimeOffset:
     """The authors' Apple Vision Pro estimator: mean of the last half (``diffs[n // 2:]``)."""
     a = _as_samples(diffs)
     b = a[len(a) // 2:]
-    return OffsetEstimate(float(b.mean()), _sem(b), len(b), "last_half_mean")
+    return _network_offset(float(b.mean()), _sem(b), len(b), "last_half_mean")
 
 
 def _median_sem(a):
@@ -279,23 +249,23 @@ def _median_sem(a):
     return float(1.2533 * mad / np.sqrt(len(a)))
 
 
-def offset_median(diffs) -> OffsetEstimate:
+def offset_median(diffs) -> TimeOffset:
     """Median of the offset samples; uncertainty ``1.2533 * 1.4826 MAD / sqrt(n)``."""
     a = _as_samples(diffs)
-    return OffsetEstimate(float(np.median(a)), _median_sem(a), len(a), "median")
+    return _network_offset(float(np.median(a)), _median_sem(a), len(a), "median")
 
 
-def offset_trimmed_mean(diffs, proportion=0.1) -> OffsetEstimate:
+def offset_trimmed_mean(diffs, proportion=0.1) -> TimeOffset:
     """Mean after cutting ``proportion`` of the samples at each end."""
     a = _as_samples(diffs)
     if not 0 <= proportion < 0.5:
         raise SyncError(f"proportion must be in [0, 0.5), got {proportion}")
     k = int(proportion * len(a))  # as scipy.stats.trim_mean
     b = np.sort(a)[k: len(a) - k]
-    return OffsetEstimate(float(b.mean()), _sem(b), len(b), "trimmed_mean")
+    return _network_offset(float(b.mean()), _sem(b), len(b), "trimmed_mean")
 
 
-def offset_lowest_delay(offsets, delays, k=8) -> OffsetEstimate:
+def offset_lowest_delay(offsets, delays, k=8) -> TimeOffset:
     """Median offset of the ``k`` exchanges with the lowest round-trip delay (NTP-style).
 
     Parameters
@@ -307,7 +277,7 @@ def offset_lowest_delay(offsets, delays, k=8) -> OffsetEstimate:
 
     Returns
     -------
-    OffsetEstimate
+    TimeOffset
         ``rtt_s`` is the median delay of all samples; ``details`` has ``min_delay_s`` and
         ``max_error_bound_s = min_delay_s / 2`` (the worst case of a fully asymmetric path).
     """
@@ -319,7 +289,7 @@ def offset_lowest_delay(offsets, delays, k=8) -> OffsetEstimate:
     idx = np.argsort(d, kind="stable")[:k]
     sel = o[idx]
     unc = _median_sem(sel) if k > 1 else float(d[idx[0]] / 2)
-    return OffsetEstimate(float(np.median(sel)), unc, k, "lowest_delay_median", float(np.median(d)),
+    return _network_offset(float(np.median(sel)), unc, k, "lowest_delay_median", float(np.median(d)),
                           dict(min_delay_s=float(d.min()), max_error_bound_s=float(d.min() / 2),
                                kept_delays_s=d[idx], n_exchanges=len(o)))
 
@@ -809,7 +779,7 @@ class SyncClient:
         return data, addr, self.clock()
 
     # ------------------------------------------------------------ NTP-style
-    def ntp_sync(self, n=32, interval=0.05, *, timeout=1.0, k=8, report=True) -> OffsetEstimate:
+    def ntp_sync(self, n=32, interval=0.05, *, timeout=1.0, k=8, report=True) -> TimeOffset:
         """Offset by ``n`` four-timestamp exchanges, ``interval`` s apart.
 
         Requests are sent on schedule without waiting for replies; each reply is matched to its
@@ -869,7 +839,7 @@ class SyncClient:
                 counts["report_send_errors"] += 1
         details = dict(est.details, samples=a, offsets_s=off, delays_s=delay, sent=seq, received=len(a),
                        **{f"n_{k_}": v for k_, v in counts.items()})
-        return OffsetEstimate(est.offset_s, est.uncertainty_s, est.n_samples, est.method, est.rtt_s, details)
+        return replace(est, details=details)
 
     def _accept_reply(self, data, t4, outstanding, samples, counts, session):
         try:
@@ -900,7 +870,7 @@ class SyncClient:
 
     # ------------------------------------------------------------ the authors' protocol
     def authors_sync(self, *, ip=None, averaging="last_half", beacon_interval=AUTHORS_BEACON_INTERVAL_S,
-                     timeout=30.0, idle_timeout=2.0) -> OffsetEstimate:
+                     timeout=30.0, idle_timeout=2.0) -> TimeOffset:
         """The authors' device side: register, collect ``server_ts - local_now``, average on ``"Stop Sync"``.
 
         Parameters
@@ -961,7 +931,7 @@ class SyncClient:
                 counts["ignored"] += 1
         est = _AVERAGING[averaging](diffs)
         details = dict(diffs_s=np.array(diffs), stop_received=stop, **{f"n_{k}": v for k, v in counts.items()})
-        return OffsetEstimate(est.offset_s, est.uncertainty_s, est.n_samples, est.method, None, details)
+        return replace(est, details=details)
 
     def wait_for(self, message=STOP_COLLECTION, timeout=10.0):
         """Wait for an ASCII control message (e.g. ``"Stop Collection"``); True if it came."""
