@@ -30,7 +30,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from xrlab.core.offset import estimate_time_offset
-from xrlab.netsync.protocol import SyncClient, SyncServer
+from xrlab.netsync.protocol import StreamConfig, SyncClient, SyncServer
 from xrlab.netsync.relay import PathImpairment, UdpRelay
 from xrlab.core.trajectory import Trajectory
 
@@ -50,7 +50,7 @@ def protocol_table(seeds, n_ntp=300, raw=None):
         errs = {"ntp": [], "avp": [], "unity": []}
         rtts = []
         for seed in seeds:
-            with SyncServer(port=0, reply_to="source", stream_duration=2.0, stream_interval=0.05,
+            with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=2.0, interval_s=0.05),
                             logger_address=None) as srv, \
                     UdpRelay(srv.address, up=PathImpairment(**up), down=PathImpairment(**down), seed=seed) as rel:
                 with SyncClient(rel.address, clock=clock, name="bench") as c:

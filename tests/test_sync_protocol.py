@@ -20,7 +20,7 @@ import pytest
 from xrlab.core.offset import TimeOffset
 from xrlab.errors import PacketError, SyncError
 from xrlab.netsync import protocol as P
-from xrlab.netsync.protocol import SyncClient, SyncPacket, SyncServer
+from xrlab.netsync.protocol import ServerLimits, StreamConfig, SyncClient, SyncPacket, SyncServer
 from xrlab.netsync.relay import PathImpairment, UdpRelay
 
 from _sync_testlib import assert_ntp_within_its_bound
@@ -183,8 +183,8 @@ def test_authors_exact_addressing_to_device_port():
     device_port = dev_sock.getsockname()[1]
     dev_sock.close()
     true = -0.75
-    with SyncServer(port=0, device_port=device_port, reply_to="message", stream_duration=0.6,
-                    stream_interval=0.05, logger_address=None) as srv:
+    with SyncServer(port=0, stream=StreamConfig(device_port=device_port, reply_to="message", duration_s=0.6,
+                                                  interval_s=0.05), logger_address=None) as srv:
         with SyncClient(srv.address, clock=device_clock(true), bind=("127.0.0.1", device_port),
                         name="AppleVisionPro") as c:
             est = c.authors_sync(averaging="last_half")
@@ -197,7 +197,7 @@ def test_authors_exact_addressing_to_device_port():
 
 @pytest.mark.timeout(30)
 def test_registration_naming_another_host_is_refused():
-    with SyncServer(port=0, device_port=9, reply_to="message", logger_address=None) as srv:
+    with SyncServer(port=0, stream=StreamConfig(device_port=9, reply_to="message"), logger_address=None) as srv:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.sendto(b"Evil:10.1.2.3", srv.address)
         s.close()
@@ -221,7 +221,7 @@ def test_many_clients_at_once():
         except Exception as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
 
-    with SyncServer(port=0, reply_to="source", stream_duration=1.0, stream_interval=0.05,
+    with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=1.0, interval_s=0.05),
                     logger_address=None) as srv:
         threads = [threading.Thread(target=run, args=(i, "ntp" if i % 2 else "authors")) for i in range(6)]
         for t in threads:
@@ -245,7 +245,7 @@ def test_collection_control_messages():
     logger.bind(("127.0.0.1", 0))
     logger.settimeout(2.0)
     try:
-        with SyncServer(port=0, reply_to="source", stream_duration=0.2, stream_interval=0.05,
+        with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=0.2, interval_s=0.05),
                         logger_address=logger.getsockname()) as srv:
             with SyncClient(srv.address, name="AppleVisionPro") as a, SyncClient(srv.address, name="SensorCollector") as s:
                 a.authors_sync()
@@ -280,12 +280,12 @@ def test_client_errors_are_clear():
         with pytest.raises(SyncError, match="no timestamp"):
             c.authors_sync(timeout=0.3, beacon_interval=0.1)
     with pytest.raises(SyncError, match="reply_to"):
-        SyncServer(port=0, reply_to="nowhere")
+        StreamConfig(reply_to="nowhere")
 
 
 # --------------------------------------------------------------------------- through the relay
 def _relay_run(up, down, true, *, n=400, interval=0.005, k=6, authors=True, seed=1):
-    with SyncServer(port=0, reply_to="source", stream_duration=2.0, stream_interval=0.05,
+    with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=2.0, interval_s=0.05),
                     logger_address=None) as srv, \
             UdpRelay(srv.address, up=up, down=down, seed=seed) as relay:
         with SyncClient(relay.address, clock=device_clock(true), name="Quest3") as c:

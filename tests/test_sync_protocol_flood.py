@@ -11,7 +11,7 @@ import time
 import pytest
 
 from xrlab.netsync import protocol as P
-from xrlab.netsync.protocol import SyncClient, SyncServer
+from xrlab.netsync.protocol import ServerLimits, StreamConfig, SyncClient, SyncServer
 from xrlab.testing import project_root
 
 from _sync_testlib import assert_ntp_within_its_bound
@@ -103,8 +103,9 @@ def test_smoke_server_survives_malformed_packets_and_a_flood_from_another_proces
     injected clock in tests/test_sync_server_clock.py."""
     true = 0.125
     max_clients, max_peers = 32, 64
-    with SyncServer(port=0, reply_to="source", stream_duration=0.5, stream_interval=0.05, logger_address=None,
-                    max_clients=max_clients, max_peers=max_peers, max_results=100, client_ttl=1.0) as srv:
+    with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=0.5, interval_s=0.05), logger_address=None,
+                    limits=ServerLimits(max_clients=max_clients, max_peers=max_peers, max_results=100,
+                                        client_ttl_s=1.0)) as srv:
         with SyncClient(srv.address, clock=lambda: time.time() - true, name="before") as c:
             assert_ntp_within_its_bound(c.ntp_sync(n=10, interval=0.005), true)
         _settle(srv)  # the client's last datagram (its report) may still be queued: count it before the base
@@ -198,7 +199,7 @@ def test_cli_refuses_a_busy_port():
 def test_cli_sync_client_prints_json(capsys):
     from xrlab.cli import main
 
-    with SyncServer(port=0, reply_to="source", stream_duration=0.2, stream_interval=0.05, logger_address=None) as srv:
+    with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=0.2, interval_s=0.05), logger_address=None) as srv:
         server = f"127.0.0.1:{srv.address[1]}"
         assert main(["sync-client", "--server", server, "-n", "8", "--interval", "0.005"]) == 0
         out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

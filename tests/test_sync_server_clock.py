@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from xrlab.netsync import protocol as P
-from xrlab.netsync.protocol import SyncPacket, SyncServer
+from xrlab.netsync.protocol import ServerLimits, StreamConfig, SyncPacket, SyncServer
 from xrlab.netsync.relay import PathImpairment, UdpRelay
 
 EPOCH = 1_706_706_000.0  # the served reference clock is EPOCH + the injected monotonic time
@@ -60,11 +60,13 @@ class FakeSocket:
 def make_server():
     made = []
 
-    def make(**kw):
+    def make(limits=ServerLimits(), **stream):
+        """A server on fake clocks and a fake socket; ``stream`` are :class:`StreamConfig` fields
+        (``reply_to`` "source" unless given), no logger."""
         clock = FakeClock()
-        kw.setdefault("logger_address", None)
-        kw.setdefault("reply_to", "source")
-        srv = SyncServer(port=0, clock=lambda: EPOCH + clock.t, monotonic=clock, **kw)
+        stream.setdefault("reply_to", "source")
+        srv = SyncServer(port=0, stream=StreamConfig(**stream), logger_address=None, limits=limits,
+                         clock=lambda: EPOCH + clock.t, monotonic=clock)
         sock = FakeSocket(srv._sock)
         srv._sock = sock
         made.append(srv)
@@ -90,7 +92,7 @@ DEV = ("127.0.0.1", 40001)
 def test_authors_schedule_80_timestamps_every_100ms_then_one_stop():
     """The authors' exact schedule on the default settings: 80 timestamps 0.1 s apart, each the
     reference time at which it left, then one "Stop Sync", then nothing."""
-    srv = SyncServer(port=0, reply_to="source", logger_address=None, monotonic=(clock := FakeClock()),
+    srv = SyncServer(port=0, stream=StreamConfig(reply_to="source"), logger_address=None, monotonic=(clock := FakeClock()),
                      clock=lambda: EPOCH + clock.t)
     sock = FakeSocket(srv._sock)
     srv._sock = sock
@@ -116,7 +118,7 @@ def test_authors_schedule_80_timestamps_every_100ms_then_one_stop():
 
 
 def test_registration_repeats_and_resync(make_server):
-    srv, clock, sock = make_server(stream_duration=0.5, stream_interval=0.125)
+    srv, clock, sock = make_server(duration_s=0.5, interval_s=0.125)
     reg = P.registration_message("MagicLeap2", "127.0.0.1")
     sock.inbox.extend([(reg, DEV)] * 3)  # the device beacons until the first timestamp
     srv.poll()
@@ -131,7 +133,7 @@ def test_registration_repeats_and_resync(make_server):
 
 
 def test_an_overloaded_loop_skips_missed_slots_instead_of_bursting(make_server):
-    srv, clock, sock = make_server(stream_duration=1.0, stream_interval=0.125)
+    srv, clock, sock = make_server(duration_s=1.0, interval_s=0.125)
     sock.inbox.append((P.registration_message("HoloLens2", "127.0.0.1"), DEV))
     srv.poll()  # t = 0: registered, slot 0 sent
     clock.t = 0.5  # the loop was stalled for 0.5 s
@@ -146,7 +148,7 @@ def test_an_overloaded_loop_skips_missed_slots_instead_of_bursting(make_server):
 
 
 def test_finished_registrations_and_idle_peers_expire_after_the_ttl(make_server):
-    srv, clock, sock = make_server(stream_duration=0.25, stream_interval=0.125, client_ttl=2.0)
+    srv, clock, sock = make_server(duration_s=0.25, interval_s=0.125, limits=ServerLimits(client_ttl_s=2.0))
     sock.inbox.append((P.registration_message("Quest3", "127.0.0.1"), DEV))
     sock.inbox.append((SyncPacket(P.KIND_REQUEST, 0, 7, "Quest3", 1.0).pack(), ("127.0.0.1", 40002)))
     run_until(srv, clock, 1.0, 0.125)
@@ -215,8 +217,8 @@ def test_a_flood_keeps_every_table_bounded_and_every_datagram_accounted(make_ser
     malformed ones) at 10 kHz: after every turn of the loop the tables are within their bounds;
     at the end every datagram is counted once and every request answered."""
     max_clients, max_peers, max_results = 32, 64, 100
-    srv, clock, sock = make_server(stream_duration=0.5, stream_interval=0.05, max_clients=max_clients,
-                                   max_peers=max_peers, max_results=max_results, client_ttl=1.0)
+    srv, clock, sock = make_server(duration_s=0.5, interval_s=0.05, limits=ServerLimits(
+        max_clients=max_clients, max_peers=max_peers, max_results=max_results, client_ttl_s=1.0))
     n, sent = 40_000, collections.Counter()
     for i in range(n):
         addr = ("127.0.0.1", 50000 + (i // 4) % 96)  # each kind from all 96 ports
@@ -254,7 +256,7 @@ def test_a_flood_keeps_every_table_bounded_and_every_datagram_accounted(make_ser
 
 
 def test_log_is_rate_limited_per_second(make_server):
-    srv, clock, sock = make_server(log_rate=20, max_clients=1000)
+    srv, clock, sock = make_server(limits=ServerLimits(log_rate=20, max_clients=1000))
     sock.inbox.extend((P.registration_message(f"D{i}", "127.0.0.1"), ("127.0.0.1", 41000 + i)) for i in range(100))
     srv.poll()
     assert srv.stats()["registrations"] == 100 and srv.stats()["log_suppressed"] == 80

@@ -77,12 +77,12 @@ def _serve(args):
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
-        server = P.SyncServer(
-            args.bind, args.port, clock=CLOCKS[args.clock], device_port=args.device_port, reply_to=args.reply_to,
-            allow_foreign_ip=args.allow_foreign_ip, stream_duration=args.duration, stream_interval=args.interval,
-            stop_repeats=args.stop_repeats, logger_address=None if args.no_logger else args.logger,
-            max_clients=args.max_clients, client_ttl=args.client_ttl,
-        )
+        stream = P.StreamConfig(device_port=args.device_port, reply_to=args.reply_to,
+                                allow_foreign_ip=args.allow_foreign_ip, duration_s=args.duration,
+                                interval_s=args.interval, stop_repeats=args.stop_repeats)
+        limits = P.ServerLimits(max_clients=args.max_clients, client_ttl_s=args.client_ttl)
+        server = P.SyncServer(args.bind, args.port, stream=stream, limits=limits, clock=CLOCKS[args.clock],
+                              logger_address=None if args.no_logger else args.logger)
     except OSError as exc:  # address in use, not this host's, unresolvable name
         raise SyncError(f"cannot listen on {args.bind}:{args.port}: {exc.strerror or exc}; pick another "
                         "--bind/--port (--port 0 takes any free port)") from None

@@ -94,6 +94,8 @@ __all__ = [
     "offset_trimmed_mean",
     "offset_lowest_delay",
     "DISPOSITIONS",
+    "StreamConfig",
+    "ServerLimits",
     "SyncServer",
     "SyncClient",
 ]
@@ -320,6 +322,81 @@ _ACTIONS = ("ntp_replies", "stream_packets", "streams_completed", "evicted", "ex
             "peers_evicted", "send_errors", "recv_errors", "stream_slots_skipped")
 
 
+@dataclass(frozen=True)
+class StreamConfig:
+    """The authors' timestamp stream, as :class:`SyncServer` serves it.
+
+    Attributes
+    ----------
+    device_port : int
+        Where the stream goes with ``reply_to="message"`` (the authors' 8888).
+    reply_to : {"message", "source"}
+        ``"message"``: stream to ``(ip in the registration, device_port)``, as the authors do
+        (the ip must equal the datagram's source ip unless ``allow_foreign_ip``, so the server
+        cannot be used to flood a third host); ``"source"``: stream to the registration's source
+        address (through NAT, relays, or with ephemeral device ports).
+    allow_foreign_ip : bool
+        Accept registrations naming an ip other than their source (with ``"message"``).
+    duration_s, interval_s : float
+        Seconds: length of one device's stream and the period of its packets (the authors' 8 s
+        and 0.1 s).
+    stop_repeats : int
+        How many times ``"Stop Sync"`` is sent (the authors send it once).
+    """
+
+    device_port: int = DEFAULT_DEVICE_PORT
+    reply_to: str = "message"
+    allow_foreign_ip: bool = False
+    duration_s: float = AUTHORS_STREAM_DURATION_S
+    interval_s: float = AUTHORS_STREAM_INTERVAL_S
+    stop_repeats: int = 1
+
+    def __post_init__(self):
+        if self.reply_to not in ("message", "source"):
+            raise SyncError(f"reply_to must be 'message' or 'source', got {self.reply_to!r}")
+        if not (self.interval_s > 0 and self.duration_s >= 0):
+            raise SyncError("stream interval_s must be > 0 and duration_s >= 0 seconds")
+        for name, kind in (("device_port", int), ("duration_s", float), ("interval_s", float),
+                           ("stop_repeats", int)):
+            object.__setattr__(self, name, kind(getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class ServerLimits:
+    """The bounds that keep every table and the log of :class:`SyncServer` finite.
+
+    Attributes
+    ----------
+    max_clients : int
+        Bound of the registration table; when full, the least recently seen entry is evicted.
+    client_ttl_s : float
+        Seconds after which finished registrations and idle NTP peers are forgotten.
+    max_peers, max_results : int
+        Bounds of the NTP peer table and of the results log.
+    max_packet : int
+        Bytes; larger datagrams are counted as ``oversized`` and ignored.
+    recv_batch : int
+        Datagrams read per turn of the loop before the due stream packets are sent.
+    log_rate : int
+        At most this many log messages per second (the rest are counted as ``log_suppressed``).
+    """
+
+    max_clients: int = 256
+    client_ttl_s: float = 60.0
+    max_peers: int = 1024
+    max_results: int = 1024
+    max_packet: int = 1024
+    recv_batch: int = 256
+    log_rate: int = 20
+
+    def __post_init__(self):
+        if self.max_clients < 1 or self.max_peers < 1:
+            raise SyncError("max_clients and max_peers must be >= 1")
+        for name in ("max_clients", "max_peers", "max_results", "max_packet", "recv_batch", "log_rate"):
+            object.__setattr__(self, name, int(getattr(self, name)))
+        object.__setattr__(self, "client_ttl_s", float(self.client_ttl_s))
+
+
 class SyncServer:
     """UDP time-sync server: the authors' timestamp stream and NTP-style replies on one port.
 
@@ -329,32 +406,16 @@ class SyncServer:
         Address to bind; loopback by default (pass ``"0.0.0.0"`` to serve a real network).
     port : int
         UDP port (the authors' 6666; 0 picks a free one, see :attr:`address`).
+    stream : StreamConfig
+        The authors' timestamp stream: where it goes, how long, how often.
+    logger_address : (str, int) or None
+        Where ``"Start Collection: [...]"`` / ``"End Collection"`` go (the authors' ViconLogger on
+        10000); None sends neither.
+    limits : ServerLimits
+        Bounds of the tables, the datagram size and the log rate.
     clock : callable
         ``clock() -> float`` seconds: the reference clock whose time is served (default
         :func:`time.time`). Tests inject offsets on the client side.
-    device_port : int
-        Where the authors' stream goes with ``reply_to="message"`` (the authors' 8888).
-    reply_to : {"message", "source"}
-        ``"message"``: stream to ``(ip in the registration, device_port)``, as the authors do
-        (the ip must equal the datagram's source ip unless ``allow_foreign_ip``, so the server
-        cannot be used to flood a third host); ``"source"``: stream to the registration's source
-        address (through NAT, relays, or with ephemeral device ports).
-    stream_duration, stream_interval : float
-        The authors' 8 s and 0.1 s.
-    stop_repeats : int
-        How many times ``"Stop Sync"`` is sent (the authors send it once).
-    logger_address : (str, int) or None
-        Where ``"Start Collection: [...]"`` / ``"End Collection"`` go (the authors' ViconLogger on 10000).
-    max_clients : int
-        Bound of the registration table; when full, the least recently seen entry is evicted.
-    client_ttl : float
-        Seconds after which finished registrations and idle NTP peers are forgotten.
-    max_peers, max_results : int
-        Bounds of the NTP peer table and of the results log.
-    max_packet : int
-        Larger datagrams are counted as ``oversized`` and ignored.
-    log_rate : int
-        At most this many log messages per second (the rest are counted as ``log_suppressed``).
     monotonic : callable
         ``monotonic() -> float`` seconds: the clock that schedules the streams and ages the
         tables (default :func:`time.monotonic`; tests drive it by hand with :meth:`poll`).
@@ -363,37 +424,19 @@ class SyncServer:
     -----
     One thread runs :meth:`serve_forever` (or :meth:`start` spawns it): a ``select`` loop that
     answers NTP requests as they arrive and sends every stream packet when it is due. All state
-    is bounded (``max_clients``, ``max_peers``, ``max_results``; the due-heap is compacted);
-    nothing is queued in user space, bursts beyond the kernel buffer are dropped by the kernel.
+    is bounded (:class:`ServerLimits`; the due-heap is compacted); nothing is queued in user
+    space, bursts beyond the kernel buffer are dropped by the kernel.
     Every datagram is either served or counted under a reason (:meth:`stats`).
     """
 
-    def __init__(self, bind="127.0.0.1", port=DEFAULT_SERVER_PORT, *, clock=time.time,
-                 device_port=DEFAULT_DEVICE_PORT, reply_to="message", allow_foreign_ip=False,
-                 stream_duration=AUTHORS_STREAM_DURATION_S, stream_interval=AUTHORS_STREAM_INTERVAL_S,
-                 stop_repeats=1, logger_address=("127.0.0.1", DEFAULT_LOGGER_PORT), max_clients=256,
-                 client_ttl=60.0, max_peers=1024, max_results=1024, max_packet=1024, recv_batch=256,
-                 log_rate=20, monotonic=time.monotonic):
-        if reply_to not in ("message", "source"):
-            raise SyncError(f"reply_to must be 'message' or 'source', got {reply_to!r}")
-        if not (stream_interval > 0 and stream_duration >= 0):
-            raise SyncError("stream_interval must be > 0 and stream_duration >= 0 seconds")
-        if max_clients < 1 or max_peers < 1:
-            raise SyncError("max_clients and max_peers must be >= 1")
+    def __init__(self, bind="127.0.0.1", port=DEFAULT_SERVER_PORT, *, stream=StreamConfig(),
+                 logger_address=("127.0.0.1", DEFAULT_LOGGER_PORT), limits=ServerLimits(), clock=time.time,
+                 monotonic=time.monotonic):
+        self.stream = stream
+        self.limits = limits
+        self.logger_address = logger_address
         self.clock = clock
         self._monotonic = monotonic
-        self.device_port = int(device_port)
-        self.reply_to = reply_to
-        self.allow_foreign_ip = allow_foreign_ip
-        self.stream_duration = float(stream_duration)
-        self.stream_interval = float(stream_interval)
-        self.stop_repeats = int(stop_repeats)
-        self.logger_address = logger_address
-        self.max_clients = int(max_clients)
-        self.client_ttl = float(client_ttl)
-        self.max_peers = int(max_peers)
-        self.max_packet = int(max_packet)
-        self.recv_batch = int(recv_batch)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -413,10 +456,9 @@ class SyncServer:
         self._heap = []
         self._gen = 0
         self._seq = 0
-        self.results = collections.deque(maxlen=int(max_results))
+        self.results = collections.deque(maxlen=limits.max_results)
         self.counters = collections.Counter()
         self._last_sweep = self._monotonic()
-        self.log_rate = int(log_rate)
         self._log_window, self._log_count, self._log_suppressed = self._monotonic(), 0, 0
 
     # ------------------------------------------------------------ lifecycle
@@ -460,7 +502,7 @@ class SyncServer:
 
     def serve_forever(self):
         """Run the loop in the calling thread until :meth:`stop`."""
-        log.info("sync server on %s:%d (reply_to=%s)", *self.address, self.reply_to)
+        log.info("sync server on %s:%d (reply_to=%s)", *self.address, self.stream.reply_to)
         while not self._stop.is_set():
             timeout = self._timeout()
             try:
@@ -495,7 +537,7 @@ class SyncServer:
             if self._log_suppressed:
                 log.warning("%d log messages suppressed in the last second", self._log_suppressed)
             self._log_window, self._log_count, self._log_suppressed = now, 0, 0
-        if self._log_count < self.log_rate:
+        if self._log_count < self.limits.log_rate:
             self._log_count += 1
             log.log(level, msg, *args)
         else:
@@ -531,9 +573,9 @@ class SyncServer:
             return min(0.25, max(0.0, self._heap[0][0] - self._monotonic()))
 
     def _drain(self):
-        for _ in range(self.recv_batch):
+        for _ in range(self.limits.recv_batch):
             try:
-                data, addr = self._sock.recvfrom(self.max_packet + 1)
+                data, addr = self._sock.recvfrom(self.limits.max_packet + 1)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:  # e.g. an ICMP error surfaced on the socket
@@ -555,7 +597,7 @@ class SyncServer:
 
     def _handle(self, data, addr, t_recv):
         c = self.counters
-        if len(data) > self.max_packet:
+        if len(data) > self.limits.max_packet:
             c["oversized"] += 1
             return
         if data[:4] == PACKET_MAGIC:
@@ -593,7 +635,7 @@ class SyncServer:
         now = self._monotonic()
         p = self._peers.get(addr)
         if p is None:
-            if len(self._peers) >= self.max_peers:
+            if len(self._peers) >= self.limits.max_peers:
                 self._peers.popitem(last=False)
                 self.counters["peers_evicted"] += 1
             p = self._peers[addr] = dict(name=name, requests=0, first_seen=now)
@@ -603,11 +645,11 @@ class SyncServer:
 
     def _register(self, name, ip, addr):
         c = self.counters
-        if self.reply_to == "message":
-            if ip != addr[0] and not self.allow_foreign_ip:
+        if self.stream.reply_to == "message":
+            if ip != addr[0] and not self.stream.allow_foreign_ip:
                 c["ip_mismatch"] += 1
                 return
-            dest = (ip, self.device_port)
+            dest = (ip, self.stream.device_port)
         else:
             dest = addr
         key = (name, dest)
@@ -621,26 +663,26 @@ class SyncServer:
                 return
             c["resyncs"] += 1  # a finished device registers again: a new sync
         else:
-            if len(self._clients) >= self.max_clients:
+            if len(self._clients) >= self.limits.max_clients:
                 self._sweep(now)
-            if len(self._clients) >= self.max_clients:
+            if len(self._clients) >= self.limits.max_clients:
                 old_key, old = self._clients.popitem(last=False)  # least recently seen
                 c["evicted"] += 1
-                self._log(logging.WARNING, "client table full (%d): evicted %s", self.max_clients, old_key)
+                self._log(logging.WARNING, "client table full (%d): evicted %s", self.limits.max_clients, old_key)
         c["registrations"] += 1
         self._gen += 1
-        n_total = max(0, int(np.ceil(self.stream_duration / self.stream_interval - 1e-9)))
+        n_total = max(0, int(np.ceil(self.stream.duration_s / self.stream.interval_s - 1e-9)))
         entry = _Client(name, ip, dest, now, now, self._gen, n_total)
         self._clients[key] = entry
         self._clients.move_to_end(key)
         self._push(now, key, entry.gen)
         self._log(logging.INFO, "registered %s at %s:%d; streaming %.1f s every %.3f s", name, dest[0], dest[1],
-                 self.stream_duration, self.stream_interval)
+                 self.stream.duration_s, self.stream.interval_s)
 
     def _push(self, due, key, gen):
         self._seq += 1
         heapq.heappush(self._heap, (due, self._seq, key, gen))
-        if len(self._heap) > 4 * self.max_clients + 64:  # drop entries of evicted clients
+        if len(self._heap) > 4 * self.limits.max_clients + 64:  # drop entries of evicted clients
             self._heap = [h for h in self._heap if (e := self._clients.get(h[2])) is not None and e.gen == h[3]]
             heapq.heapify(self._heap)
 
@@ -653,7 +695,7 @@ class SyncServer:
                 if entry is None or entry.gen != gen or entry.status != "streaming":
                     continue
                 if entry.slot >= entry.n_total:
-                    for _ in range(max(1, self.stop_repeats)):
+                    for _ in range(max(1, self.stream.stop_repeats)):
                         self._send(STOP_SYNC, entry.dest)
                     entry.status = "synced"
                     entry.last_seen = now
@@ -670,22 +712,22 @@ class SyncServer:
                 entry.slot += 1
                 # slots on a fixed schedule from the registration (no drift); if the loop fell
                 # behind (overload), the missed slots are skipped rather than sent in a burst
-                nxt = entry.registered + entry.slot * self.stream_interval
-                if nxt < now - self.stream_interval:
-                    skip = int((now - nxt) / self.stream_interval)
+                nxt = entry.registered + entry.slot * self.stream.interval_s
+                if nxt < now - self.stream.interval_s:
+                    skip = int((now - nxt) / self.stream.interval_s)
                     entry.slot = min(entry.slot + skip, entry.n_total)
                     self.counters["stream_slots_skipped"] += skip
-                    nxt = entry.registered + entry.slot * self.stream_interval
+                    nxt = entry.registered + entry.slot * self.stream.interval_s
                 self._push(nxt, key, gen)
 
     def _sweep(self, now):
         self._last_sweep = now
         with self._lock:
             for key in [k for k, e in self._clients.items()
-                        if e.status != "streaming" and now - e.last_seen > self.client_ttl]:
+                        if e.status != "streaming" and now - e.last_seen > self.limits.client_ttl_s]:
                 del self._clients[key]
                 self.counters["expired"] += 1
-            for addr in [a for a, p in self._peers.items() if now - p["last_seen"] > self.client_ttl]:
+            for addr in [a for a, p in self._peers.items() if now - p["last_seen"] > self.limits.client_ttl_s]:
                 del self._peers[addr]
 
     # ------------------------------------------------------------ collection control (authors' console)
