@@ -11,14 +11,12 @@ import os
 def pytest_configure(config):
     os.environ.setdefault("MPLBACKEND", "Agg")
     # caches and derived calibrations of test runs stay in build/, not in the user's ~/.cache/xrlab
-    from xrlab.testing import project_root as _root
+    from xrlab.config import checkout_root
 
-    os.environ.setdefault("XRLAB_CACHE", str(_root() / "build" / "test-cache"))
+    os.environ.setdefault("XRLAB_CACHE", str(checkout_root() / "build" / "test-cache"))
     if config.getoption("--nbmake", default=False):
         # notebooks run under nbmake save their figures and tables here, not into reports/
-        from xrlab.testing import project_root
-
-        os.environ.setdefault("XRLAB_REPORTS", str(project_root() / "build" / "test-reports"))
+        os.environ.setdefault("XRLAB_REPORTS", str(checkout_root() / "build" / "test-reports"))
     if config.getoption("--nbmake", default=False) and not os.environ.get("XRLAB_DATA"):
         from xrlab.testing import ensure_test_dataset
 

@@ -3,7 +3,7 @@ import re
 import pytest
 from hypothesis import HealthCheck, settings
 
-from xrlab.testing import project_root, real_data_dir
+from xrlab.config import checkout_root, real_data_dir
 
 # Every Hypothesis test derandomised (the same examples on every run, so a failure reproduces and
 # a pass is not luck); per-test @settings add to this profile, they do not replace it.
@@ -14,7 +14,7 @@ settings.load_profile("xrlab")
 
 def _pinned_evo_version():
     """The evo version requirements.txt pins (the one the evo-equality tests are proven against)."""
-    text = (project_root() / "requirements.txt").read_text()
+    text = (checkout_root() / "requirements.txt").read_text()
     m = re.search(r"^evo==(\S+)", text, flags=re.M)
     assert m, "requirements.txt pins no evo version"
     return m.group(1)

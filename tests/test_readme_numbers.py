@@ -9,12 +9,12 @@ import re
 
 import pytest
 
-from xrlab.testing import project_root
+from xrlab.config import checkout_root
 from xrlab.testing.readme import assert_printed, numbers, readme_text, row_with
 
 
 def _script():
-    path = project_root() / "benchmarks" / "readme_numbers.py"
+    path = checkout_root() / "benchmarks" / "readme_numbers.py"
     spec = importlib.util.spec_from_file_location("readme_numbers", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

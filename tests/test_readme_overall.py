@@ -22,7 +22,7 @@ import shutil
 import pytest
 
 from xrlab.analysis import paper, study
-from xrlab.testing import project_root
+from xrlab.config import checkout_root
 from xrlab.testing.readme import assert_printed, numbers, readme_text, table_rows
 
 SECTION = "The paper's overall table, and this run"
@@ -66,7 +66,7 @@ def default_scores():
     from xrlab.sim import generate_dataset
     from xrlab.sim.generate import mark_complete, marked_current
 
-    root = project_root() / "build" / "readme-default"
+    root = checkout_root() / "build" / "readme-default"
     if marked_current(root) is not True:
         shutil.rmtree(root, ignore_errors=True)  # calibration.json and the score cache go with it
         generate_dataset(root, seed=0, frames="none", include_case_study=False, progress=False)

@@ -16,7 +16,7 @@ import pytest
 
 import xrlab
 from xrlab.analysis import study
-from xrlab.testing import project_root
+from xrlab.config import checkout_root
 from xrlab.testing.readme import assert_printed, numbers, row_with
 
 pytestmark = pytest.mark.real
@@ -100,7 +100,7 @@ def test_euroc_rows(table):
 
 def test_notebook_scores_these_files():
     """Notebook 11 names the files and the scoring this test uses (so that the two move together)."""
-    nb = json.loads((project_root() / "notebooks" / "11_real_headsets.ipynb").read_text())
+    nb = json.loads((checkout_root() / "notebooks" / "11_real_headsets.ipynb").read_text())
     src = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
     for s in [QUEST, *(n.split("}", 1)[1] for n in (*QUEST_FILES.values(), QUEST_GT)), "MH_01_easy.txt",
               "V2_01_easy.txt", "stamped_traj_estimate.txt", "vislam_rp", "stamped_groundtruth.txt",

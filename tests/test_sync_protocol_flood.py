@@ -12,7 +12,7 @@ import pytest
 
 from xrlab.netsync import protocol as P
 from xrlab.netsync.protocol import ServerLimits, StreamConfig, SyncClient, SyncServer
-from xrlab.testing import project_root
+from xrlab.config import checkout_root
 
 from _sync_testlib import assert_ntp_within_its_bound
 
@@ -141,7 +141,7 @@ def test_smoke_server_survives_malformed_packets_and_a_flood_from_another_proces
 
 
 def _start_cli(*args):
-    env = dict(os.environ, PYTHONPATH=str(project_root()) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ, PYTHONPATH=str(checkout_root()) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-m", "xrlab", "sync-server", "--port", "0", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()

@@ -38,6 +38,7 @@ __all__ = [
     "REPORTS_ENV",
     "NOTEBOOK_ENV",
     "CACHE_ENV",
+    "REAL_DATA_ENV",
     "checkout_root",
     "data_root",
     "reports_dir",
@@ -54,6 +55,8 @@ REPORTS_ENV = "XRLAB_REPORTS"
 NOTEBOOK_ENV = "XRLAB_NOTEBOOK"
 #: environment variable naming the folder xrlab keeps its caches and derived files in
 CACHE_ENV = "XRLAB_CACHE"
+#: environment variable naming the folder of the real recordings (:func:`real_data_dir`)
+REAL_DATA_ENV = "XRLAB_REAL_DATA"
 
 
 def checkout_root() -> Path | None:
@@ -115,10 +118,15 @@ def cache_dir(work=None) -> Path:
 
 
 def real_data_dir() -> Path | None:
-    """The real recordings (``$XRLAB_REAL_DATA`` or ``../shared/data/real``), or None if absent.
-
-    Re-exported from :func:`xrlab.testing.real_data_dir` so notebooks need one import.
-    """
-    from xrlab.testing import real_data_dir as _real
-
-    return _real()
+    """The real recordings: ``$XRLAB_REAL_DATA``, else ``shared/data/real`` beside the checkout
+    (``<checkout>/../shared/data/real``); None when that folder is absent (or there is no
+    checkout and no variable), so a notebook or a test can say so and skip."""
+    env = os.environ.get(REAL_DATA_ENV)
+    if env:
+        p = Path(env)
+    else:
+        root = checkout_root()
+        if root is None:
+            return None
+        p = root.parent / "shared" / "data" / "real"
+    return p if p.is_dir() else None

@@ -65,7 +65,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xrlab.errors import FormatError
+from xrlab.errors import FormatError, XrlabError
 from xrlab.io.report import LoadReport
 
 __all__ = []
@@ -252,21 +252,57 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
         When inferring ``ncols`` from data lines (no header), only these counts are candidates.
     """
     if on_bad_lines not in BAD_LINE_POLICIES:
-        from xrlab.errors import XrlabError
-
         raise XrlabError(f"on_bad_lines must be one of {BAD_LINE_POLICIES}, got {on_bad_lines!r}")
     L = src if isinstance(src, Lines) else load_lines(src)
-    path = L.path
     lines = L.lines
-    rep = LoadReport(path=path, format=fmt, lines_total=len(lines))
+    rep = LoadReport(path=L.path, format=fmt, lines_total=len(lines))
     rep.notes.extend(L.notes)
     if sep == "auto":
         sep = sniff_sep(lines)
     int_cols = tuple(int_cols)
 
-    # ---------------------------------------------------------------- pass 1: kinds
+    kind, toks_all, header_fields = _classify_lines(lines, sep, header, ncols)
+    rep.blank = int((kind == 1).sum())
+    rep.comment = int((kind == 2).sum())
+    rep.header = int((kind == 3).sum())
+    cand = np.nonzero(kind == 0)[0]
+    ncols, header_fields = _infer_ncols(lines, kind, toks_all, cand, header_fields, ncols, allowed_ncols, rep)
+    good_idx, good_toks, status = _check_field_counts(cand.tolist(), toks_all, ncols, sep, comma_decimal,
+                                                      expect, rep)
+
+    text_cols = tuple(text_cols)
+    if use_cols is None:
+        use_cols = tuple(c for c in range(ncols) if c not in text_cols)
+    use_cols = tuple(use_cols)
+    values, ints, ok, st2 = _to_numbers(good_toks, ncols, int_cols, rep, np.asarray(good_idx, dtype=np.int64),
+                                        use_cols)
+    text = {c: [good_toks[k][c] for k in np.nonzero(ok)[0]] for c in text_cols}
+    good_idx = np.asarray(good_idx, dtype=np.int64)
+    for k, (reason, msg) in st2.items():
+        status[int(good_idx[k])] = (reason, msg)
+    good_idx = good_idx[ok]
+    values = values[ok]
+    ints = {c: v[ok] for c, v in ints.items()}
+
+    last_good = int(good_idx[-1]) if len(good_idx) else -1
+    _classify_tail(status, last_good, kind, toks_all, ncols, L, rep)
+    _raise_on_bad_mid_lines(L.path, lines, status, on_bad_lines, fix_hint)
+    _trailer_policy(L.path, lines, status, len(good_idx), last_good, on_bad_lines, rep)
+    by_reason = {}
+    for i, (r, _) in status.items():
+        by_reason.setdefault(r, []).append(i + 1)
+    for r, ls in sorted(by_reason.items()):
+        rep.refuse(r, sorted(ls))
+    return Table(values, ints, good_idx + 1, header_fields, ncols, rep, L, text, cand + 1)
+
+
+def _classify_lines(lines, sep, header, ncols):
+    """Pass 1: the kind of every line (uint8: 0 data candidate, 1 blank, 2 comment, 3 header),
+    the fields of every data candidate (None for the others) and the header's fields (or None).
+    A header is the first non-numeric line of more than one field (``ncols`` of them when
+    given) before any data, commented with ``#`` or not, unless ``header == "none"``."""
     n_lines = len(lines)
-    kind = bytearray(n_lines)  # 0 data candidate, 1 blank, 2 comment, 3 header
+    kind = bytearray(n_lines)
     toks_all = [None] * n_lines
     header_fields = None
     seen_data = False
@@ -295,14 +331,18 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
             continue
         seen_data = True
         toks_all[i] = toks
-    kind = np.frombuffer(bytes(kind), dtype=np.uint8).copy()
-    rep.blank = int((kind == 1).sum())
-    rep.comment = int((kind == 2).sum())
-    rep.header = int((kind == 3).sum())
-    cand = np.nonzero(kind == 0)[0]
-    # field counts of the first candidate lines, to infer the column count when not given
-    counts = np.array([len(toks_all[i]) for i in cand[:200]]) if ncols is None and len(cand) else None
-    if ncols is None and header_fields is not None and len(cand):
+    return np.frombuffer(bytes(kind), dtype=np.uint8).copy(), toks_all, header_fields
+
+
+def _infer_ncols(lines, kind, toks_all, cand, header_fields, ncols, allowed_ncols, rep):
+    """``(ncols, header_fields)``: the given count, else the header's, else the most common count
+    of the first 200 candidate lines (among ``allowed_ncols`` when given; a tie goes to the
+    earliest). A ``#`` header whose field count is not the data's modal count is demoted to a
+    comment (``kind`` and ``rep`` updated in place)."""
+    if ncols is not None:
+        return ncols, header_fields
+    counts = np.array([len(toks_all[i]) for i in cand[:200]]) if len(cand) else None
+    if header_fields is not None and len(cand):
         vals, cnt = np.unique(counts, return_counts=True)
         modal = int(vals[np.argmax(cnt)])
         hi = int(np.nonzero(kind == 3)[0][0])
@@ -310,29 +350,30 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
             kind[hi] = 2  # a comment that merely looked like column names
             rep.header, rep.comment = 0, rep.comment + 1
             header_fields = None
-    if ncols is None:
-        if header_fields is not None:
-            ncols = len(header_fields)
-        elif len(cand):
-            if allowed_ncols:
-                counts = counts[np.isin(counts, allowed_ncols)]
-            if len(counts):
-                vals, cnt = np.unique(counts, return_counts=True)
-                top = set(vals[cnt == cnt.max()].tolist())
-                ncols = int(next(c for c in counts if c in top))  # most common; a tie goes to the earliest
-            else:
-                ncols = int(allowed_ncols[0])
-        else:
-            ncols = 0
+    if header_fields is not None:
+        return len(header_fields), header_fields
+    if not len(cand):
+        return 0, header_fields
+    if allowed_ncols:
+        counts = counts[np.isin(counts, allowed_ncols)]
+    if not len(counts):
+        return int(allowed_ncols[0]), header_fields
+    vals, cnt = np.unique(counts, return_counts=True)
+    top = set(vals[cnt == cnt.max()].tolist())
+    return int(next(c for c in counts if c in top)), header_fields
 
-    # ---------------------------------------------------------------- pass 2: fields
-    status = {}  # line index -> (reason, message) for refused candidates
+
+def _check_field_counts(cand_list, toks_all, ncols, sep, comma_decimal, expect, rep):
+    """Pass 2: ``(good_idx, good_toks, status)``: the candidate lines with ``ncols`` fields (after
+    the decimal-comma repairs, counted in ``rep``) and ``status`` (line index -> (reason,
+    message)) for the ``wrong_field_count`` ones."""
+    status = {}
+    if not (sep == ";" and comma_decimal) and all(len(toks_all[i]) == ncols for i in cand_list):
+        return cand_list, [toks_all[i] for i in cand_list], status  # the common case: nothing to check
     good_idx = []
     good_toks = []
     n_comma = []
-    cand_list = cand.tolist()
-    simple = not (sep == ";" and comma_decimal) and all(len(toks_all[i]) == ncols for i in cand_list)
-    for i in ([] if simple else cand_list):
+    for i in cand_list:
         toks = toks_all[i]
         n = len(toks)
         if sep == ";" and comma_decimal and any("," in x for x in toks):
@@ -350,57 +391,40 @@ def parse_table(src, fmt, *, ncols=None, sep="auto", int_cols=(), header="auto",
                 continue
         good_idx.append(i)
         good_toks.append(toks)
-    if simple:
-        good_idx = cand_list
-        good_toks = [toks_all[i] for i in cand_list]
     if n_comma:
         rep.repair("comma_decimal", np.asarray(n_comma) + 1)
         rep.notes.append("decimal commas read as points (culture-dependent writer)")
+    return good_idx, good_toks, status
 
-    text_cols = tuple(text_cols)
-    if use_cols is None:
-        use_cols = tuple(c for c in range(ncols) if c not in text_cols)
-    use_cols = tuple(use_cols)
-    values, ints, ok, st2 = _to_numbers(good_toks, ncols, int_cols, rep, np.asarray(good_idx, dtype=np.int64),
-                                        use_cols)
-    text = {c: [good_toks[k][c] for k in np.nonzero(ok)[0]] for c in text_cols}
-    good_idx = np.asarray(good_idx, dtype=np.int64)
-    for k, (reason, msg) in st2.items():
-        status[int(good_idx[k])] = (reason, msg)
-    good_idx = good_idx[ok]
-    values = values[ok]
-    ints = {c: v[ok] for c, v in ints.items()}
 
-    # ---------------------------------------------------------------- tail policy
-    last_good = int(good_idx[-1]) if len(good_idx) else -1
+def _classify_tail(status, last_good, kind, toks_all, ncols, L, rep):
+    """Re-file the refused lines after the last good one (in ``status``, in place): all NaN stays
+    ``nan``; one cut-looking last line is ``truncated_last_line``; anything else there is
+    ``junk_after_data`` (judged by :func:`_trailer_policy`)."""
     tail = sorted(i for i in status if i > last_good)
-    if tail:
-        tail_reasons = {status[i][0] for i in tail}
-        if tail_reasons == {"nan"}:
-            pass
-        elif len(tail) == 1 and tail[0] == _last_nonblank(kind) \
-                and _looks_truncated(toks_all[tail[0]], ncols, status[tail[0]]):
-            i = tail[0]
-            status[i] = ("truncated_last_line", status[i][1])
-            if not L.ends_with_newline:
-                rep.notes.append("the last line has no newline: the writer was stopped mid-line")
-        else:
-            for i in tail:
-                status[i] = ("junk_after_data", status[i][1])
-    # mid-file malformed lines
+    if not tail:
+        return
+    if {status[i][0] for i in tail} == {"nan"}:
+        return
+    if len(tail) == 1 and tail[0] == _last_nonblank(kind) \
+            and _looks_truncated(toks_all[tail[0]], ncols, status[tail[0]]):
+        i = tail[0]
+        status[i] = ("truncated_last_line", status[i][1])
+        if not L.ends_with_newline:
+            rep.notes.append("the last line has no newline: the writer was stopped mid-line")
+        return
+    for i in tail:
+        status[i] = ("junk_after_data", status[i][1])
+
+
+def _raise_on_bad_mid_lines(path, lines, status, on_bad_lines, fix_hint):
+    """Under ``on_bad_lines="raise"``, a FormatError at the first malformed line before the tail."""
     bad_mid = sorted(i for i, (r, _) in status.items() if r in ("wrong_field_count", "unparseable_number"))
     if bad_mid and on_bad_lines == "raise":
         i = bad_mid[0]
         others = f" ({len(bad_mid)} such lines)" if len(bad_mid) > 1 else ""
         hint = fix_hint or "fix the line, or pass on_bad_lines='skip' to drop and count malformed lines"
         raise FormatError(path, i + 1, f"{status[i][1]}{others}: {_clip(lines[i])!r}; {hint}")
-    _trailer_policy(path, lines, status, len(good_idx), last_good, on_bad_lines, rep)
-    by_reason = {}
-    for i, (r, _) in status.items():
-        by_reason.setdefault(r, []).append(i + 1)
-    for r, ls in sorted(by_reason.items()):
-        rep.refuse(r, sorted(ls))
-    return Table(values, ints, good_idx + 1, header_fields, ncols, rep, L, text, cand + 1)
 
 
 def _trailer_policy(path, lines, status, n_data, last_good, on_bad_lines, rep):

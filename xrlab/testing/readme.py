@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 
-from xrlab.testing import project_root
+from xrlab.config import checkout_root
 
 __all__ = ["readme_text", "tables", "table_rows", "row_with", "numbers", "printed_tolerance", "assert_printed"]
 
@@ -18,7 +18,7 @@ _NUMBER = re.compile(r"[+\-\u2212]?\d(?:[\d,]*\d)?(?:\.\d+)?")  # "16,869" but n
 
 def readme_text() -> str:
     """The checkout's README.md."""
-    return (project_root() / "README.md").read_text(encoding="utf-8")
+    return (checkout_root() / "README.md").read_text(encoding="utf-8")
 
 
 def tables(text: str) -> list[list[dict]]:
