@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from xrlab import io
 from xrlab.errors import AssociationError, FormatError
-from xrlab.io._text import TRAILER_MAX_LINES, max_trailer_lines, parse_number
+from xrlab.io._text import (TRAILER_MAX_LINES, max_trailer_lines, nanoseconds_from_seconds, parse_number,
+                            seconds_from_int)
 from xrlab.core.metrics import ape
 from xrlab.core.associate import associate_by_index
 
@@ -216,3 +217,13 @@ def test_kitti_frame_counts_and_mixed_pairs(tmp_path):
     tum = io.read(a, "kitti").replace(meta={})  # a side without frame numbers
     with pytest.raises(AssociationError, match="would shift every later pair"):
         associate_by_index(tum, kb)
+
+
+def test_nanoseconds_from_seconds_inverts_seconds_from_int_to_the_nanosecond():
+    ns = np.array([0, 1, 999_999_999, 1_700_000_000_123_456_789, -1_500_000_000], dtype=np.int64)
+    t = seconds_from_int(ns, 10 ** 9)
+    back = nanoseconds_from_seconds(t)
+    assert back.dtype == np.int64
+    # float64 seconds near 1.7e9 hold ~0.24 us; small times come back exactly
+    np.testing.assert_array_equal(back[[0, 1, 2, 4]], ns[[0, 1, 2, 4]])
+    assert abs(int(back[3]) - int(ns[3])) <= 256

@@ -604,3 +604,11 @@ def seconds_from_int(ns, per_second):
     whole = ns // per_second
     frac = ns - whole * per_second
     return whole.astype(np.float64) + frac.astype(np.float64) / per_second
+
+
+def nanoseconds_from_seconds(t):
+    """float64 seconds to exact int64 nanoseconds: the whole second, plus its fraction rounded to
+    1 ns (the inverse of ``seconds_from_int(ns, 10**9)`` to 1 ns; EuRoC files and bag stamps)."""
+    t = np.asarray(t, dtype=np.float64)
+    sec = np.floor(t)
+    return sec.astype(np.int64) * 10 ** 9 + np.round((t - sec) * 1e9).astype(np.int64)

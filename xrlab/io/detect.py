@@ -26,6 +26,7 @@ _HOW_TO_NAME = ("name the format: read(path, format=...) in Python, --ref-format
 
 from xrlab.errors import FormatError, XrlabError
 from xrlab.io._text import is_blank, is_number, load_lines, parse_number, sniff_sep, split_fields
+from xrlab.io.named_csv import match_columns
 
 __all__ = ["detect_format", "FORMATS", "TRAJECTORY_FORMATS"]
 
@@ -120,8 +121,6 @@ def _by_header(p, header, sep, sep_name, data):
             return "euroc-imu", "'#timestamp' header with w_RS_S / a_RS_S columns -> euroc-imu"
         if len(low) == 4 and "p_rs_r_x" in joined:
             return "euroc-leica", "'#timestamp' header with 4 columns p_RS_R_x.. -> euroc-leica (positions only)"
-    from xrlab.io.named_csv import match_columns
-
     try:
         match_columns(toks)
     except XrlabError as e:

@@ -23,7 +23,7 @@ import numpy as np
 
 from xrlab.errors import FormatError
 from xrlab.io._common import make_imu, make_trajectory
-from xrlab.io._text import parse_table, seconds_from_int
+from xrlab.io._text import nanoseconds_from_seconds, parse_table, seconds_from_int
 from xrlab.io._write import fmt_repr, write_lines
 
 __all__ = ["read_euroc_gt", "read_euroc_imu", "read_euroc_leica", "write_euroc_gt", "write_euroc_imu",
@@ -106,10 +106,7 @@ def read_euroc_leica(path, *, name=None, frame="unknown", on_bad_lines="raise"):
 
 
 def _ns_text(t):
-    t = np.asarray(t, dtype=np.float64)
-    sec = np.floor(t)
-    ns = sec.astype(np.int64) * _NS + np.round((t - sec) * 1e9).astype(np.int64)
-    return [str(x) for x in ns.tolist()]
+    return [str(x) for x in nanoseconds_from_seconds(t).tolist()]
 
 
 def write_euroc_gt(path, traj):

@@ -14,12 +14,16 @@ stamp is refused as ``no_stamp``.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 
+from xrlab.core.rotations import quat_from_matrix
+from xrlab.core.trajectory import Trajectory
 from xrlab.errors import FormatError, XrlabError
 from xrlab.io._common import make_trajectory
+from xrlab.io._text import nanoseconds_from_seconds
 from xrlab.io.report import LoadReport
 
 __all__ = ["read_bag", "read_bag_tf", "write_bag", "bag_topics", "POSE_TYPES", "TF_TYPE"]
@@ -223,9 +227,6 @@ def read_bag_tf(path, *, parent_frame, child_frame, topic="/tf", static_topic="/
         Seconds, metres, xyzw; a "line" of the report is a pose of the output (a chain time) or
         a refused duplicate transform.
     """
-    from xrlab.core.rotations import quat_from_matrix
-    from xrlab.core.trajectory import Trajectory
-
     if stamp not in ("header", "bag"):
         raise XrlabError(f"stamp must be 'header' or 'bag', got {stamp!r}")
     if not parent_frame or not child_frame:
@@ -331,11 +332,7 @@ def write_bag(path, traj, *, topic=None, frame_id="map"):
     Header stamp and bag time are the timestamp in integer nanoseconds (as EuRoC files), so
     times round-trip to 1 ns; positions and quaternions are float64, exact.
     """
-    import re
-
     from rosbags.typesys import Stores, get_typestore
-
-    from xrlab.io.euroc import _ns_text
 
     p = Path(path)
     if p.exists():
@@ -349,7 +346,7 @@ def write_bag(path, traj, *, topic=None, frame_id="map"):
     Pose, Point, Quat = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
     PoseStamped = T["geometry_msgs/msg/PoseStamped"]
     mtype = "geometry_msgs/msg/PoseStamped"
-    ns = [int(x) for x in _ns_text(traj.timestamps)]
+    ns = nanoseconds_from_seconds(traj.timestamps).tolist()
     p.parent.mkdir(parents=True, exist_ok=True)
     if ros1:
         from rosbags.rosbag1 import Writer
