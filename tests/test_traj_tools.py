@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 from xrlab import io
 from xrlab.plots import trajectory as trajplots  # noqa: E402
 from xrlab.cli import main  # noqa: E402
-from xrlab.cli.traj_cmd import facts  # noqa: E402
+from xrlab.core.facts import trajectory_facts  # noqa: E402
 from xrlab.errors import FormatError  # noqa: E402
 from xrlab.core.trajectory import Trajectory  # noqa: E402
 
@@ -44,11 +44,11 @@ def _traj(n=300, name="demo", t0=1700000000.0, rate=50.0, seed=0):
 def test_facts_and_gap_rule():
     tr = _traj(100, rate=10.0)
     keep = np.r_[0:40, 45:100]  # five poses missing: one 0.6 s step, 6 x the median 0.1 s
-    f = facts(tr[keep])
+    f = trajectory_facts(tr[keep])
     assert list(f) == FACT_KEYS
     assert f["n"] == 95 and f["duration_s"] == pytest.approx(9.9)
     assert f["gaps"] == [[tr.timestamps[39], tr.timestamps[45]]]
-    assert facts(tr[keep], gap_factor=7)["gaps"] == []
+    assert trajectory_facts(tr[keep], gap_factor=7)["gaps"] == []
     assert f["rate_hz"] == pytest.approx(94 / 9.9)
     assert f["path_length_m"] == pytest.approx(np.linalg.norm(np.diff(tr[keep].positions, axis=0), axis=1).sum())
 

@@ -1,7 +1,8 @@
 """The ``xrlab`` command line: one sub-command per module in this package.
 
-Each sub-command module defines ``register(subparsers)``, which adds its parser and sets
-``func`` (a callable taking the parsed ``args`` and returning an exit code). Options are
+Each sub-command module defines an ``add_<command>_parser(subparsers)`` (listed in
+:data:`SUBCOMMAND_MODULES`), which adds its parser and sets ``func`` (its ``run_<command>``, a
+callable taking the parsed ``args`` and returning an exit code). Options are
 validated by their argparse ``type=`` (:mod:`xrlab.cli._args`): a bad value is reported by argparse
 (``xrlab CMD: error: argument --opt: ...``, exit 2). Bad input found later raises an
 :class:`~xrlab.errors.XrlabError`; this dispatcher prints its message and exits with 2. As a last
@@ -16,32 +17,32 @@ import importlib
 import importlib.util
 import sys
 
+from xrlab import __version__
 from xrlab.errors import XrlabError
 
-#: sub-command modules, in help order (a module not yet present is simply not offered)
+#: sub-command modules and the function of each that adds its parser(s), in help order (a module
+#: not yet present is simply not offered)
 SUBCOMMAND_MODULES = [
-    "metrics_cmd",      # xrlab ape, xrlab rpe
-    "drift_cmd",        # xrlab drift
-    "calibrate_cmd",    # xrlab calibrate
-    "sync_cmd",         # xrlab sync-server
-    "simulate_cmd",     # xrlab simulate
-    "study_cmd",        # xrlab study
-    "reproduce_cmd",    # xrlab reproduce
-    "traj_cmd",         # xrlab traj
-    "res_cmd",          # xrlab res
+    ("metrics_cmd", "add_metrics_parsers"),      # xrlab ape, xrlab rpe
+    ("drift_cmd", "add_drift_parser"),           # xrlab drift
+    ("calibrate_cmd", "add_calibrate_parser"),   # xrlab calibrate
+    ("sync_cmd", "add_sync_parsers"),            # xrlab sync-server, xrlab sync-client
+    ("simulate_cmd", "add_simulate_parser"),     # xrlab simulate
+    ("study_cmd", "add_study_parser"),           # xrlab study
+    ("reproduce_cmd", "add_reproduce_parser"),   # xrlab reproduce
+    ("traj_cmd", "add_traj_parser"),             # xrlab traj
+    ("res_cmd", "add_res_parser"),               # xrlab res
 ]
 
 
 def build_parser():
     parser = argparse.ArgumentParser(prog="xrlab", description=__doc__.splitlines()[0])
-    from xrlab import __version__
-
     parser.add_argument("--version", action="version", version=f"xrlab {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in SUBCOMMAND_MODULES:
+    for name, add_parser in SUBCOMMAND_MODULES:
         if importlib.util.find_spec(f"{__name__}.{name}") is None:
             continue
-        importlib.import_module(f"{__name__}.{name}").register(sub)
+        getattr(importlib.import_module(f"{__name__}.{name}"), add_parser)(sub)
     return parser
 
 

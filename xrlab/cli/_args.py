@@ -13,16 +13,19 @@ needed (or the reverse), or one this process may not read gives one message nami
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import tempfile
 
 from xrlab.core import checks
+from xrlab.core.drift import KITTI_LENGTHS_M, ROOM_LENGTHS_M
 from xrlab.errors import ArgumentError
 from xrlab.io._text import INT_RE, NUMBER_RE
 
 __all__ = [
     "finite_float", "nonneg_float", "positive_float", "positive_int", "nonneg_int", "port",
     "host_port", "comma_choices", "existing_path", "existing_file", "existing_dir", "output_dir", "dir_or_new",
-    "parse_number",
+    "segment_lengths",
 ]
 
 # the files' number grammar (strtod decimals in ASCII digits: no underscores, no inf/nan words,
@@ -31,7 +34,7 @@ _NUMBER = NUMBER_RE
 _INT = INT_RE
 
 
-def parse_number(text, *, integer=False):
+def _decimal(text, *, integer=False):
     """``text`` as a float (or int); argparse.ArgumentTypeError when it is not a decimal number."""
     s = str(text).strip()
     if not (_INT if integer else _NUMBER).fullmatch(s):
@@ -51,7 +54,7 @@ def _checked(fn, text, **kw):
 def _typed(name, parse, **kw):
     def f(text):
         return _checked(checks.integer if parse == "int" else checks.number,
-                        parse_number(text, integer=parse == "int"), **kw)
+                        _decimal(text, integer=parse == "int"), **kw)
 
     f.__name__ = name  # argparse names the type in some messages
     return f
@@ -74,6 +77,29 @@ def host_port(text):
         return host or "127.0.0.1", port(p)
     except argparse.ArgumentTypeError as exc:
         raise argparse.ArgumentTypeError(f"port {exc}") from None
+
+
+def segment_lengths(text):
+    """``--lengths``: ``(lengths, labels)``, positive finite metres, no repeats; ``room``
+    (:data:`~xrlab.core.drift.ROOM_LENGTHS_M`) or ``kitti`` (:data:`~xrlab.core.drift.KITTI_LENGTHS_M`)
+    or ``L1,L2,...``. The labels are the user's own spelling (the JSON keys)."""
+    word = str(text).strip().lower()
+    if word in ("room", "kitti"):
+        vals = ROOM_LENGTHS_M if word == "room" else KITTI_LENGTHS_M
+        return vals, [f"{v:g}" for v in vals]
+    labels = [s.strip() for s in str(text).split(",")]
+    vals = []
+    for s in labels:
+        try:
+            v = _decimal(s)  # the CLI's number grammar: no 0_5, no other scripts' digits
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"{text!r}: {s!r} is not a number (metres, e.g. --lengths 0.5,1,2)") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{text!r}: {s!r} must be a positive, finite length in metres")
+        vals.append(v)
+    if len(set(vals)) != len(vals):
+        raise argparse.ArgumentTypeError(f"{text!r}: a length is given twice")
+    return tuple(vals), labels
 
 
 def comma_choices(choices):
@@ -161,8 +187,6 @@ def dir_or_new(text):
 
 def _not_writable(folder):
     """True when creating a file in ``folder`` fails (os.access says yes to root on a read-only mount)."""
-    import tempfile
-
     try:
         with tempfile.TemporaryFile(dir=folder):
             pass

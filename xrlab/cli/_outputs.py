@@ -18,8 +18,9 @@ import math
 import sys
 
 from xrlab.errors import XrlabError
+from xrlab.io.evo_results import save_results
 
-__all__ = ["add_output_options", "save_outputs", "plot_bounds", "suffix_path"]
+__all__ = ["add_output_options", "save_outputs", "plot_to_png", "plot_bounds", "suffix_path"]
 
 
 def plot_bounds(text):
@@ -85,20 +86,22 @@ def save_outputs(args, result, *, ref=None, est=None, alignment=None, title=None
     if alignment is None:
         alignment = getattr(args, "alignment", None)
     if zip_path:
-        from xrlab.io.evo_results import save_results
-
         _say(f"results: {save_results(zip_path, result, ref=ref, est=est, alignment=alignment, title=title)}")
     if png:
-        import matplotlib
+        _say(f"plot: {plot_to_png('error_figure', png, ref, est, result, bounds=bounds, title=title)}")
 
-        matplotlib.use("Agg", force=True)
-        import matplotlib.pyplot as plt
 
-        from xrlab.plots import savefig
-        from xrlab.plots.trajectory import error_figure
+def plot_to_png(figure, path, *args, **kwargs):
+    """Draw ``xrlab.plots.trajectory.<figure>(*args, **kwargs)`` (e.g. ``"error_figure"``) with
+    matplotlib's non-interactive Agg backend, write it as PNG to ``path`` and close it; returns
+    the path written (:func:`xrlab.plots.savefig`)."""
+    import matplotlib  # local import: matplotlib, seaborn and pandas only when a plot is asked for
 
-        fig = error_figure(ref, est, result, bounds=bounds, title=title)
-        try:
-            _say(f"plot: {savefig(fig, png)}")
-        finally:
-            plt.close(fig)
+    matplotlib.use("Agg", force=True)  # before xrlab.plots imports pyplot: no display needed
+    from xrlab.plots import savefig, trajectory  # local import: as above (xrlab.plots imports pyplot)
+
+    fig = getattr(trajectory, figure)(*args, **kwargs)
+    try:
+        return savefig(fig, path)
+    finally:
+        matplotlib.pyplot.close(fig)  # pyplot keeps every figure it made until closed

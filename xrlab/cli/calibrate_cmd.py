@@ -13,6 +13,7 @@ import sys
 import numpy as np
 
 from xrlab.core.frames import FRAMES, UNKNOWN, describe_conversion, handedness
+from xrlab.io import read
 from xrlab.io.detect import TRAJECTORY_FORMATS
 from xrlab.cli._args import existing_path, finite_float
 
@@ -47,9 +48,8 @@ def right_handed_pair(ref, other, labels, option, notes, *, dev_frame):
     return to_right_handed(ref, labels[0], notes), to_right_handed(other, labels[1], notes)
 
 
-def run(args):
-    from xrlab.core.calib import calibrate
-    from xrlab.io import read
+def run_calibrate(args):
+    from xrlab.core.calib import calibrate  # local import: scipy.optimize and tqdm only for this command
 
     offset = args.time_offset
     ref = read(args.ref, format=args.ref_format)
@@ -84,7 +84,7 @@ def run(args):
     return 0
 
 
-def register(subparsers):
+def add_calibrate_parser(subparsers):
     p = subparsers.add_parser(
         "calibrate",
         help="extrinsic calibration: device frame in the reference body frame (+ world, clock offset)",
@@ -105,5 +105,5 @@ def register(subparsers):
                    help="'estimate' (from the data, then refined), or a known offset in seconds with "
                         "t_reference = t_device + offset (default: 0, clocks already synchronised)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_calibrate)
     return p

@@ -19,23 +19,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
-
+from xrlab.core.drift import segment_drift, subtrajectory_drift
 from xrlab.errors import XrlabError
-from xrlab.cli._args import parse_number
+from xrlab.cli._args import positive_int, segment_lengths
 from xrlab.cli._outputs import add_output_options, save_outputs
 from xrlab.cli.metrics_cmd import _inputs, _prepare, _say
 
 METHODS = ("kitti", "rpg")
 
 
-def register(subparsers):
+def add_drift_parser(subparsers):
     p = subparsers.add_parser("drift", help="drift over path segments (KITTI t_err %% and r_err deg/m)",
                               description="Drift over path length: KITTI's segment measure or rpg's "
                                           "sub-trajectory variant.")
     _inputs(p)
-    p.add_argument("--lengths", default=None, metavar="L1,L2,...",
+    p.add_argument("--lengths", type=segment_lengths, default=None, metavar="L1,L2,...",
                    help="segment lengths in metres, comma separated; 'room' = 0.5,1,2,3,5 (the default for "
                         "--method kitti), 'kitti' = 100,200,...,800; --method rpg defaults to 10-50%% of the path")
     p.add_argument("--step-frames", default=None, metavar="N",
@@ -51,43 +50,15 @@ def register(subparsers):
     p.set_defaults(func=run_drift)
 
 
-def _parse_lengths(text):
-    """``(lengths, labels)`` from ``--lengths``; labels are the user's own spelling."""
-    from xrlab.core.drift import KITTI_LENGTHS_M, ROOM_LENGTHS_M
-
-    word = text.strip().lower()
-    if word in ("room", "kitti"):
-        vals = ROOM_LENGTHS_M if word == "room" else KITTI_LENGTHS_M
-        return vals, [f"{v:g}" for v in vals]
-    labels = [s.strip() for s in text.split(",")]
-    vals = []
-    for s in labels:
-        try:
-            v = parse_number(s)  # the CLI's number grammar: no 0_5, no other scripts' digits
-        except argparse.ArgumentTypeError:
-            raise XrlabError(f"--lengths {text!r}: {s!r} is not a number (metres, e.g. --lengths 0.5,1,2)") from None
-        if not (math.isfinite(v) and v > 0):
-            raise XrlabError(f"--lengths {text!r}: {s!r} must be a positive, finite length in metres")
-        vals.append(v)
-    if len(set(vals)) != len(vals):
-        raise XrlabError(f"--lengths {text!r}: a length is given twice")
-    return tuple(vals), labels
-
-
 def _parse_step(text):
     try:
-        n = parse_number(text, integer=True)
+        return positive_int(text)
     except argparse.ArgumentTypeError:
-        n = None
-    if n is None or n < 1:
-        raise XrlabError(f"--step-frames {text!r}: must be a positive integer (KITTI: 10)")
-    return n
+        raise XrlabError(f"--step-frames {text!r}: must be a positive integer (KITTI: 10)") from None
 
 
 def _compute(args):
     """Validate the options, read and associate, and compute; returns (result, labels)."""
-    from xrlab.core.drift import segment_drift, subtrajectory_drift
-
     explicit = args.lengths is not None
     if args.plot_bounds is not None and args.save_plot is None:  # before any work, as ape/rpe
         raise XrlabError("--plot-bounds sets the colour scale of --save-plot; give --save-plot FILE.png too")
@@ -96,7 +67,7 @@ def _compute(args):
             raise XrlabError("--step-frames applies to --method kitti only (rpg starts at every pose)")
         if args.float32:
             raise XrlabError("--float32 applies to --method kitti only")
-    lengths, labels = _parse_lengths("room" if args.lengths is None else args.lengths)
+    lengths, labels = segment_lengths("room") if args.lengths is None else args.lengths
     step = 10 if args.step_frames is None else _parse_step(args.step_frames)
     r, e = _prepare(args)
     if args.method == "rpg":

@@ -29,11 +29,16 @@ import json
 import os
 import sys
 
+from xrlab import io
 from xrlab.errors import AlignmentError, ArgumentError, XrlabError
+from xrlab.core.align import REFUSED_VERDICTS, align, check_mirror, mirror_message
+from xrlab.core.associate import associate_by_index, associate_with_report
 from xrlab.core.frames import FRAMES, UNKNOWN
+from xrlab.core.metrics import ape, rpe
 from xrlab.io.detect import TRAJECTORY_FORMATS
 from xrlab.core.trajectory import FILE_ORDER_KEY
 from xrlab.cli._args import existing_path, finite_float, nonneg_float, positive_float
+from xrlab.cli.calibrate_cmd import right_handed_pair
 from xrlab.cli._outputs import add_output_options, save_outputs
 
 #: trajectory formats the two commands do not offer
@@ -89,7 +94,7 @@ def _inputs(p):
                         "mirror, or positions and orientations of opposite handedness, is refused, also without --align")
 
 
-def register(subparsers):
+def add_metrics_parsers(subparsers):
     pa = subparsers.add_parser("ape", help="absolute pose error of EST against REF",
                                description="Absolute pose error (evo_ape semantics).")
     _common(pa)
@@ -117,8 +122,6 @@ def _say(msg):
 
 
 def _read(path, fmt, label, args):
-    from xrlab import io
-
     if not os.path.exists(path):
         raise XrlabError(f"{label} file not found: {path}")
     reason = f"format={fmt!r} given"
@@ -137,9 +140,6 @@ def _read(path, fmt, label, args):
 
 def _prepare(args):
     """Read, associate and align; returns (ref_matched, est_aligned)."""
-    from xrlab.core.align import align
-    from xrlab.core.associate import associate_by_index, associate_with_report
-
     ref = _read(args.ref, args.ref_format, "reference", args)  # readers always name it (file stem, bag topic)
     est = _read(args.est, args.est_format, "estimate", args)
     ref, est = _conventions(ref, est, args)
@@ -157,8 +157,6 @@ def _prepare(args):
         _say(f"alignment: {args.align} from {res.n_used} poses, scale {res.scale:.9g}, "
              f"fit rmse {res.rmse:.6g} m")
     elif check:  # unaligned, a mirrored estimate would still be scored: refuse it as align does
-        from xrlab.core.align import REFUSED_VERDICTS, check_mirror, mirror_message
-
         mc = check_mirror(e, r)
         if mc.verdict in REFUSED_VERDICTS:
             raise AlignmentError(mirror_message(e, r, mc))
@@ -168,8 +166,6 @@ def _prepare(args):
 def _conventions(ref, est, args):
     """--est-frame, then left-handed trajectories converted to the right-handed arkit convention
     (a reflection changes no distance, so the metrics are those of the pair in one convention)."""
-    from xrlab.cli.calibrate_cmd import right_handed_pair
-
     notes = []
     ref, est = right_handed_pair(ref, est.replace(frame=args.est_frame) if args.est_frame else est,
                                  ("reference", "estimate"), "--est-frame", notes, dev_frame=est.frame)
@@ -187,8 +183,6 @@ def _emit(result, args):
 
 
 def run_ape(args):
-    from xrlab.core.metrics import ape
-
     r, e = _prepare(args)
     res = ape(r, e, args.relation)
     save_outputs(args, res, ref=r, est=e)
@@ -196,8 +190,6 @@ def run_ape(args):
 
 
 def run_rpe(args):
-    from xrlab.core.metrics import rpe
-
     delta = args.delta
     if args.delta_unit == "f":  # checked before reading the files
         if delta != int(delta):

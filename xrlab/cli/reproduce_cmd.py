@@ -13,11 +13,14 @@ never into the dataset.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import time
 from pathlib import Path
 
 from xrlab import config
+from xrlab.analysis.cache import work_dir
 from xrlab.errors import XrlabError
 from xrlab.cli._args import dir_or_new, existing_dir, nonneg_int, output_dir, positive_float
 
@@ -40,7 +43,7 @@ def has_dataset(root) -> bool:
 def generate(root, seed=None):
     """Generate the default simulated dataset into ``root`` (imports the simulator lazily)."""
     try:
-        from xrlab.sim import generate_dataset
+        from xrlab.sim import generate_dataset  # local import: the simulator (cv2, pandas) only to generate
     except ImportError as exc:
         raise XrlabError(f"cannot generate the default dataset: xrlab.sim is not available ({exc}); "
                          f"put a dataset in {root} or pass --data DIR / --skip-generate") from None
@@ -48,7 +51,7 @@ def generate(root, seed=None):
     root.mkdir(parents=True, exist_ok=True)
     kwargs = {} if seed is None else {"seed": int(seed)}
     generate_dataset(root, **kwargs)
-    from xrlab.sim.generate import mark_complete
+    from xrlab.sim.generate import mark_complete  # local import: as above
 
     mark_complete(root)
     return root
@@ -58,12 +61,10 @@ def stale_generated_seed(root):
     """The seed of a dataset this command generated with another version of the simulator
     (its marker holds another fingerprint), else None. Datasets it did not generate (no
     marker: the authors' data, your own) are never touched."""
-    import json
-
     if not (Path(root) / COMPLETE_MARKER).exists():
         return None
     try:
-        from xrlab.sim.generate import MANIFEST, marked_current
+        from xrlab.sim.generate import MANIFEST, marked_current  # local import: as in generate
     except ImportError:
         return None
     if marked_current(root):
@@ -76,11 +77,8 @@ def stale_generated_seed(root):
         return 0
 
 
-def run(args):
-    import os
-
-    from xrlab.analysis.cache import work_dir
-    from xrlab.report.notebooks import run_notebooks
+def run_reproduce(args):
+    from xrlab.report.notebooks import run_notebooks  # local import: nbclient, matplotlib, pandas only here
 
     if args.work is not None:
         # the notebook kernels inherit the environment: their caches and derived files go there
@@ -116,7 +114,7 @@ def run(args):
 
 def _print_ledger(out):
     """One line: the claims ledger's verdict counts (and how many are by construction)."""
-    from xrlab.report.claims import LEDGER_FILE, read_ledger
+    from xrlab.report.claims import LEDGER_FILE, read_ledger  # local import: as in run_reproduce
 
     path = Path(out) / LEDGER_FILE
     if not path.is_file():
@@ -128,7 +126,7 @@ def _print_ledger(out):
           + f"; {built} by construction)")
 
 
-def register(subparsers):
+def add_reproduce_parser(subparsers):
     p = subparsers.add_parser(
         "reproduce", help="run the numbered notebooks and write reports/ (HTML + summary.md)",
         description=__doc__.splitlines()[0])
@@ -142,5 +140,5 @@ def register(subparsers):
     p.add_argument("--work", metavar="DIR", default=None,
                    help="folder for caches and derived files (default $XRLAB_CACHE, else $XDG_CACHE_HOME/xrlab, "
                         "else ~/.cache/xrlab); the dataset is only written when this command generates it")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_reproduce)
     return p

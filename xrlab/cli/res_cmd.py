@@ -21,14 +21,15 @@ import os
 import sys
 
 from xrlab.errors import XrlabError
-from xrlab.cli._outputs import plot_bounds, suffix_path
+from xrlab.cli._outputs import plot_bounds, plot_to_png, suffix_path
+from xrlab.io.evo_results import load_results
 
-__all__ = ["register", "tidy_rows"]
+__all__ = ["add_res_parser", "run_res", "tidy_rows"]
 
 STATS = ("n", "rmse", "mean", "median", "std", "min", "max", "sse")
 
 
-def register(subparsers):
+def add_res_parser(subparsers):
     p = subparsers.add_parser("res", help="compare saved result zips (evo's format) in a table and a plot",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("files", metavar="FILE.zip", nargs="+", help="result files (xrlab --save-results or evo's)")
@@ -39,7 +40,7 @@ def register(subparsers):
     p.add_argument("--plot", choices=("box", "violin"), default="box", help="kind of --save-plot (default: box)")
     p.add_argument("--plot-bounds", metavar="MIN,MAX", type=plot_bounds, default=None,
                    help="fixed error axis of --save-plot, in the runs' unit, so figures compare")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_res)
 
 
 def _unit(label):
@@ -80,9 +81,7 @@ def _say(msg):
     print(msg, file=sys.stderr)
 
 
-def run(args):
-    from xrlab.io.evo_results import load_results
-
+def run_res(args):
     if args.plot_bounds is not None and not args.save_plot:
         raise XrlabError("--plot-bounds sets the axis of --save-plot; give --save-plot FILE.png too")
     results = [load_results(f, trajectories=False) for f in args.files]
@@ -94,21 +93,13 @@ def run(args):
     if args.json:
         print(json.dumps(rows))
     else:
-        import pandas as pd
+        import pandas as pd  # local import: pandas only for the printed table, not for --json
 
         df = pd.DataFrame(rows)
         for t in sorted(titles):
             _say(f"title: {t}")
         print(df[["run", "statistic", "value", "unit"]].to_string(index=False, float_format=lambda v: f"{v:.6g}"))
     if args.save_plot:
-        import matplotlib
-
-        matplotlib.use("Agg", force=True)
-        import matplotlib.pyplot as plt
-
-        from xrlab.plots import savefig
-        from xrlab.plots.trajectory import results_figure
-
         units = {r.label for r in results}
         if len(units) > 1:
             raise XrlabError(f"--save-plot: the runs measure different things ({', '.join(sorted(units))}); "
@@ -117,10 +108,8 @@ def run(args):
         if missing:
             raise XrlabError(f"--save-plot: no error_array in {', '.join(missing)}")
         title = next(iter(titles)).replace("\n", " ") if len(titles) == 1 else None
-        fig = results_figure([(lab, r.errors) for lab, r in zip(labels, results)], kind=args.plot,
-                             bounds=args.plot_bounds, ylabel=results[0].label or "error", title=title)
-        try:
-            _say(f"plot: {savefig(fig, args.save_plot)}")
-        finally:
-            plt.close(fig)
+        runs = [(lab, r.errors) for lab, r in zip(labels, results)]
+        png = plot_to_png("results_figure", args.save_plot, runs, kind=args.plot, bounds=args.plot_bounds,
+                          ylabel=results[0].label or "error", title=title)
+        _say(f"plot: {png}")
     return 0

@@ -17,7 +17,7 @@ from xrlab.cli._args import nonneg_int, output_dir, positive_float, positive_int
 def _scenario(text):
     """argparse type of --scenario: a name xrlab.sim.specs.parse_scenario takes (checked before the
     output folder is created)."""
-    from xrlab.sim.specs import parse_scenario
+    from xrlab.sim.specs import parse_scenario  # local import: the simulator (cv2, pandas) only for this command
 
     try:
         parse_scenario(text)
@@ -26,8 +26,8 @@ def _scenario(text):
     return text
 
 
-def run(args):
-    from xrlab.sim import REDUCED, generate_dataset
+def run_simulate(args):
+    from xrlab.sim import REDUCED, generate_dataset  # local import: as in _scenario
 
     kw = dict(REDUCED) if args.reduced else {}
     if args.duration is not None:
@@ -48,13 +48,13 @@ def run(args):
         raise XrlabError(str(exc)) from None
     print(f"wrote {out}")
     if args.compare:
-        from xrlab.sim.fit import print_comparison
+        from xrlab.sim.fit import print_comparison  # local import: as in _scenario
 
         print_comparison(out, progress=not args.quiet)
     return 0
 
 
-def register(subparsers):
+def add_simulate_parser(subparsers):
     p = subparsers.add_parser(
         "simulate",
         help="generate the virtual testbed dataset (the paper's testbed, simulated, with known truth)",
@@ -78,5 +78,5 @@ def register(subparsers):
     p.add_argument("--workers", type=positive_int, default=None, help="processes (default: all CPUs)")
     p.add_argument("--compare", action="store_true", help="score the result and print paper vs simulation")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_simulate)
     return p

@@ -14,6 +14,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from xrlab.analysis import cache
 from xrlab.errors import CacheWarning, XrlabError
 
 from xrlab.cli._args import comma_choices, existing_dir
@@ -22,7 +23,7 @@ from xrlab.cli._args import comma_choices, existing_dir
 WAY_CHOICES = ("authors", "sound")
 
 
-def register(sub):
+def add_study_parser(sub):
     p = sub.add_parser("study", help="score a whole testbed dataset; the paper's overall table, both ways")
     p.add_argument("root", metavar="DIR", type=existing_dir, help="dataset root (S1_Rotation_Featurerich_50/data0/... folders)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
@@ -36,7 +37,7 @@ def register(sub):
     p.add_argument("--refresh", action="store_true", help="score again even when the cache holds the result")
     p.add_argument("--write-calibration", action="store_true",
                    help="write the calibration used into the dataset as DIR/calibration.json (off by default)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_study)
 
 
 def _by_device(table, metrics):
@@ -51,8 +52,8 @@ def _by_device(table, metrics):
     return out
 
 
-def run(args):
-    from xrlab.analysis import cache, study
+def run_study(args):
+    from xrlab.analysis import paper, study  # local import: pandas and statsmodels only for this command
 
     ways = args.ways
     work = cache.work_dir(args.work) if args.work is not None else None
@@ -89,8 +90,6 @@ def run(args):
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        from xrlab.analysis import paper
-
         pap = paper.overall_table().set_index(["device", "metric"])["value_cm"]
         for title, t in tables.items():
             print(f"\n{title}")
@@ -133,7 +132,7 @@ def _print_not_scored(entries):
 
 
 def _write_calibration(root, work):
-    from xrlab.analysis import extrinsics
+    from xrlab.analysis import extrinsics  # local import: as in run_study
 
     own = Path(root) / extrinsics.CALIBRATION_FILE
     if own.exists():

@@ -25,7 +25,7 @@ from xrlab.cli._args import nonneg_float, port, positive_float, positive_int
 CLOCKS = {"system": time.time, "monotonic": time.monotonic}
 
 
-def register(subparsers):
+def add_sync_parsers(subparsers):
     p = subparsers.add_parser(
         "sync-server", help="serve the reference clock over UDP (authors' stream and NTP-style)",
         description=__doc__.splitlines()[0],

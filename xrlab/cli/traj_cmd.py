@@ -23,18 +23,22 @@ trajectory is what is written and plotted (as evo_traj does with ``--align --sav
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
+from xrlab import io
+from xrlab.cli._outputs import plot_to_png, suffix_path
+from xrlab.cli.metrics_cmd import FORMAT_CHOICES
+from xrlab.core.align import align
+from xrlab.core.associate import associate_with_report
+from xrlab.core.facts import trajectory_facts
 from xrlab.errors import XrlabError
-from xrlab.cli._outputs import suffix_path
 
-__all__ = ["register", "facts", "CONVERT_FORMATS"]
+__all__ = ["add_traj_parser", "run_traj", "CONVERT_FORMATS"]
 
 #: --convert FORMAT -> file suffix
 CONVERT_FORMATS = {"tum": ".tum", "kitti": ".kitti", "euroc": ".csv", "bag": ".bag"}
@@ -42,8 +46,6 @@ ALIGN_CHOICES = ("none", "se3", "sim3", "yaw")
 
 
 def _positive(text):
-    import argparse
-
     try:
         v = float(text)
     except ValueError:
@@ -54,17 +56,13 @@ def _positive(text):
 
 
 def _frames(text):
-    import argparse
-
     parts = [s.strip() for s in text.split(",")]
     if len(parts) != 2 or not all(parts):
         raise argparse.ArgumentTypeError(f"{text!r}: give PARENT,CHILD frame ids, e.g. world,headset")
     return tuple(parts)
 
 
-def register(subparsers):
-    from xrlab.cli.metrics_cmd import FORMAT_CHOICES
-
+def add_traj_parser(subparsers):
     p = subparsers.add_parser("traj", help="facts, conversion and plots of trajectory files",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("files", metavar="FILE", nargs="+", help="trajectory files (any format xrlab reads)")
@@ -87,35 +85,7 @@ def register(subparsers):
     p.add_argument("--out", metavar="DIR", default=None, help="folder for --convert")
     p.add_argument("--save-plot", metavar="FILE.png", type=suffix_path(".png"), default=None,
                    help="draw the trajectories (top view, x/y/z over time) to a PNG")
-    p.set_defaults(func=run)
-
-
-def facts(traj, *, gap_factor=3.0):
-    """The ``--json`` facts of a trajectory (see the module docstring for each key).
-
-    Parameters
-    ----------
-    traj : Trajectory
-        Seconds, metres.
-    gap_factor : float
-        A step ``t[i+1] - t[i]`` longer than ``gap_factor * median(step)`` is a gap.
-
-    Returns
-    -------
-    dict
-        ``name, n, duration_s, path_length_m, rate_hz, t_start, t_end, gaps``.
-    """
-    t = traj.timestamps
-    n = len(t)
-    dur = traj.duration
-    gaps = []
-    if n > 2:
-        dt = np.diff(t)
-        k = np.flatnonzero(dt > gap_factor * np.median(dt))
-        gaps = [[float(t[i]), float(t[i + 1])] for i in k]
-    return {"name": traj.name, "n": n, "duration_s": dur, "path_length_m": traj.path_length(),
-            "rate_hz": (n - 1) / dur if dur > 0 else None,
-            "t_start": float(t[0]) if n else None, "t_end": float(t[-1]) if n else None, "gaps": gaps}
+    p.set_defaults(func=run_traj)
 
 
 def _say(msg):
@@ -123,8 +93,6 @@ def _say(msg):
 
 
 def _read(path, args, label):
-    from xrlab import io
-
     if not os.path.exists(path):
         raise XrlabError(f"{label} file not found: {path}")
     opts = {}
@@ -158,8 +126,6 @@ def _text(f):
 
 
 def _write(traj, fmt, out_dir, src):
-    from xrlab import io
-
     target = Path(out_dir) / (Path(src).stem + CONVERT_FORMATS[fmt])
     if target.resolve() == Path(src).resolve():
         raise XrlabError(f"--convert would overwrite its input {src}; choose another --out")
@@ -167,10 +133,7 @@ def _write(traj, fmt, out_dir, src):
     return writer(target, traj)
 
 
-def run(args):
-    from xrlab.core.align import align
-    from xrlab.core.associate import associate_with_report
-
+def run_traj(args):
     if args.convert and not args.out:
         raise XrlabError("--convert needs --out DIR (the folder to write into)")
     if args.out and not args.convert:
@@ -189,23 +152,11 @@ def run(args):
             tr = res.apply(tr)
             _say(f"  aligned ({args.align}) on {rep.n_matched} pairs, fit rmse {res.rmse:.6g} m")
         trajs.append(tr)
-        f = facts(tr, gap_factor=args.gap_factor)
+        f = trajectory_facts(tr, gap_factor=args.gap_factor)
         print(json.dumps(f) if args.json else _text(f))
         if args.convert:
             _say(f"  wrote {_write(tr, args.convert, args.out, path)}")
     if args.save_plot:
-        import matplotlib
-
-        matplotlib.use("Agg", force=True)
-        import matplotlib.pyplot as plt
-
-        from xrlab.plots import savefig
-        from xrlab.plots.trajectory import trajectories_figure
-
-        fig = trajectories_figure(trajs, ref=ref, title=f"{len(trajs)} trajectories"
-                                  + (f", {args.align}-aligned onto {ref.name}" if args.align != "none" else ""))
-        try:
-            _say(f"plot: {savefig(fig, args.save_plot)}")
-        finally:
-            plt.close(fig)
+        title = f"{len(trajs)} trajectories" + (f", {args.align}-aligned onto {ref.name}" if args.align != "none" else "")
+        _say(f"plot: {plot_to_png('trajectories_figure', args.save_plot, trajs, ref=ref, title=title)}")
     return 0
