@@ -117,7 +117,20 @@ def test_bad_argument_raises_a_typed_xrlab_error(row):
 
 def test_every_xrlab_error_is_a_value_error_and_argument_error_names_the_argument():
     for name in xrlab.errors.__all__:
-        assert issubclass(getattr(xrlab.errors, name), ValueError), name
+        cls = getattr(xrlab.errors, name)
+        if issubclass(cls, Warning):  # CacheWarning: a warning, never raised
+            assert not issubclass(cls, XrlabError), name
+            continue
+        assert issubclass(cls, XrlabError) and issubclass(cls, ValueError), name
+    # every exception class of the package is in errors.py (none defined elsewhere)
+    import ast
+    import pathlib
+
+    pkg = pathlib.Path(xrlab.__file__).parent
+    elsewhere = [f"{p.relative_to(pkg)}: {n.name}" for p in pkg.rglob("*.py") if p.name != "errors.py"
+                 for n in ast.walk(ast.parse(p.read_text(encoding="utf-8")))
+                 if isinstance(n, ast.ClassDef) and n.name.endswith(("Error", "Exception", "Warning"))]
+    assert elsewhere == []
     err = ArgumentError("max_diff", "must be >= 0, got -1")
     assert err.argument == "max_diff" and str(err) == "max_diff: must be >= 0, got -1"
     import pickle

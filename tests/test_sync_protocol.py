@@ -9,6 +9,7 @@ asserted on an injected clock in tests/test_sync_server_clock.py.
 """
 
 import collections
+import pickle
 import socket
 import struct
 import threading
@@ -18,7 +19,7 @@ import numpy as np
 import pytest
 
 from xrlab.core.offset import TimeOffset
-from xrlab.errors import PacketError, SyncError
+from xrlab.errors import PacketError, SyncError, XrlabError
 from xrlab.netsync import protocol as P
 from xrlab.netsync.protocol import ServerLimits, StreamConfig, SyncClient, SyncPacket, SyncServer
 from xrlab.netsync.relay import PathImpairment, UdpRelay
@@ -68,6 +69,8 @@ def test_packet_roundtrip_and_rejections():
         with pytest.raises(PacketError) as ei:
             SyncPacket.unpack(data)
         assert ei.value.reason == reason
+        back = pickle.loads(pickle.dumps(ei.value))  # an XrlabError, intact across processes
+        assert isinstance(back, XrlabError) and back.reason == reason and str(back) == str(ei.value)
 
 
 # --------------------------------------------------------------------------- estimators
