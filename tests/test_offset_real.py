@@ -10,7 +10,6 @@ raw Unity log (.NET ticks) vs the ROS bag" must be what the code gives to its la
 
 import re
 
-import numpy as np
 import pytest
 
 from xrlab import io

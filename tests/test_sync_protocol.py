@@ -9,6 +9,7 @@ asserted on an injected clock in tests/test_sync_server_clock.py.
 """
 
 import collections
+import pickle
 import socket
 import struct
 import threading
@@ -17,9 +18,10 @@ import time
 import numpy as np
 import pytest
 
-from xrlab.errors import SyncError
+from xrlab.core.offset import TimeOffset
+from xrlab.errors import PacketError, SyncError, XrlabError
 from xrlab.netsync import protocol as P
-from xrlab.netsync.protocol import SyncClient, SyncPacket, SyncServer
+from xrlab.netsync.protocol import ServerLimits, StreamConfig, SyncClient, SyncPacket, SyncServer
 from xrlab.netsync.relay import PathImpairment, UdpRelay
 
 from _sync_testlib import assert_ntp_within_its_bound
@@ -64,9 +66,11 @@ def test_packet_roundtrip_and_rejections():
         "bad_value": raw[:32] + struct.pack("<d", float("nan")) + raw[40:],
     }
     for reason, data in cases.items():
-        with pytest.raises(P.PacketError) as ei:
+        with pytest.raises(PacketError) as ei:
             SyncPacket.unpack(data)
         assert ei.value.reason == reason
+        back = pickle.loads(pickle.dumps(ei.value))  # an XrlabError, intact across processes
+        assert isinstance(back, XrlabError) and back.reason == reason and str(back) == str(ei.value)
 
 
 # --------------------------------------------------------------------------- estimators
@@ -84,7 +88,7 @@ def test_ntp_formula_and_asymmetry():
 def test_authors_estimators():
     diffs = np.array([10.0, 1.0, 2.0, 3.0, 4.0])  # odd count: Swift suffix(from: count/2) = last 3
     assert P.offset_last_half_mean(diffs).offset_s == pytest.approx(3.0)
-    assert P.offset_last_half_mean(diffs).n_samples == 3
+    assert P.offset_last_half_mean(diffs).n == 3
     assert P.offset_mean(diffs).offset_s == pytest.approx(4.0)
     assert P.offset_median(diffs).offset_s == pytest.approx(3.0)
     assert P.offset_trimmed_mean(diffs, 0.2).offset_s == pytest.approx(3.0)
@@ -105,8 +109,9 @@ def test_lowest_delay_estimator_ignores_queued_samples():
     assert abs(est.offset_s - true) < 5e-4
     assert abs(P.offset_mean(offsets).offset_s - true) > 1e-3  # a plain mean is pulled away
     assert est.details["max_error_bound_s"] == pytest.approx(delay.min() / 2)
-    assert est.method == "lowest_delay_median" and est.n_samples == 8
-    assert est.to_reference(1.0) == pytest.approx(1.0 + est.offset_s)
+    assert est.method == "lowest_delay_median" and est.n == 8
+    assert isinstance(est, TimeOffset) and est.correlation_peak is None
+    np.testing.assert_array_equal(est.apply([1.0, 2.5]), np.array([1.0, 2.5]) + est.offset_s)
     with pytest.raises(SyncError):
         P.offset_lowest_delay([1.0, 2.0], [0.1])
 
@@ -181,21 +186,21 @@ def test_authors_exact_addressing_to_device_port():
     device_port = dev_sock.getsockname()[1]
     dev_sock.close()
     true = -0.75
-    with SyncServer(port=0, device_port=device_port, reply_to="message", stream_duration=0.6,
-                    stream_interval=0.05, logger_address=None) as srv:
+    with SyncServer(port=0, stream=StreamConfig(device_port=device_port, reply_to="message", duration_s=0.6,
+                                                  interval_s=0.05), logger_address=None) as srv:
         with SyncClient(srv.address, clock=device_clock(true), bind=("127.0.0.1", device_port),
                         name="AppleVisionPro") as c:
             est = c.authors_sync(averaging="last_half")
         assert est.method == "last_half_mean" and est.details["stop_received"]
         assert len(est.details["diffs_s"]) == 12  # 0.6 s / 0.05 s
-        assert est.n_samples == 6
+        assert est.n == 6
         assert -0.2 < est.offset_s - true <= 1e-3  # loopback: biased by the (small) one-way delay
         assert srv.clients()[0]["status"] == "synced"
 
 
 @pytest.mark.timeout(30)
 def test_registration_naming_another_host_is_refused():
-    with SyncServer(port=0, device_port=9, reply_to="message", logger_address=None) as srv:
+    with SyncServer(port=0, stream=StreamConfig(device_port=9, reply_to="message"), logger_address=None) as srv:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.sendto(b"Evil:10.1.2.3", srv.address)
         s.close()
@@ -219,7 +224,7 @@ def test_many_clients_at_once():
         except Exception as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
 
-    with SyncServer(port=0, reply_to="source", stream_duration=1.0, stream_interval=0.05,
+    with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=1.0, interval_s=0.05),
                     logger_address=None) as srv:
         threads = [threading.Thread(target=run, args=(i, "ntp" if i % 2 else "authors")) for i in range(6)]
         for t in threads:
@@ -243,7 +248,7 @@ def test_collection_control_messages():
     logger.bind(("127.0.0.1", 0))
     logger.settimeout(2.0)
     try:
-        with SyncServer(port=0, reply_to="source", stream_duration=0.2, stream_interval=0.05,
+        with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=0.2, interval_s=0.05),
                         logger_address=logger.getsockname()) as srv:
             with SyncClient(srv.address, name="AppleVisionPro") as a, SyncClient(srv.address, name="SensorCollector") as s:
                 a.authors_sync()
@@ -278,12 +283,12 @@ def test_client_errors_are_clear():
         with pytest.raises(SyncError, match="no timestamp"):
             c.authors_sync(timeout=0.3, beacon_interval=0.1)
     with pytest.raises(SyncError, match="reply_to"):
-        SyncServer(port=0, reply_to="nowhere")
+        StreamConfig(reply_to="nowhere")
 
 
 # --------------------------------------------------------------------------- through the relay
 def _relay_run(up, down, true, *, n=400, interval=0.005, k=6, authors=True, seed=1):
-    with SyncServer(port=0, reply_to="source", stream_duration=2.0, stream_interval=0.05,
+    with SyncServer(port=0, stream=StreamConfig(reply_to="source", duration_s=2.0, interval_s=0.05),
                     logger_address=None) as srv, \
             UdpRelay(srv.address, up=up, down=down, seed=seed) as relay:
         with SyncClient(relay.address, clock=device_clock(true), name="Quest3") as c:
@@ -309,7 +314,7 @@ def test_relay_smoke_real_sockets_ntp_beats_the_authors_stream():
     err_auth = auth.offset_s - true
     print(f"\nrelay 5 ms +-3 ms 10% loss: NTP-style error {err_ntp * 1e3:+.3f} ms (rtt {ntp.rtt_s * 1e3:.2f} ms, "
           f"{ntp.details['received']}/{ntp.details['sent']} replies); authors' AVP error {err_auth * 1e3:+.3f} ms "
-          f"({auth.n_samples} samples); relay {counters}")
+          f"({auth.n} samples); relay {counters}")
     assert counters["up_dropped"] > 0 and counters["down_dropped"] > 0 and counters["up_reordered"] > 0
     assert 0.6 * 400 < ntp.details["received"] < 0.95 * 400
     assert ntp.rtt_s > 0.004  # the relay never delivers early: at least (5 - 3) ms each way

@@ -66,11 +66,10 @@ import pandas as pd
 from scipy import stats as _st
 
 from xrlab.analysis.features.merge import smooth_trailing
-from xrlab.errors import XrlabError
+from xrlab.errors import StatsError
 
 __all__ = [
     "pearson_r",
-    "StatsError",
     "CorrelationResult",
     "BootstrapResult",
     "OlsResult",
@@ -91,10 +90,6 @@ __all__ = [
     "bland_altman",
     "bootstrap_ci",
 ]
-
-
-class StatsError(XrlabError, ValueError):
-    """Input a statistic cannot use (mismatched lengths, NaN with ``nan_policy='raise'``...)."""
 
 
 # --------------------------------------------------------------------------------------------

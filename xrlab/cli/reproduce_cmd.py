@@ -16,11 +16,14 @@ never into the dataset.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import time
 from pathlib import Path
 
 from xrlab import config
+from xrlab.analysis.cache import work_dir
 from xrlab.errors import XrlabError
 from xrlab.cli._args import dir_or_new, existing_dir, nonneg_int, output_dir, positive_float
 from xrlab.cli._executor import add_executor_options, open_executor
@@ -45,7 +48,7 @@ def generate(root, seed=None, executor=None):
     """Generate the default simulated dataset into ``root`` (imports the simulator lazily);
     ``executor`` as for :func:`xrlab.sim.generate_dataset`."""
     try:
-        from xrlab.sim import generate_dataset
+        from xrlab.sim import generate_dataset  # local import: the simulator (cv2, pandas) only to generate
     except ImportError as exc:
         raise XrlabError(f"cannot generate the default dataset: xrlab.sim is not available ({exc}); "
                          f"put a dataset in {root} or pass --data DIR / --skip-generate") from None
@@ -53,7 +56,7 @@ def generate(root, seed=None, executor=None):
     root.mkdir(parents=True, exist_ok=True)
     kwargs = {} if seed is None else {"seed": int(seed)}
     generate_dataset(root, executor=executor, **kwargs)
-    from xrlab.sim.generate import mark_complete
+    from xrlab.sim.generate import mark_complete  # local import: as above
 
     mark_complete(root)
     return root
@@ -63,12 +66,10 @@ def stale_generated_seed(root):
     """The seed of a dataset this command generated with another version of the simulator
     (its marker holds another fingerprint), else None. Datasets it did not generate (no
     marker: the authors' data, your own) are never touched."""
-    import json
-
     if not (Path(root) / COMPLETE_MARKER).exists():
         return None
     try:
-        from xrlab.sim.generate import MANIFEST, marked_current
+        from xrlab.sim.generate import MANIFEST, marked_current  # local import: as in generate
     except ImportError:
         return None
     if marked_current(root):
@@ -81,11 +82,8 @@ def stale_generated_seed(root):
         return 0
 
 
-def run(args):
-    import os
-
-    from xrlab.analysis.cache import work_dir
-    from xrlab.report.notebooks import run_notebooks
+def run_reproduce(args):
+    from xrlab.report.notebooks import run_notebooks  # local import: nbclient, matplotlib, pandas only here
 
     if args.work is not None:
         # the notebook kernels inherit the environment: their caches and derived files go there
@@ -136,7 +134,7 @@ def _score_first(data, args):
 
 def _print_ledger(out):
     """One line: the claims ledger's verdict counts (and how many are by construction)."""
-    from xrlab.report.claims import LEDGER_FILE, read_ledger
+    from xrlab.report.claims import LEDGER_FILE, read_ledger  # local import: as in run_reproduce
 
     path = Path(out) / LEDGER_FILE
     if not path.is_file():
@@ -148,7 +146,7 @@ def _print_ledger(out):
           + f"; {built} by construction)")
 
 
-def register(subparsers):
+def add_reproduce_parser(subparsers):
     p = subparsers.add_parser(
         "reproduce", help="run the numbered notebooks and write reports/ (HTML + summary.md)",
         description=__doc__.splitlines()[0])
@@ -167,5 +165,5 @@ def register(subparsers):
                                       "(default: both one process per CPU, the scoring in the first notebook)",
                          scheduler_help="score the study on a dask.distributed cluster before the notebooks, "
                                         "which read it from the cache")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_reproduce)
     return p

@@ -18,7 +18,7 @@ from xrlab.cli._executor import add_executor_options
 def _scenario(text):
     """argparse type of --scenario: a name xrlab.sim.specs.scenario_key takes (checked before the
     output folder is created)."""
-    from xrlab.sim.specs import scenario_key
+    from xrlab.sim.specs import scenario_key  # local import: the simulator (cv2, pandas) only for this command
 
     try:
         scenario_key(text)
@@ -27,8 +27,8 @@ def _scenario(text):
     return text
 
 
-def run(args):
-    from xrlab.sim import REDUCED, generate_dataset
+def run_simulate(args):
+    from xrlab.sim import REDUCED, generate_dataset  # local import: as in _scenario
 
     kw = dict(REDUCED) if args.reduced else {}
     if args.duration is not None:
@@ -49,13 +49,13 @@ def run(args):
         raise XrlabError(str(exc)) from None
     print(f"wrote {out}")
     if args.compare:
-        from xrlab.sim.fit import print_comparison
+        from xrlab.sim.fit import print_comparison  # local import: as in _scenario
 
         print_comparison(out, progress=not args.quiet)
     return 0
 
 
-def register(subparsers):
+def add_simulate_parser(subparsers):
     p = subparsers.add_parser(
         "simulate",
         help="generate the virtual testbed dataset (the paper's testbed, simulated, with known truth)",
@@ -80,5 +80,5 @@ def register(subparsers):
                                       "(default: one process per CPU)")
     p.add_argument("--compare", action="store_true", help="score the result and print paper vs simulation")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_simulate)
     return p

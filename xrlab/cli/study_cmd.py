@@ -15,7 +15,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from xrlab.errors import XrlabError
+from xrlab.analysis import cache
+from xrlab.errors import CacheWarning, XrlabError
 
 from xrlab.cli._args import comma_choices, existing_dir
 from xrlab.cli._executor import add_executor_options, open_executor
@@ -24,7 +25,7 @@ from xrlab.cli._executor import add_executor_options, open_executor
 WAY_CHOICES = ("authors", "sound")
 
 
-def register(sub):
+def add_study_parser(sub):
     p = sub.add_parser("study", help="score a whole testbed dataset; the paper's overall table, both ways")
     p.add_argument("root", metavar="DIR", type=existing_dir, help="dataset root (S1_Rotation_Featurerich_50/data0/... folders)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
@@ -40,7 +41,7 @@ def register(sub):
     p.add_argument("--refresh", action="store_true", help="score again even when the cache holds the result")
     p.add_argument("--write-calibration", action="store_true",
                    help="write the calibration used into the dataset as DIR/calibration.json (off by default)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_study)
 
 
 def _by_device(table, metrics):
@@ -55,20 +56,20 @@ def _by_device(table, metrics):
     return out
 
 
-def run(args):
-    from xrlab.analysis import cache, study
+def run_study(args):
+    from xrlab.analysis import paper, study  # local import: pandas and statsmodels only for this command
 
     ways = args.ways
     work = cache.work_dir(args.work) if args.work is not None else None
     caught = []
     try:  # the warnings are shown even when scoring fails
         with warnings.catch_warnings(record=True) as caught, open_executor(args) as executor:
-            warnings.simplefilter("always", cache.CacheWarning)
+            warnings.simplefilter("always", CacheWarning)
             res = study.load_or_score(args.root, ways=ways, executor=executor,
                                       progress=not args.no_progress and not args.json, refresh=args.refresh,
                                       work=work)
     finally:
-        _report_warnings(caught, cache.CacheWarning)
+        _report_warnings(caught, CacheWarning)
     doc, tables = {}, {}
     if "authors" in ways:
         t = study.overall_table(res.scores, way="authors")
@@ -93,8 +94,6 @@ def run(args):
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        from xrlab.analysis import paper
-
         pap = paper.overall_cm().set_index(["device", "metric"])["value_cm"]
         for title, t in tables.items():
             print(f"\n{title}")
@@ -137,7 +136,7 @@ def _print_not_scored(entries):
 
 
 def _write_calibration(root, work):
-    from xrlab.analysis import extrinsics
+    from xrlab.analysis import extrinsics  # local import: as in run_study
 
     own = Path(root) / extrinsics.CALIBRATION_FILE
     if own.exists():

@@ -25,7 +25,7 @@ from xrlab.cli._args import nonneg_float, port, positive_float, positive_int
 CLOCKS = {"system": time.time, "monotonic": time.monotonic}
 
 
-def register(subparsers):
+def add_sync_parsers(subparsers):
     p = subparsers.add_parser(
         "sync-server", help="serve the reference clock over UDP (authors' stream and NTP-style)",
         description=__doc__.splitlines()[0],
@@ -77,12 +77,12 @@ def _serve(args):
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
-        server = P.SyncServer(
-            args.bind, args.port, clock=CLOCKS[args.clock], device_port=args.device_port, reply_to=args.reply_to,
-            allow_foreign_ip=args.allow_foreign_ip, stream_duration=args.duration, stream_interval=args.interval,
-            stop_repeats=args.stop_repeats, logger_address=None if args.no_logger else args.logger,
-            max_clients=args.max_clients, client_ttl=args.client_ttl,
-        )
+        stream = P.StreamConfig(device_port=args.device_port, reply_to=args.reply_to,
+                                allow_foreign_ip=args.allow_foreign_ip, duration_s=args.duration,
+                                interval_s=args.interval, stop_repeats=args.stop_repeats)
+        limits = P.ServerLimits(max_clients=args.max_clients, client_ttl_s=args.client_ttl)
+        server = P.SyncServer(args.bind, args.port, stream=stream, limits=limits, clock=CLOCKS[args.clock],
+                              logger_address=None if args.no_logger else args.logger)
     except OSError as exc:  # address in use, not this host's, unresolvable name
         raise SyncError(f"cannot listen on {args.bind}:{args.port}: {exc.strerror or exc}; pick another "
                         "--bind/--port (--port 0 takes any free port)") from None
@@ -139,7 +139,7 @@ def _client(args):
             est = c.ntp_sync(n=args.n, interval=args.interval, k=args.k)
         else:
             est = c.authors_sync(averaging=args.averaging, timeout=args.timeout)
-    out = dict(offset_s=est.offset_s, uncertainty_s=est.uncertainty_s, n_samples=est.n_samples,
+    out = dict(offset_s=est.offset_s, uncertainty_s=est.uncertainty_s, n_samples=est.n,
                method=est.method, rtt_s=est.rtt_s)
     for key in ("min_delay_s", "max_error_bound_s", "stop_received", "sent", "received"):
         if key in est.details:

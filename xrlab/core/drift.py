@@ -72,8 +72,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from xrlab.core.frames import up_permutation
-from xrlab.core.metrics import MetricError, MetricResult, check_associated, gravity_axis_of, statistics
-from xrlab.core.rotations import matrix_from_quat, zyx_euler
+from xrlab.core.metrics import MetricResult, check_associated, gravity_axis_of, statistics
+from xrlab.core.rotations import zyx_euler
+from xrlab.errors import MetricError
 
 __all__ = [
     "KITTI_LENGTHS_M",
@@ -99,7 +100,7 @@ RPG_TOLERANCE = 0.2
 
 def check_lengths(lengths):
     """Validated segment lengths as a tuple of floats (metres): non-empty, positive, finite,
-    no repeats. Raises :class:`~xrlab.core.metrics.MetricError` naming the bad value."""
+    no repeats. Raises :class:`~xrlab.errors.MetricError` naming the bad value."""
     try:
         vals = [float(v) for v in lengths]
     except (TypeError, ValueError):

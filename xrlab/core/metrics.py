@@ -41,10 +41,9 @@ from xrlab.core import checks
 from xrlab.core.align import GRAVITY_AXES
 from xrlab.core.frames import handedness, up_permutation
 from xrlab.core.rotations import matrix_from_quat, rotation_angle, zyx_euler
-from xrlab.errors import XrlabError
+from xrlab.errors import MetricError
 
 __all__ = [
-    "MetricError",
     "MetricResult",
     "check_associated",
     "gravity_axis_of",
@@ -63,10 +62,6 @@ __all__ = [
     "DELTA_UNITS",
     "STAT_KEYS",
 ]
-
-
-class MetricError(XrlabError, ValueError):
-    """A metric that cannot be computed from the given input (lengths, delta, no pairs...)."""
 
 
 #: statistic names, in the order of :attr:`MetricResult.stats`

@@ -32,11 +32,11 @@ from scipy.spatial.transform import Rotation
 
 from xrlab.core.align import segment_tracking
 from xrlab.core.offset import OffsetSearch, estimate_time_offset
+from xrlab.errors import MeasureError
 from xrlab.core.rotations import quat_angle_between
-from xrlab.errors import SyncError, XrlabError
+from xrlab.errors import SyncError
 
 __all__ = [
-    "MeasureError",
     "STILL_MAX_SPEED",
     "STILL_MAX_ANGULAR_SPEED_DEG",
     "still_mask",
@@ -50,10 +50,6 @@ __all__ = [
     "LatencyWindows",
     "windowed_latency",
 ]
-
-
-class MeasureError(XrlabError, ValueError):
-    """An XR measure that cannot be computed from the given input."""
 
 
 #: m/s: the reference is "still" below this speed. A rig (robot arm, tripod) holds a headset
