@@ -52,8 +52,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from xrlab.analysis import paper
 from xrlab.errors import XrlabError
 from xrlab.report.tables import save_table
+from xrlab.sim import load_profiles
+from xrlab.sim.generate import MANIFEST
 
 __all__ = [
     "TOLERANCE", "VERDICTS", "BY_CONSTRUCTION", "COLUMNS", "Claim", "Injection", "Ledger",
@@ -148,8 +151,6 @@ class Injection:
 
 def is_simulated(root) -> bool:
     """True if ``root`` was written by :func:`xrlab.sim.generate_dataset` (its manifest is there)."""
-    from xrlab.sim.generate import MANIFEST
-
     return root is not None and (Path(root) / MANIFEST).is_file()
 
 
@@ -181,8 +182,6 @@ def simulator_injections(root=None, *, profiles=None, simulated=None):
         out["link"] = Injection("yes", "the relay's delay is this notebook's parameter (the paper's 5.21 ms)")
         return out
     if profiles is None:
-        from xrlab.sim import load_profiles
-
         profiles = load_profiles()
     devs = [d for d in profiles if not d.startswith("_")]
     fit = profiles.get("_fit", {})
@@ -494,8 +493,6 @@ def add_overall(ledger, run_overall, *, where="04_overall"):
     ``run_overall``: :func:`xrlab.analysis.study.overall_table` of this run (``device metric value_cm
     pct_of_avp``). Every row is of kind ``overall`` (the profiles were fitted to this table).
     """
-    from xrlab.analysis import paper
-
     pap = paper.overall_cm().set_index(["device", "metric"])
     run = run_overall.set_index(["device", "metric"])
     rv = run["value_cm"]
@@ -566,8 +563,6 @@ def _avp_best_cells(sc, devices):
 def add_per_scenario(ledger, run_scenarios, *, where="04_per_scenario_cells"):
     """Section 5.1's "the AVP consistently outperformed all other devices" per scenario (on the
     paper's own per-scenario table and on this run), and the per-scenario cells as a whole."""
-    from xrlab.analysis import paper
-
     pap = paper.per_scenario_table()
     for label, devs in (("headsets", ("MQ3", "HL2", "ML2", "XR2U")), ("devices, ORB3 included",
                                                                       ("MQ3", "HL2", "ML2", "XR2U", "ORB3"))):
@@ -656,8 +651,6 @@ def _pattern(sc, tolerance):
 def add_motion_pattern(ledger, run_scenarios, *, where="06_pattern_claims"):
     """Section 5.2's movement-pattern statements, as counts of devices (or device x metric x
     pace cells) on the paper's per-scenario table and on this run."""
-    from xrlab.analysis import paper
-
     pap, run = _pattern(paper.per_scenario_table(), ledger.tolerance), _pattern(run_scenarios, ledger.tolerance)
     claims = {"lowest APE in Rotate": "head rotation: lowest APE (devices)",
               "highest RPE/APE in Rotate": "head rotation: RPE high relative to APE (devices)",
@@ -691,8 +684,6 @@ def _spearman_sign(x, y):
 def add_camera_claims(ledger, run_overall, *, where="05_rank_correlations"):
     """Section 5.1: more tracking cameras, lower overall error (Spearman sign over the six devices,
     on the paper's table and on this run)."""
-    from xrlab.analysis import paper
-
     cams = paper.device_specs().set_index("device")["cameras"]
     for metric in paper.METRICS:
         pap = paper.overall_cm().query("metric == @metric").set_index("device")["value_cm"]
@@ -708,8 +699,6 @@ def add_camera_claims(ledger, run_overall, *, where="05_rank_correlations"):
 def add_featureless_claims(ledger, run_scenarios, *, where="07_featureless_ratio"):
     """Section 5.3: devices with fewer cameras are more sensitive to a featureless room (Spearman
     sign of cameras vs the featureless / feature-rich ratio of the mean error, six devices)."""
-    from xrlab.analysis import paper
-
     cams = paper.device_specs().set_index("device")["cameras"]
 
     def fl_ratio(sc, metric):
@@ -732,8 +721,6 @@ def add_hl2_claims(ledger, run_scenarios, offsets, *, where="05_device_lag"):
     """Section 5.1 on the HoloLens 2: its poses lag (``offsets``: device -> median data-driven
     clock offset, s; negative = late) and it has the largest errors in head rotation (rank among
     the five headsets over the Rotate scenarios, on the paper's table and on this run)."""
-    from xrlab.analysis import paper
-
     if len(offsets):
         most_late = min(offsets, key=lambda d: offsets[d])
         ledger.same("5.1", "HL2's poses lag the motion most (data-driven clock offset)", "HL2", most_late, built="hl2",
@@ -785,8 +772,6 @@ def add_correlation_claims(ledger, sign_table, averaged, pooled, *, where="08_si
     ``sign_table``: :func:`xrlab.analysis.correlation.sign_summary`; ``averaged``: the authors' average
     (``device feature r_nanmean``); ``pooled``: pooled r (``device feature r``).
     """
-    from xrlab.analysis import paper
-
     groups = {f: g for f, _lab, g, _s in paper.CORRELATION_FEATURES}
     for _, s in sign_table.iterrows():
         k, n = int(s["devices_with_paper_sign"]), int(s["devices"])
@@ -826,8 +811,6 @@ def add_case_study(ledger, table, per_motion, *, where="09_agreement"):
     ``table``: :func:`xrlab.analysis.casestudy.agreement_table` rows with a ``mapping`` column;
     ``per_motion``: ``motion metric mocap_cm avp_cm`` (one mapping).
     """
-    from xrlab.analysis import paper
-
     for (mapping, gran), g in table.groupby(["mapping", "granularity"], sort=False):
         r2 = g.set_index("metric")
         for metric in ("RPE", "APE"):
@@ -860,8 +843,6 @@ def add_case_study(ledger, table, per_motion, *, where="09_agreement"):
 def add_tolerance_claims(ledger, run_overall, *, where="10_statement"):
     """Section 7: every headset's mean RPE within the VR tolerance and above the AR one, and the
     area -> drift conversion of Guan et al.'s figures (drift = radius of a circle of that area)."""
-    from xrlab.analysis import paper
-
     rpe = run_overall[(run_overall["metric"] == "RPE") & run_overall["device"].isin(_HEADSETS)]
     rpe = rpe.set_index("device")["value_cm"]
     ar, vr = 100 * paper.AR_TOLERANCE_M, 100 * paper.VR_TOLERANCE_M

@@ -51,7 +51,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from xrlab import config
+from xrlab import __version__, config
 from xrlab.errors import XrlabError
 from xrlab.report.claims import LEDGER_FILE, counts_markdown, read_ledger, write_ledger
 from xrlab.report.tables import format_cell, markdown_table
@@ -388,8 +388,6 @@ def write_summary(out_dir, results, *, data_root=None, started=None):
     tables = sorted(_registered(out / "tables", skipped), key=_key)
     figures = sorted(_registered(out / "figures", skipped), key=_key)
     n_fail = sum(not r.ok for r in results)
-    from xrlab import __version__
-
     lines = ["# xrlab reproduction report", ""]
     when = (started or datetime.now(timezone.utc)).strftime("%Y-%m-%d %H:%M UTC")
     lines += [f"- run: {when}, xrlab {__version__}, Python {sys.version.split()[0]}"]

@@ -39,8 +39,10 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from xrlab.io.imu import ImuSeries
+from xrlab.analysis.features.image import intensity_features, orb_keypoint_count
 from xrlab.core.trajectory import Trajectory
+from xrlab.io.imu import ImuSeries
+from xrlab.io.realsense import camera_file_names
 from xrlab.sim.imu import simulate_imu
 from xrlab.sim.orb import TRACK_OK, simulate_orb
 from xrlab.sim.render import CameraState, Renderer, noise_variance
@@ -104,8 +106,6 @@ def _cheap_features(renderer, kin_c, idx, rng):
     Columns: brightness, contrast, entropy, Laplacian, keypoints (capped at 1250), exposure (us),
     gain, blur (full-resolution px), keypoints before the cap.
     """
-    from xrlab.analysis.features.image import intensity_features
-
     st = CameraState(2500.0)
     fast = cv2.FastFeatureDetector_create(threshold=_FAST_THRESHOLD)
     out = np.zeros((len(idx), 9))
@@ -237,13 +237,9 @@ def simulate_sensors(spec, motion, rig, avp_gt, profiles, *, seed, duration, fra
     else:
         render_idx = np.zeros(0, int)
     stamps = epoch + t_fr + ntp
-    from xrlab.io.realsense import camera_file_names
-
     names_all = camera_file_names(stamps)
     names = [names_all[k] for k in render_idx]
     if len(render_idx):
-        from xrlab.analysis.features.image import intensity_features, orb_keypoint_count
-
         full = Renderer(spec.env, 1.0)
         kin_c1 = motion.kinematics(t_fr[render_idx], T_c1)
         prng = rng_for(seed, spec.name, "realsense:pixels")
