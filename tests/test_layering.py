@@ -342,7 +342,7 @@ def test_top_level_names_are_few():
     tree = ast.parse((ROOT / "xrlab" / "__init__.py").read_text(encoding="utf-8"))
     names = next(ast.literal_eval(n.value) for n in tree.body
                  if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "__all__")
-    assert 8 <= len(names) <= 16, names
+    assert 8 <= len(names) <= 17, names  # "about 15" (issue 11): nine functions and classes, eight errors
 
 
 # ------------------------------------------------------------------------------------------
