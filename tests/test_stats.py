@@ -11,6 +11,7 @@ from scipy import stats as st
 from statsmodels.stats.multitest import multipletests
 
 from xrlab.analysis import stats as xs
+from xrlab.analysis.features.merge import smooth_trailing
 from xrlab.errors import StatsError
 from xrlab.analysis.stats import (
     adjust_pvalues,
@@ -240,7 +241,7 @@ def test_correlation_table_per_group_and_corrections():
     np.testing.assert_allclose(tab.p_holm, multipletests(tab.p_value, method="holm")[1])
     # the authors' smoothing changes the feature, not the error
     sm_tab = correlation_table(df, "RPE", ["AngVely"], smooth_window=5, block_bootstrap=False)
-    x = xs._smooth(sub.AngVely.to_numpy(), 5)
+    x = smooth_trailing(sub.AngVely.to_numpy(), 5)
     r = sm_tab[(sm_tab.device == "A") & (sm_tab.scenario == "s2")].r.iloc[0]
     assert r == pytest.approx(np.corrcoef(x, sub.RPE)[0, 1], abs=1e-14)
 
