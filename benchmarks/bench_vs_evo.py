@@ -57,6 +57,9 @@ from evo.core.trajectory import PoseTrajectory3D
 
 
 # ------------------------------------------------------------------------------------ data
+_MOTION_BLOCK = 1 << 18
+
+
 class HeadMotion:
     """A smooth, random head motion, evaluated at any times (s)."""
 
@@ -71,6 +74,9 @@ class HeadMotion:
 
     def __call__(self, t):
         t = np.asarray(t, float)
+        if len(t) > _MOTION_BLOCK:  # row-wise, so blocks give the same values with bounded temporaries
+            parts = [self(t[s:s + _MOTION_BLOCK]) for s in range(0, len(t), _MOTION_BLOCK)]
+            return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
         p = np.einsum("ak,nak->na", self.ap, np.sin(2 * np.pi * self.fp[None] * t[:, None, None] + self.php[None]))
         p[:, 0] = np.clip(p[:, 0], -2, 2)
         p[:, 1] = np.clip(p[:, 1], -2, 2)
@@ -295,6 +301,161 @@ def angle_rows(s_xr, s_evo, n_small, n_large, measure_memory, log):
     return rows
 
 
+# ------------------------------------------------------------------------------------ scaling
+RESULTS = Path(__file__).parent / "results"
+#: --check: smallest accepted speed-up over evo per row (issue 11: association >= 10x)
+SPEEDUP_FLOORS = {"association": 10.0}
+SCALING_SIZES = (100_000, 1_000_000, 4_000_000)
+SCALING_STEPS = ("associate", "align", "ape", "rpe")
+PEAK_BUDGET = 350.0  # bytes per pose at the largest size (issue 11)
+
+
+def xr_path(ref, est):
+    """xrlab's CLI path on one pair, each step timed once: nearest-time association (0.01 s),
+    SE(3) alignment with the mirror check (``align``'s default, as ``xrlab ape -a se3``), APE
+    translation, RPE 0.1 m all pairs point distance. Returns ``({step: seconds}, state)``; the
+    state holds every step's output, as a caller keeps them."""
+    steps, s, times = xr_steps(), {"ref": ref, "est": est}, {}
+    for name, key, out in (("associate", "association", ("r", "e")), ("align", "se3_checked", ("ea",)),
+                           ("ape", "ape", ("ape",)), ("rpe", "rpe_m", ("rpe",))):
+        t = time.perf_counter()
+        res = steps[key](s)
+        times[name] = time.perf_counter() - t
+        s.update(zip(out, res) if len(out) > 1 else [(out[0], res)])
+    return times, s
+
+
+def _rss_kib(field):
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    raise OSError(f"/proc/self/status has no {field}")
+
+
+def _reset_rss_peak():
+    """Reset the kernel's peak-RSS counter (VmHWM) to the current RSS (Linux >= 4.0); return
+    the current RSS in bytes."""
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+    return 1024 * _rss_kib("VmRSS")
+
+
+def scaling_child(n):
+    """One size in this (fresh) process: print a JSON line with the best step times (best of up
+    to 3 runs of the whole path, 1 run when the first takes > 2 s) and the first run's peak RSS
+    above the RSS with the inputs built."""
+    import json
+
+    w_ref, w_est = make_recording(2000, 2000, seed=1)
+    xr_path(w_ref, w_est)  # imports and first-call costs, not measured
+    del w_ref, w_est
+    ref, est = make_recording(n, n)
+    gc.collect()
+    base = _reset_rss_peak()
+    best, peak, out = None, None, {}
+    for k in range(3):
+        times, s = xr_path(ref, est)
+        if peak is None:
+            peak = 1024 * _rss_kib("VmHWM") - base
+            out = {"n": n, "pairs": len(s["r"]), "rpe_pairs": len(s["rpe"].errors)}
+        del s
+        gc.collect()
+        times["total"] = sum(times.values())
+        best = times if best is None else {key: min(best[key], v) for key, v in times.items()}
+        if times["total"] > 2.0:
+            break
+    out.update(times=best, runs=k + 1, peak_bytes=peak, base_bytes=base,
+               input_bytes=int(sum(a.nbytes for tr in (ref, est)
+                                   for a in (tr.timestamps, tr.positions, tr.orientations))))
+    print(json.dumps(out), flush=True)
+
+
+def run_scaling(sizes, log):
+    """Each size in a fresh subprocess (so that one size's memory never counts for another)."""
+    import json
+    import subprocess
+
+    rows = []
+    for n in sizes:
+        proc = subprocess.run([sys.executable, __file__, "--scaling-child", str(n)], capture_output=True, text=True)
+        if proc.returncode:
+            raise SystemExit(f"scaling run for N={n} failed:\n{proc.stderr}")
+        row = json.loads(proc.stdout.strip().splitlines()[-1])
+        log(f"  N={n}: " + ", ".join(f"{k} {v:.3f} s" for k, v in row["times"].items())
+            + f"; peak {row['peak_bytes'] / 2**20:.0f} MB = {row['peak_bytes'] / n:.0f} B/pose ({row['runs']} runs)")
+        rows.append(row)
+    return rows
+
+
+def _nlogn(n):
+    return n * math.log(n)
+
+
+def scaling_checks(rows):
+    """``(growth ratio, peak bytes per pose at the largest N, failures)``. The growth ratio is
+    ``(T(N2) / T(N1)) / (N2 ln N2 / (N1 ln N1))`` for the total time of the two largest sizes:
+    <= 1 means the time grows no faster than N log N."""
+    rows = sorted(rows, key=lambda r: r["n"])
+    fails = []
+    ratio = None
+    if len(rows) >= 2:
+        a, b = rows[-2], rows[-1]
+        ratio = (b["times"]["total"] / a["times"]["total"]) / (_nlogn(b["n"]) / _nlogn(a["n"]))
+        if ratio > 1.0:
+            fails.append(f"time grows faster than N log N from N={a['n']} to {b['n']} (ratio {ratio:.2f} > 1)")
+    bpp = rows[-1]["peak_bytes"] / rows[-1]["n"]
+    if bpp > PEAK_BUDGET:
+        fails.append(f"peak {bpp:.0f} B/pose > {PEAK_BUDGET:.0f} at N={rows[-1]['n']}")
+    return ratio, bpp, fails
+
+
+def scaling_table(rows, cmd):
+    rows = sorted(rows, key=lambda r: r["n"])
+    ratio, bpp, fails = scaling_checks(rows)
+    lines = [
+        "# xrlab hot path: scaling with the number of poses",
+        "",
+        f"Command: `{cmd}`  ",
+        f"Date: {datetime.datetime.now().isoformat(timespec='seconds')}; Python {platform.python_version()}, "
+        f"numpy {np.__version__}; {platform.machine()}, {os.cpu_count()} CPUs (shared).  ",
+        "Data: the synthetic head motion of `bench_vs_evo.md`, N poses per trajectory: reference N poses at "
+        "100 Hz, estimate N poses at 96 Hz starting 60 s x N / 192,000 later (so part of it has no partner).  ",
+        "Path (xrlab's CLI order, every step on the previous one's output, all outputs kept): nearest-time "
+        "association (0.01 s), SE(3) alignment with the mirror check (`align`'s default), APE translation, "
+        "RPE 0.1 m all pairs (point distance).",
+        "",
+        "| N poses per trajectory | pairs | associate [s] | align [s] | APE [s] | RPE 0.1 m all pairs [s] | "
+        "total [s] | total / (N ln N) [ns] | peak RSS above inputs [MB] | peak [bytes per pose] |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        t = r["times"]
+        lines.append(f"| {r['n']:,} | {r['pairs']:,} | " + " | ".join(f"{t[k]:.3f}" for k in SCALING_STEPS)
+                     + f" | {t['total']:.3f} | {1e9 * t['total'] / _nlogn(r['n']):.1f} | "
+                     f"{r['peak_bytes'] / 2**20:.0f} | {r['peak_bytes'] / r['n']:.0f} |")
+    a = rows[-2] if len(rows) >= 2 else None
+    lines += [""]
+    if ratio is not None:
+        lines.append(f"Growth from N = {a['n']:,} to {rows[-1]['n']:,}: total time x"
+                     f"{rows[-1]['times']['total'] / a['times']['total']:.2f} for N ln N x"
+                     f"{_nlogn(rows[-1]['n']) / _nlogn(a['n']):.2f}: ratio {ratio:.2f} "
+                     f"({'<= 1, no faster than N log N' if ratio <= 1 else '> 1: faster than N log N'}).  ")
+    lines += [
+        f"Peak at N = {rows[-1]['n']:,}: {bpp:.0f} bytes per pose ({'within' if bpp <= PEAK_BUDGET else 'above'} "
+        f"the budget of {PEAK_BUDGET:.0f}).  ",
+        "",
+        "Each N runs in a fresh subprocess (`--scaling-child N`). Time: best of up to 3 runs of the whole path "
+        "(1 run when the first takes more than 2 s), per step the best over those runs. Peak RSS: the kernel's "
+        "peak resident set (VmHWM), reset through `/proc/self/clear_refs` once the inputs are built, minus the "
+        "resident set at that moment, during the first run; so it counts everything the path allocates "
+        "(numpy buffers, Python objects, library workspaces) and not the inputs "
+        f"({rows[-1]['input_bytes'] / rows[-1]['n']:.0f} bytes per pose for both trajectories). "
+        "Bytes per pose: that peak divided by N.",
+    ]
+    return "\n".join(lines), fails
+
+
 # ------------------------------------------------------------------------------------ main
 ROWS = [
     ("association", "association (nearest, 0.01 s)"),
@@ -306,23 +467,11 @@ ROWS = [
 ]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="1/10 of the poses (smoke run)")
-    ap.add_argument("--evo-limit", type=float, default=600.0,
-                    help="seconds: extrapolate evo's O(N^2) all-pairs search beyond this (default 600)")
-    ap.add_argument("--angle-prefix", type=int, default=None,
-                    help="poses for the 10 deg all-pairs row run by both tools (default 2000; xrlab also on 10x)")
-    ap.add_argument("--no-memory", action="store_true", help="skip the tracemalloc pass")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_vs_evo.md"))
-    ap.add_argument("--check", action="store_true", help="exit 1 unless xrlab is faster than evo and uses less peak "
-                    "memory in every row both ran (the README's claims)")
-    args = ap.parse_args(argv)
-
+def compare_with_evo(args, log):
+    """The xrlab-vs-evo table at the README's sizes. Returns ``(table, failures of --check)``."""
     n_ref, n_est = (19_200, 17_280) if args.quick else (192_000, 172_800)
     n_angle = args.angle_prefix or (600 if args.quick else 2000)
     n_angle_large = 10 * n_angle
-    log = lambda m: print(m, flush=True)  # noqa: E731
     cmd = "python benchmarks/bench_vs_evo.py" + (" --quick" if args.quick else "")
     log(f"# {cmd}: reference {n_ref} poses at 100 Hz, estimate {n_est} at 96 Hz")
     ref, est = make_recording(n_ref, n_est)
@@ -336,6 +485,8 @@ def main(argv=None):
     log("timing:")
     t_xr, s_xr = run_tool("xrlab", ref, est, False, args.evo_limit, log)
     t_evo, s_evo = run_tool("evo", ref, est, False, args.evo_limit, log)
+    same = same_pairs(s_xr, s_evo)
+    log(f"  association pairs identical to evo's: {same}")
     ang_t = angle_rows(s_xr, s_evo, n_angle, n_angle_large, False, log)
     m_xr = m_evo = ang_m = None
     if not args.no_memory:
@@ -353,7 +504,8 @@ def main(argv=None):
         f"Date: {datetime.datetime.now().isoformat(timespec='seconds')}; Python {platform.python_version()}, "
         f"numpy {np.__version__}; {platform.machine()}, {os.cpu_count()} CPUs (shared).  ",
         f"Data: synthetic head motion, reference {n_ref} poses at 100 Hz, estimate {n_est} poses at 96 Hz; "
-        f"{n_pairs} associated pairs.",
+        f"{n_pairs} associated pairs, {'the same pose pairs as' if same else 'NOT the same pose pairs as'} evo's "
+        "(checked: the matched timestamps, unique in each input, equal element for element).",
         "",
         "| step | xrlab time [s] | evo time [s] | speed-up | xrlab peak [MB] | evo peak [MB] |",
         "|---|---:|---:|---:|---:|---:|",
@@ -394,27 +546,84 @@ def main(argv=None):
         "Umeyama + apply work as evo's `align`.",
     ]
     table = "\n".join(lines)
+    fails = []
+    if not same:
+        fails.append("association: xrlab's pairs differ from evo's")
+    for key, label in ROWS:
+        src = "se3" if key == "se3_checked" else key
+        tx, te = t_xr.get(key, (None,))[0], t_evo.get(src, (None,))[0]
+        if tx and te and tx >= te:
+            fails.append(f"{label.strip()}: xrlab {tx:.4f} s >= evo {te:.4f} s")
+        floor = SPEEDUP_FLOORS.get(key)
+        if floor and tx and te and te / tx < floor:
+            fails.append(f"{label.strip()}: {te / tx:.1f}x evo, below the floor of {floor:g}x")
+        if m_xr and m_evo:
+            mx, me = m_xr.get(key, (None,))[0], m_evo.get(src, (None,))[0]
+            if mx is not None and me is not None and mx >= me:
+                fails.append(f"{label.strip()}: xrlab peak {mx:.1f} MB >= evo {me:.1f} MB")
+    for n, vx, ve, _, _ in ang_t:
+        if ve is not None and vx >= ve:
+            fails.append(f"RPE 10 deg all pairs, {n} poses: xrlab {vx:.4f} s >= evo {ve:.4f} s")
+    return table, fails
+
+
+def same_pairs(s_xr, s_evo):
+    """Whether both tools' associations chose the same pose pairs: the matched timestamps (unique
+    within each input, so equal timestamps are equal indices) equal element for element."""
+    return all(np.array_equal(np.asarray(a.timestamps), np.asarray(b.timestamps))
+               for a, b in ((s_xr["r"], s_evo["r"]), (s_xr["e"], s_evo["e"])))
+
+
+def _write(text, path):
     print()
-    print(table)
-    out = Path(args.out)
+    print(text)
+    out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(table + "\n")
+    out.write_text(text + "\n")
     print(f"\nwritten to {out}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="1/10 of the poses (smoke run)")
+    ap.add_argument("--evo-limit", type=float, default=600.0,
+                    help="seconds: extrapolate evo's O(N^2) all-pairs search beyond this (default 600)")
+    ap.add_argument("--angle-prefix", type=int, default=None,
+                    help="poses for the 10 deg all-pairs row run by both tools (default 2000; xrlab also on 10x)")
+    ap.add_argument("--no-memory", action="store_true", help="skip the tracemalloc pass")
+    ap.add_argument("--out", default=str(RESULTS / "bench_vs_evo.md"))
+    ap.add_argument("--check", action="store_true", help="exit 1 unless xrlab is faster than evo and uses less peak "
+                    "memory in every row both ran (the README's claims), its association pairs are evo's and at "
+                    f"least {SPEEDUP_FLOORS['association']:g}x faster, and the scaling run grows no faster than "
+                    f"N log N and peaks within {PEAK_BUDGET:g} bytes per pose")
+    ap.add_argument("--scaling-sizes", default=None,
+                    help="comma-separated poses per trajectory for the scaling table (default "
+                    f"{','.join(str(n) for n in SCALING_SIZES)}; with --quick 1/10 of them)")
+    ap.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
+    ap.add_argument("--scaling-only", action="store_true", help="only the scaling table (no evo runs)")
+    ap.add_argument("--scaling-out", default=str(RESULTS / "bench_scaling.md"))
+    ap.add_argument("--scaling-child", type=int, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.scaling_child:
+        scaling_child(args.scaling_child)
+        return 0
+    log = lambda m: print(m, flush=True)  # noqa: E731
+    fails = []
+    if not args.scaling_only:
+        table, f = compare_with_evo(args, log)
+        _write(table, args.out)
+        fails += f
+    if not args.no_scaling:
+        sizes = ([int(x) for x in args.scaling_sizes.split(",")] if args.scaling_sizes
+                 else [n // 10 if args.quick else n for n in SCALING_SIZES])
+        cmd = "python benchmarks/bench_vs_evo.py" + (" --quick" if args.quick else "") + \
+            (f" --scaling-sizes {args.scaling_sizes}" if args.scaling_sizes else "")
+        log("scaling (each size in a fresh process):")
+        table, f = scaling_table(run_scaling(sizes, log), cmd)
+        _write(table, args.scaling_out)
+        fails += f
     if args.check:
-        fails = []
-        for key, label in ROWS:
-            src = "se3" if key == "se3_checked" else key
-            tx, te = t_xr.get(key, (None,))[0], t_evo.get(src, (None,))[0]
-            if tx and te and tx >= te:
-                fails.append(f"{label.strip()}: xrlab {tx:.4f} s >= evo {te:.4f} s")
-            if m_xr and m_evo:
-                mx, me = m_xr.get(key, (None,))[0], m_evo.get(src, (None,))[0]
-                if mx is not None and me is not None and mx >= me:
-                    fails.append(f"{label.strip()}: xrlab peak {mx:.1f} MB >= evo {me:.1f} MB")
-        for n, vx, ve, _, _ in ang_t:
-            if ve is not None and vx >= ve:
-                fails.append(f"RPE 10 deg all pairs, {n} poses: xrlab {vx:.4f} s >= evo {ve:.4f} s")
-        print("check: " + ("; ".join(fails) if fails else "xrlab is faster and lighter than evo in every row"))
+        print("check: " + ("; ".join(fails) if fails else "every floor holds"))
         return 1 if fails else 0
     return 0
 

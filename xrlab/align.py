@@ -24,7 +24,7 @@ import numpy as np
 from . import checks
 from . import frames as _frames
 from .errors import AlignmentError
-from .rotations import invert_poses, pose_matrix, umeyama
+from .rotations import invert_poses, matrix_from_quat, pose_matrix, umeyama
 from .trajectory import Trajectory
 
 __all__ = [
@@ -293,15 +293,16 @@ def _orthogonal_fit(C, proper):
     return U @ np.diag([1.0, 1.0, -1.0 if flip else 1.0]) @ Vt
 
 
-def _relative_rotvecs(Re, Rr, max_pairs):
-    """World-frame relative rotations ``R_j R_i^T`` at log-spaced lags, as rotation vectors.
+def _relative_rotvecs(qe, qr, max_pairs):
+    """World-frame relative rotations ``R_j R_i^T`` at log-spaced lags, as rotation vectors, from
+    the ``(N, 4)`` quaternions ``qe``, ``qr`` (only the poses used are turned into matrices).
 
     These are invariant to a body-frame offset (hand-eye) and transform as axial vectors under a
     world change ``W``: ``v_est = det(W) W v_ref``.
     """
     from scipy.spatial.transform import Rotation
 
-    n = len(Re)
+    n = len(qe)
     lags = np.unique(np.geomspace(1, max(n - 1, 1), num=min(16, max(n - 1, 1))).astype(int))
     per_lag = max(1, max_pairs // max(len(lags), 1))
     i_all, j_all = [], []
@@ -313,8 +314,8 @@ def _relative_rotvecs(Re, Rr, max_pairs):
         j_all.append(i + lag)
     i = np.concatenate(i_all)
     j = np.concatenate(j_all)
-    De = np.einsum("nij,nkj->nik", Re[j], Re[i])
-    Dr = np.einsum("nij,nkj->nik", Rr[j], Rr[i])
+    De = np.einsum("nij,nkj->nik", matrix_from_quat(qe[j]), matrix_from_quat(qe[i]))
+    Dr = np.einsum("nij,nkj->nik", matrix_from_quat(qr[j]), matrix_from_quat(qr[i]))
     ve = Rotation.from_matrix(De).as_rotvec()
     vr = Rotation.from_matrix(Dr).as_rotvec()
     ae, ar = np.linalg.norm(ve, axis=1), np.linalg.norm(vr, axis=1)
@@ -403,7 +404,7 @@ def check_mirror(est, ref, *, max_pairs=4000):
     n_pairs = 0
     Cv = np.zeros((3, 3))
     if n >= 4:
-        ve, vr = _relative_rotvecs(est.rotation_matrices(), ref.rotation_matrices(), max_pairs)
+        ve, vr = _relative_rotvecs(est.orientations, ref.orientations, max_pairs)
         n_pairs = len(ve)
         if n_pairs >= 10:
             Cv_try = (ve / np.linalg.norm(ve)).T @ (vr / np.linalg.norm(vr))

@@ -51,6 +51,47 @@ def readonly_copy(a):
     return a
 
 
+#: rows per block in the value checks (bounds their temporaries)
+_BLOCK = 1 << 16
+
+
+def _check_finite(name, label, a):
+    """Refuse non-finite values, naming how many rows have one and the first (checked in
+    blocks of rows, to bound the temporaries)."""
+    n = len(a)
+    if all(np.isfinite(a[s:s + _BLOCK]).all() for s in range(0, n, _BLOCK)):
+        return
+    bad = ~np.isfinite(a).reshape(n, -1).all(axis=1)
+    raise XrlabError(
+        f"trajectory {name!r}: {int(bad.sum())} non-finite {label} (first at index "
+        f"{int(np.argmax(bad))}); drop or interpolate them when reading"
+    )
+
+
+def _unit_quaternions(name, q):
+    """``q`` with the rows whose norm is off 1 by more than a few ulp renormalised, the others
+    untouched (so that a selection or ``replace()`` never perturbs quaternions that are already
+    unit); a norm more than :data:`QUAT_NORM_TOLERANCE` from 1 is refused. In blocks of rows."""
+    out = q
+    for s in range(0, len(q), _BLOCK):
+        block = q[s:s + _BLOCK]
+        norms = np.linalg.norm(block, axis=1)
+        off = np.abs(norms - 1.0)
+        if off.max() > QUAT_NORM_TOLERANCE:
+            norms = np.linalg.norm(q, axis=1)
+            k = int(np.argmax(np.abs(norms - 1.0)))
+            raise XrlabError(
+                f"trajectory {name!r}: quaternion {k} has norm {norms[k]:.6g}, more than "
+                f"{QUAT_NORM_TOLERANCE} from 1; check the column order (x y z w) and units"
+            )
+        renorm = off > 4 * np.finfo(float).eps
+        if renorm.any():
+            if out is q:
+                out = np.array(q, dtype=np.float64, order="C", copy=True)
+            out[s:s + _BLOCK][renorm] = block[renorm] / norms[renorm, None]
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class Trajectory:
     """Timestamped poses of one body.
@@ -92,8 +133,25 @@ class Trajectory:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        self._validate(adopted=(), valid=())
+
+    @classmethod
+    def _adopt(cls, timestamps, positions, orientations, *, name, frame, meta, adopted, valid):
+        """Build without copying the arrays named in ``adopted`` ("t", "p", "q"): arrays this
+        module has just made (a selection or a computation from a valid trajectory) or a
+        trajectory's own read-only arrays, which nothing else can write. ``valid`` (a subset)
+        names those whose values need no check (poses of a valid trajectory)."""
+        self = object.__new__(cls)
+        for key, value in (("timestamps", timestamps), ("positions", positions), ("orientations", orientations),
+                           ("name", name), ("frame", frame), ("meta", meta)):
+            object.__setattr__(self, key, value)
+        self._validate(adopted=adopted, valid=valid)
+        return self
+
+    def _validate(self, *, adopted, valid):
         try:
-            t = np.asarray(self.timestamps, dtype=np.float64).reshape(-1)
+            t = np.asarray(self.timestamps, dtype=np.float64)
+            t = t if t.ndim == 1 else t.reshape(-1)
             p = np.asarray(self.positions, dtype=np.float64)
             q = np.asarray(self.orientations, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -104,43 +162,30 @@ class Trajectory:
             raise XrlabError(f"trajectory {self.name!r}: positions must be ({n}, 3), got {p.shape}")
         if q.shape != (n, 4):
             raise XrlabError(f"trajectory {self.name!r}: orientations must be ({n}, 4) x y z w, got {q.shape}")
-        for label, a in (("timestamps", t), ("positions", p), ("orientations", q)):
-            bad = ~np.isfinite(a).reshape(n, -1).all(axis=1) if n else np.zeros(0, bool)
-            if bad.any():
-                raise XrlabError(
-                    f"trajectory {self.name!r}: {int(bad.sum())} non-finite {label} (first at index "
-                    f"{int(np.argmax(bad))}); drop or interpolate them when reading"
-                )
-        if n > 1 and not (self.meta or {}).get(FILE_ORDER_KEY):
-            dt = np.diff(t)
+        for key, label, a in (("t", "timestamps", t), ("p", "positions", p), ("q", "orientations", q)):
+            if key not in valid:
+                _check_finite(self.name, label, a)
+        meta = self.meta or {}
+        if n > 1 and not meta.get(FILE_ORDER_KEY):
             # an associated trajectory may hold one pose twice (nearest-time matching is not
             # one-to-one); it says so in meta, and then only non-decreasing time is required
-            ok = dt >= 0 if (self.meta or {}).get(REPEATED_TIMESTAMPS_KEY) else dt > 0
-            if not np.all(ok):
+            ok = t[1:] >= t[:-1] if meta.get(REPEATED_TIMESTAMPS_KEY) else t[1:] > t[:-1]
+            if not ok.all():
                 k = int(np.argmax(~ok))
                 raise XrlabError(
                     f"trajectory {self.name!r}: timestamps must be strictly increasing; t[{k}]={t[k]!r} "
                     f">= t[{k + 1}]={t[k + 1]!r} (readers sort and drop duplicates by policy)"
                 )
-        norms = np.linalg.norm(q, axis=1)
-        off = np.abs(norms - 1.0)
-        if n and off.max() > QUAT_NORM_TOLERANCE:
-            k = int(np.argmax(off))
-            raise XrlabError(
-                f"trajectory {self.name!r}: quaternion {k} has norm {norms[k]:.6g}, more than "
-                f"{QUAT_NORM_TOLERANCE} from 1; check the column order (x y z w) and units"
-            )
-        # renormalise, but leave quaternions that are unit to a few ulp untouched, so that
-        # replace() and slicing never perturb orientations that are already normalised
-        if n:
-            renorm = off > 4 * np.finfo(float).eps
-            if renorm.any():  # (skipping the no-op saves two (N, 4) temporaries)
-                q = np.where(renorm[:, None], q / norms[:, None], q)
+        if "q" not in valid:
+            q = _unit_quaternions(self.name, q)
         _frames.handedness(self.frame)  # validates the name
-        object.__setattr__(self, "timestamps", readonly_copy(t))
-        object.__setattr__(self, "positions", readonly_copy(p))
-        object.__setattr__(self, "orientations", readonly_copy(q))
-        object.__setattr__(self, "meta", dict(self.meta))
+        for key, field_name, a in (("t", "timestamps", t), ("p", "positions", p), ("q", "orientations", q)):
+            if key in adopted and a.flags.c_contiguous:
+                a.setflags(write=False)
+            else:
+                a = readonly_copy(a)
+            object.__setattr__(self, field_name, a)
+        object.__setattr__(self, "meta", dict(meta))
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -160,11 +205,20 @@ class Trajectory:
         return cls(a[:, 0], a[:, 1:4], a[:, 4:8], name=name, frame=frame, meta=meta or {})
 
     def replace(self, **changes):
-        """A copy with some fields replaced (``timestamps``, ``positions``, ``name``...)."""
+        """A copy with some fields replaced (``timestamps``, ``positions``, ``name``...).
+
+        The arrays not replaced are shared with this trajectory, not copied (they are
+        read-only); replaced ones are copied and checked as in the constructor.
+        """
         kw = dict(timestamps=self.timestamps, positions=self.positions, orientations=self.orientations,
                   name=self.name, frame=self.frame, meta=self.meta)
+        if not set(changes) <= set(kw):
+            return Trajectory(**changes)  # the constructor's TypeError names the unknown field
         kw.update(changes)
-        return Trajectory(**kw)
+        own = tuple(key for key, field_name in (("t", "timestamps"), ("p", "positions"), ("q", "orientations"))
+                    if kw[field_name] is getattr(self, field_name))
+        return Trajectory._adopt(kw.pop("timestamps"), kw.pop("positions"), kw.pop("orientations"), **kw,
+                                 adopted=own, valid=own)
 
     # ---------------------------------------------------------------- basic views
     def __len__(self):
@@ -177,12 +231,40 @@ class Trajectory:
             if not -n <= index < n:
                 raise IndexError(f"pose index {index} out of range for {n} poses")
             index = slice(index % n, index % n + 1)
+        return self._select(index, self.meta)
+
+    def take(self, indices, *, meta=None):
+        """The poses at ``indices`` (integers, in that order; negative ones count from the end),
+        as a new Trajectory with ``meta`` (default: this trajectory's).
+
+        Unlike ``traj[indices]`` the selection may repeat poses or go back in time when ``meta``
+        says so: its timestamps are checked as in the constructor (strictly increasing;
+        non-decreasing with ``meta[REPEATED_TIMESTAMPS_KEY]``; any order with
+        ``meta[FILE_ORDER_KEY]``). The poses are not checked again (they were when this
+        trajectory was built) and are copied once: ``O(len(indices))`` time and memory.
+
+        Raises
+        ------
+        ArgumentError
+            Indices that are not a 1-D integer array, or out of range.
+        XrlabError
+            Timestamps in an order that ``meta`` does not allow.
+        """
+        idx = np.asarray(indices)
+        if idx.ndim != 1 or (idx.dtype.kind not in "iu" and len(idx)):
+            raise ArgumentError("indices", f"must be a 1-D array of integers, got {idx.dtype} of shape {idx.shape}")
+        return self._select(idx.astype(np.intp, copy=False), self.meta if meta is None else meta)
+
+    def _select(self, index, meta):
         try:
             t, p, q = self.timestamps[index], self.positions[index], self.orientations[index]
         except (IndexError, TypeError) as exc:
             raise ArgumentError("index", f"a Trajectory takes an int, a slice, an integer array or a boolean "
                                          f"mask of {len(self)}; got {index!r} ({exc})") from None
-        return self.replace(timestamps=t, positions=p, orientations=q)
+        # a slice is a view: copy it, so that a short selection never keeps the whole array alive
+        t, p, q = (a if a.flags.owndata and a.flags.c_contiguous else a.copy() for a in (t, p, q))
+        return Trajectory._adopt(t, p, q, name=self.name, frame=self.frame, meta=meta,
+                                 adopted=("t", "p", "q"), valid=("t", "p", "q"))
 
     def __repr__(self):
         span = f"{self.timestamps[0]:.3f}..{self.timestamps[-1]:.3f} s" if len(self) else "empty"
@@ -276,12 +358,17 @@ class Trajectory:
             if scale != 1.0:
                 raise XrlabError("scale applies to world (left) transforms only")
             p = self.positions + np.einsum("nij,j->ni", self.rotation_matrices(), t)
-            qn = quat_multiply(self.orientations, qT)
         else:
-            p = scale * self.positions @ R.T + t
-            qn = quat_multiply(qT, self.orientations)
-        qn = np.where(qn[:, 3:4] < 0, -qn, qn)  # w >= 0, as quat_from_matrix returns
-        return self.replace(positions=p, orientations=qn)
+            p = (self.positions if scale == 1.0 else scale * self.positions) @ R.T  # 1.0 * p is p, bit for bit
+            p += t
+        # row by row, in blocks that bound the temporaries of the product
+        qn = np.empty_like(self.orientations)
+        for s in range(0, len(qn), _BLOCK):
+            q = self.orientations[s:s + _BLOCK]
+            qn[s:s + _BLOCK] = quat_multiply(q, qT) if right else quat_multiply(qT, q)
+        np.negative(qn, out=qn, where=qn[:, 3:4] < 0)  # w >= 0, as quat_from_matrix returns
+        return Trajectory._adopt(self.timestamps, p, qn, name=self.name, frame=self.frame, meta=self.meta,
+                                 adopted=("t", "p", "q"), valid=("t",))
 
     def shifted(self, dt):
         """A copy with ``dt`` seconds added to every timestamp."""

@@ -42,6 +42,7 @@ __all__ = [
 ]
 
 _METHODS = ("nearest", "interpolate")
+_BLOCK = 1 << 16  # query stamps per block in nearest_indices (bounds its temporaries)
 
 
 @dataclass(frozen=True)
@@ -160,19 +161,27 @@ def nearest_indices(t_short, t_long, max_diff):
     L = np.asarray(t_long, dtype=np.float64).reshape(-1)
     if len(L) == 0 or len(s) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    if len(L) > 1 and not np.all(np.diff(L) >= 0):
+    if len(L) > 1 and not (L[1:] >= L[:-1]).all():
         return _first_nearest_unsorted(s, L, max_diff)
-    inside = ~((s < L[0] - max_diff) | (s > L[-1] + max_diff))
-    j = np.searchsorted(L, s, side="right")
-    j = np.minimum(j, len(L) - 1)
-    ub = L[j] - s
-    lb = np.where(j > 0, s - L[np.maximum(j - 1, 0)], np.inf)
-    take_ub = (ub <= max_diff) & (ub < lb)
-    take_lb = ~take_ub & (lb <= max_diff) & (lb <= ub)
-    keep = inside & (take_ub | take_lb)
-    short_idx = np.flatnonzero(keep)
-    long_idx = np.where(take_ub, j, j - 1)[keep]
-    return short_idx.astype(np.int64), long_idx.astype(np.int64)
+    lo, hi, last = L[0] - max_diff, L[-1] + max_diff, len(L) - 1
+    # filled block by block (bounded temporaries); the returned arrays are views of these
+    short_idx = np.empty(len(s), np.int64)
+    long_idx = np.empty(len(s), np.int64)
+    n = 0
+    for b in range(0, len(s), _BLOCK):
+        sb = s[b:b + _BLOCK]
+        j = np.searchsorted(L, sb, side="right")
+        np.minimum(j, last, out=j)
+        ub = L[j] - sb
+        lb = np.where(j > 0, sb - L[np.maximum(j - 1, 0)], np.inf)
+        take_ub = (ub <= max_diff) & (ub < lb)
+        keep = take_ub | ((lb <= max_diff) & (lb <= ub))
+        keep &= (sb >= lo) & (sb <= hi)
+        k = np.flatnonzero(keep)
+        short_idx[n:n + len(k)] = k + b
+        long_idx[n:n + len(k)] = j[k] - ~take_ub[k]  # j, or j - 1 when the lower neighbour wins
+        n += len(k)
+    return short_idx[:n], long_idx[:n]
 
 
 def _first_nearest_unsorted(s, L, max_diff):
@@ -226,12 +235,13 @@ def matching_indices(t_ref, t_est, max_diff=0.01, offset=0.0):
     if not max_diff >= 0:
         raise AssociationError(f"max_diff must be >= 0 seconds, got {max_diff}")
     est_longer = len(t_est) > len(t_ref)
+    # (no shifted copy for a zero offset: t + 0.0 equals t in every comparison and difference)
     if est_longer:
         # the estimate is searched: shift it onto the reference clock
-        ref_idx, est_idx = nearest_indices(t_ref, t_est + offset, max_diff)
+        ref_idx, est_idx = nearest_indices(t_ref, t_est + offset if offset else t_est, max_diff)
     else:
         # the estimate drives: shift the reference onto the estimate clock
-        est_idx, ref_idx = nearest_indices(t_est, t_ref + (-offset), max_diff)
+        est_idx, ref_idx = nearest_indices(t_est, t_ref + (-offset) if offset else t_ref, max_diff)
     return ref_idx, est_idx
 
 
@@ -273,14 +283,19 @@ def _with_meta(traj, report, *, repeated=False, file_order=False):
 
 
 def _take(traj, idx, report):
-    idx = np.asarray(idx, dtype=np.int64)
     t = traj.timestamps[idx]
-    dt = np.diff(t)
     # the pairs follow the driving trajectory; when that one is in file order (evo semantics on
     # an unsorted file) the other side's picks go back in time too
-    return Trajectory(t, traj.positions[idx], traj.orientations[idx], name=traj.name, frame=traj.frame,
-                      meta=_with_meta(traj, report, repeated=bool(np.any(dt == 0)),
-                                      file_order=bool(np.any(dt < 0))))
+    meta = _with_meta(traj, report, repeated=bool((t[1:] == t[:-1]).any()), file_order=bool((t[1:] < t[:-1]).any()))
+    del t
+    return traj.take(idx, meta=meta)
+
+
+def _n_unused(n, idx):
+    """How many of ``n`` poses no index in ``idx`` refers to (O(n), any order and repeats)."""
+    used = np.zeros(n, bool)
+    used[idx] = True
+    return n - int(np.count_nonzero(used))
 
 
 def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest", *, max_gap=None):
@@ -313,11 +328,10 @@ def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest",
     n_unmatched = n_driver - len(ref_idx)
 
     if method == "nearest":
-        n_repeated = int(np.count_nonzero(np.diff(long_idx) == 0))
+        n_repeated = int(np.count_nonzero(long_idx[1:] == long_idx[:-1]))
         report = Association(
             method="nearest", n_ref=len(ref), n_est=len(est), n_matched=len(ref_idx),
-            n_dropped_ref=len(ref) - len(np.unique(ref_idx)),
-            n_dropped_est=len(est) - len(np.unique(est_idx)),
+            n_dropped_ref=_n_unused(len(ref), ref_idx), n_dropped_est=_n_unused(len(est), est_idx),
             n_repeated=n_repeated, n_unmatched=n_unmatched, n_outside_range=0, n_in_gap=0,
             driver=driver, interpolated=None, max_diff=max_diff, offset=offset, max_gap=None)
         return _take(ref, ref_idx, report), _take(est, est_idx, report), report
@@ -334,8 +348,7 @@ def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest",
                                f"{len(long)} pose")
     t = long.timestamps
     in_range = (times >= t[0]) & (times <= t[-1])
-    k = long._insertion(times)  # one search for the mask and the resampling
-    ok = long._mask_at(times, k, max_gap)
+    ok = long.interpolation_mask(times, max_gap=max_gap)
     n_outside = int(np.count_nonzero(~in_range))
     n_gap = int(np.count_nonzero(in_range & ~ok))
     if not ok.any():
@@ -353,9 +366,7 @@ def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest",
         driver=driver, interpolated="est" if est_longer else "ref", max_diff=max_diff,
         offset=offset, max_gap=None if max_gap is None else float(max_gap))
     short_m = _take(short, keep_idx, report)
-    # = long.interpolate(times[ok], max_gap=max_gap).replace(meta=...), without re-checking
-    # the mask just computed or building the trajectory twice
-    long_m = long._resample_at(times[ok], k[ok], meta=_with_meta(long, report))
+    long_m = long.interpolate(times[ok], max_gap=max_gap).replace(meta=_with_meta(long, report))
     if est_longer:
         return short_m, long_m, report
     return long_m, short_m, report
