@@ -310,17 +310,23 @@ SCALING_STEPS = ("associate", "align", "ape", "rpe")
 PEAK_BUDGET = 350.0  # bytes per pose at the largest size (issue 11)
 
 
-def xr_path(ref, est):
+def xr_path(ref, est, step_peaks=None):
     """xrlab's CLI path on one pair, each step timed once: nearest-time association (0.01 s),
     SE(3) alignment with the mirror check (``align``'s default, as ``xrlab ape -a se3``), APE
     translation, RPE 0.1 m all pairs point distance. Returns ``({step: seconds}, state)``; the
-    state holds every step's output, as a caller keeps them."""
+    state holds every step's output, as a caller keeps them. ``step_peaks`` (a dict) receives
+    each step's peak RSS (bytes, above the RSS at the start of the path)."""
     steps, s, times = xr_steps(), {"ref": ref, "est": est}, {}
+    base = _reset_rss_peak() if step_peaks is not None else None
     for name, key, out in (("associate", "association", ("r", "e")), ("align", "se3_checked", ("ea",)),
                            ("ape", "ape", ("ape",)), ("rpe", "rpe_m", ("rpe",))):
+        if base is not None:
+            _reset_rss_peak()
         t = time.perf_counter()
         res = steps[key](s)
         times[name] = time.perf_counter() - t
+        if base is not None:
+            step_peaks[name] = 1024 * _rss_kib("VmHWM") - base
         s.update(zip(out, res) if len(out) > 1 else [(out[0], res)])
     return times, s
 
@@ -354,11 +360,12 @@ def scaling_child(n):
     gc.collect()
     base = _reset_rss_peak()
     best, peak, out = None, None, {}
+    step_peaks = {}
     for k in range(3):
-        times, s = xr_path(ref, est)
+        times, s = xr_path(ref, est, step_peaks if peak is None else None)
         if peak is None:
-            peak = 1024 * _rss_kib("VmHWM") - base
-            out = {"n": n, "pairs": len(s["r"]), "rpe_pairs": len(s["rpe"].errors)}
+            peak = max(step_peaks.values())
+            out = {"n": n, "pairs": len(s["r"]), "rpe_pairs": len(s["rpe"].errors), "step_peaks": step_peaks}
         del s
         gc.collect()
         times["total"] = sum(times.values())
@@ -383,7 +390,8 @@ def run_scaling(sizes, log):
             raise SystemExit(f"scaling run for N={n} failed:\n{proc.stderr}")
         row = json.loads(proc.stdout.strip().splitlines()[-1])
         log(f"  N={n}: " + ", ".join(f"{k} {v:.3f} s" for k, v in row["times"].items())
-            + f"; peak {row['peak_bytes'] / 2**20:.0f} MB = {row['peak_bytes'] / n:.0f} B/pose ({row['runs']} runs)")
+            + f"; peak {row['peak_bytes'] / 2**20:.0f} MB = {row['peak_bytes'] / n:.0f} B/pose ({row['runs']} runs; "
+            + ", ".join(f"{k} {v / n:.0f}" for k, v in row["step_peaks"].items()) + " B/pose)")
         rows.append(row)
     return rows
 

@@ -61,6 +61,7 @@ _MISMATCH_MARGIN = 0.01
 # ... or, along the reference's principal axes, est positions (rotated by the orientation fit)
 # correlate with ref's with coefficients of both signs beyond +-_MISMATCH_CORR (see _axis_sign_mismatch)
 _MISMATCH_CORR = 0.5
+_ROWS = 1 << 16  # rows per block in check_mirror's sums over positions (bounds the temporaries)
 
 _UNITY_MIRROR_HINT = (
     "if the estimate comes from a left-handed system (Unity: MQ3, HL2, ML2, XR2U apps), convert it "
@@ -323,17 +324,32 @@ def _relative_rotvecs(qe, qr, max_pairs):
     return ve[keep], vr[keep]
 
 
-def _axis_sign_mismatch(pe, pr, Q):
+def _centred_blocks(p_est, p_ref):
+    """Row blocks ``(est, ref)`` of the positions minus their means (m): check_mirror's sums run
+    over these, so that no ``(N, 3)`` temporary is made."""
+    me, mr = p_est.mean(axis=0), p_ref.mean(axis=0)
+    for s in range(0, len(p_est), _ROWS):
+        yield p_est[s:s + _ROWS] - me, p_ref[s:s + _ROWS] - mr
+
+
+def _axis_sign_mismatch(p_est, p_ref, sign, G_ref, Q):
     """Per principal axis of the reference positions, the correlation of the estimate's (centred,
-    sign-corrected) positions brought into the reference's axes by the joint-fit rotation ``Q``.
+    multiplied by ``sign``) positions brought into the reference's axes by the joint-fit rotation ``Q``.
     Consistent handedness gives a positive sign on every axis that moves; an axis of the other sign
     is a position/orientation mismatch, even along an axis of little motion (head height), which
-    the residuals weigh too little. Returns (est-frame axis, why) or (None, None)."""
-    w, U = np.linalg.eigh(pr.T @ pr)
-    A, B = (pe @ Q) @ U, pr @ U
-    na, nb = np.linalg.norm(A, axis=0), np.linalg.norm(B, axis=0)
-    moving = (na > 1e-9 * np.sqrt(len(pr))) & (nb > 1e-9 * np.sqrt(len(pr)))
-    rho = np.where(moving, (A * B).sum(axis=0) / np.where(moving, na * nb, 1.0), 0.0)
+    the residuals weigh too little. ``G_ref`` is the centred reference positions' ``pr^T pr``.
+    Returns (est-frame axis, why) or (None, None)."""
+    n = len(p_ref)
+    w, U = np.linalg.eigh(G_ref)
+    na2, nb2, ab = np.zeros(3), np.zeros(3), np.zeros(3)
+    for be, br in _centred_blocks(p_est, p_ref):
+        A, B = ((be if sign > 0 else -be) @ Q) @ U, br @ U
+        na2 += np.einsum("ij,ij->j", A, A)
+        nb2 += np.einsum("ij,ij->j", B, B)
+        ab += np.einsum("ij,ij->j", A, B)
+    na, nb = np.sqrt(na2), np.sqrt(nb2)
+    moving = (na > 1e-9 * np.sqrt(n)) & (nb > 1e-9 * np.sqrt(n))
+    rho = np.where(moving, ab / np.where(moving, na * nb, 1.0), 0.0)
     pos, neg = rho >= _MISMATCH_CORR, rho <= -_MISMATCH_CORR
     if not (pos.any() and neg.any()):
         return None, None
@@ -341,7 +357,7 @@ def _axis_sign_mismatch(pe, pr, Q):
     why = (f"after the rotation that best fits positions and orientations together, the positions correlate "
            f"with the reference's along its principal axes with coefficients "
            f"({', '.join(f'{r:.2f}' for r in rho)}): opposite signs (axis std "
-           f"{', '.join(f'{np.sqrt(v / len(pr)):.3g}' for v in w)} m")
+           f"{', '.join(f'{np.sqrt(max(v, 0.0) / n):.3g}' for v in w)} m")
     return Q @ U[:, k], why
 
 
@@ -394,11 +410,16 @@ def check_mirror(est, ref, *, max_pairs=4000):
     _check_pair(est, ref)
     max_pairs = checks.integer(max_pairs, "max_pairs", low=10, error=AlignmentError)
     n = len(est)
-    pe = est.positions - est.positions.mean(axis=0)
-    pr = ref.positions - ref.positions.mean(axis=0)
-    ne, nr = np.linalg.norm(pe), np.linalg.norm(pr)
+    # sums over the centred positions pe, pr: |pe|^2, |pr|^2, pe^T pr, pr^T pr
+    ee, rr, C_er, G_ref = 0.0, 0.0, np.zeros((3, 3)), np.zeros((3, 3))
+    for be, br in _centred_blocks(est.positions, ref.positions):
+        ee += np.einsum("ij,ij->", be, be)
+        rr += np.einsum("ij,ij->", br, br)
+        C_er += be.T @ br
+        G_ref += br.T @ br
+    ne, nr = np.sqrt(ee), np.sqrt(rr)
     blocks_pos = n >= 4 and ne > 1e-9 * np.sqrt(n) and nr > 1e-9 * np.sqrt(n)
-    Cp = (pe / ne).T @ (pr / nr) if blocks_pos else np.zeros((3, 3))
+    Cp = C_er / (ne * nr) if blocks_pos else np.zeros((3, 3))
 
     used_rot = False
     n_pairs = 0
@@ -441,7 +462,8 @@ def check_mirror(est, ref, *, max_pairs=4000):
             # rotation). A negated height shows under the proper fit, negated pitch and roll under
             # the mirrored one.
             for sign in (-1.0,) if mirrored else (1.0, -1.0) if r1 < r0 else (1.0,):
-                axis, why = _axis_sign_mismatch(sign * pe, pr, _orthogonal_fit(sign * Cp + Cv, True))
+                axis, why = _axis_sign_mismatch(est.positions, ref.positions, sign, G_ref,
+                                                _orthogonal_fit(sign * Cp + Cv, True))
                 if axis is not None:
                     why += f" under the {'proper' if sign > 0 else 'mirrored'} hypothesis"
                     if r1 < r0 and sign > 0:  # the data cannot tell this from a mirror of the whole estimate

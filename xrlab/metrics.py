@@ -432,10 +432,12 @@ def ape(ref, est, relation="trans", *, decompose=False, gravity_axis=None):
     relation = _relation(relation)
     _check_pair(ref, est, "APE")
     n = len(ref)
+    err = np.empty(n)
     if relation in ("trans", "point_distance"):
-        err = np.linalg.norm(est.positions - ref.positions, axis=1)
+        for s in range(0, n, _CHUNK):  # row by row: blocks give the same values, with bounded temporaries
+            sl = slice(s, s + _CHUNK)
+            err[sl] = np.linalg.norm(est.positions[sl] - ref.positions[sl], axis=1)
     else:
-        err = np.empty(n)
         for s in range(0, n, _CHUNK):  # blocks bound the memory of the (K,3,3) temporaries
             sl = slice(s, s + _CHUNK)
             Re = matrix_from_quat(est.orientations[sl])
@@ -473,28 +475,47 @@ def pairs_by_index(n, delta, all_pairs=False):
     return _as_pairs(ids[:-1], ids[1:])
 
 
+def _bisect_first(lo, hi, pred):
+    """For each entry: the first ``j`` in ``[lo, hi)`` where the monotone predicate holds, or
+    ``hi`` (which must be a point where it holds, or the end). ``pred(j, sel)`` evaluates it at
+    ``j`` for the entries ``sel``. Vectorised over the entries still open, in place on ``lo``."""
+    open_ = np.flatnonzero(lo < hi)
+    l, h = lo[open_], hi[open_]
+    while len(open_):
+        mid = (l + h) >> 1
+        ok = pred(mid, open_)
+        h = np.where(ok, mid, h)
+        l = np.where(ok, l, mid + 1)
+        lo[open_] = l
+        still = l < h
+        open_, l, h = open_[still], l[still], h[still]
+    return lo
+
+
 def _first_reaching(D, starts, delta):
     """For each ``i`` in ``starts``: the first ``j`` in ``[i + 1, N)`` with
     ``fl(D[j] - D[i]) - delta >= 0``, or ``N`` if none.
 
     Exact for any non-decreasing ``D`` (the predicate is monotone in ``j`` because floating
-    point subtraction is monotone), by a vectorised bisection: ``O(len(starts) log N)``.
+    point subtraction is monotone). Two searches of ``D[i] + delta -+ m`` bracket the answer:
+    with ``m = 8 eps (|D[i]| + |delta|)``, larger than every rounding involved, each ``j`` with
+    ``D[j]`` below the lower key fails the predicate and each at or above the upper key meets
+    it; a vectorised bisection on the predicate itself decides the (usually empty) bracket.
+    ``O(len(starts) log N)``, with the cache-friendly sorted searches of ``numpy.searchsorted``.
     """
     N = len(D)
     starts = np.asarray(starts, dtype=np.int64)
-    lo = starts + 1
-    hi = np.full(len(starts), N, dtype=np.int64)
+    if len(starts) == 0:
+        return starts
     Di = D[starts]
-    while True:
-        act = lo < hi
-        if not act.any():
-            return lo
-        mid = (lo + hi) >> 1
-        ok = np.zeros(len(starts), bool)
-        ma = mid[act]
-        ok[act] = (D[ma] - Di[act]) - delta >= 0
-        hi = np.where(act & ok, mid, hi)
-        lo = np.where(act & ~ok, mid + 1, lo)
+    key = Di + delta
+    m = 8.0 * np.finfo(float).eps * (np.abs(Di) + abs(delta)) + 1e-300
+    lo_key, hi_key = key - m, key + m
+    # both searches within the window of D that the keys span (a few cache-resident blocks)
+    w0, w1 = (int(np.searchsorted(D, k, side="left")) for k in (lo_key.min(), hi_key.max()))
+    lo = np.maximum(np.searchsorted(D[w0:w1], lo_key, side="left") + w0, starts + 1)
+    hi = np.maximum(np.searchsorted(D[w0:w1], hi_key, side="left") + w0, lo)
+    return _bisect_first(lo, hi, lambda j, sel: (D[j] - Di[sel]) - delta >= 0)
 
 
 def _all_pairs_nearest(D, delta, tol):
@@ -528,20 +549,14 @@ def _all_pairs_block(D, i, delta, tol):
     jl = jl_last.copy()
     if has_lo.any():
         k = np.flatnonzero(has_lo)
-        lo = i[k] + 1
-        hi = jl_last[k].copy()
-        Dk = Di[k]
-        ak = a[k]
-        while True:
-            act = lo < hi
-            if not act.any():
-                break
-            mid = (lo + hi) >> 1
-            ok = np.zeros(len(k), bool)
-            ok[act] = np.abs((D[mid[act]] - Dk[act]) - delta) <= ak[act]
-            hi = np.where(act & ok, mid, hi)
-            lo = np.where(act & ~ok, mid + 1, lo)
-        jl[k] = lo
+        lo, hi = i[k] + 1, jl_last[k].copy()
+        Dk, ak = Di[k], a[k]
+        # usually the run is one pose long: if jl_last - 1 is worse, jl_last is the answer
+        prev = np.maximum(hi - 1, lo)
+        run = (hi > lo) & (np.abs((D[prev] - Dk) - delta) <= ak)
+        hi[run] = prev[run]
+        lo[~run] = hi[~run]
+        jl[k] = _bisect_first(lo, hi, lambda j, sel: np.abs((D[j] - Dk[sel]) - delta) <= ak[sel])
     use_lo = has_lo & (a <= e_hi)
     c = np.where(use_lo, jl, js)
     e = np.where(use_lo, a, e_hi)
@@ -590,8 +605,13 @@ def _chain(steps, delta):
 
 
 def _path_steps(positions):
+    """``|p_k - p_{k+1}|`` (m) for consecutive positions, in blocks of rows (bounded temporaries)."""
     p = np.asarray(positions, dtype=np.float64)
-    return np.linalg.norm(p[:-1] - p[1:], axis=1)
+    out = np.empty(max(len(p) - 1, 0))
+    for s in range(0, len(out), _CHUNK):
+        e = min(s + _CHUNK, len(out))
+        out[s:e] = np.linalg.norm(p[s:e] - p[s + 1:e + 1], axis=1)
+    return out
 
 
 def pairs_by_path(positions, delta, tol=0.0, all_pairs=False):
