@@ -1,7 +1,9 @@
 """Benchmark: xrlab against evo 1.38.1 on one synthetic 30-minute XR recording.
 
-    python benchmarks/bench_vs_evo.py            # full size (takes a few minutes: evo is slow)
-    python benchmarks/bench_vs_evo.py --quick    # 1/10 of the poses, a smoke run
+    python benchmarks/bench_vs_evo.py                  # full size (a few minutes: evo is slow)
+    python benchmarks/bench_vs_evo.py --quick          # 1/10 of the poses, a smoke run
+    python benchmarks/bench_vs_evo.py --scaling-only   # only the scaling table (no evo)
+    python benchmarks/bench_vs_evo.py --check          # exit 1 when a floor below fails
 
 Data: a head-motion trajectory (walking in a 4 m room, head bob, looking around) sampled as
 a reference at 100 Hz for 32 min (192,000 poses, mocap-like 0.2 mm noise) and as an estimate
@@ -24,7 +26,17 @@ from the previous step's output of the same tool):
 Time: best of up to 3 runs (1 run for steps slower than 2 s). Memory: the peak of
 ``tracemalloc`` (numpy's allocations included) above the level at the start of the step, in
 a second, separate pass so that tracing does not distort the times. The table is printed and
-written to ``benchmarks/results/bench_vs_evo.md``.
+written to ``benchmarks/results/bench_vs_evo.md``; it also says whether xrlab's association
+chose the same pose pairs as evo's.
+
+Scaling (``benchmarks/results/bench_scaling.md``): xrlab's path alone (association, SE(3)
+alignment with the mirror check, APE, RPE 0.1 m all pairs) on N = 100k, 1M and 4M poses per
+trajectory, each N in fresh subprocesses: step times, CPU time, and the peak RSS above the
+inputs (the kernel's VmHWM, reset once the inputs are built), in bytes per pose.
+
+``--check`` floors: xrlab faster than evo and lighter in every row both ran; association pairs
+identical to evo's and at least 10x faster; the path's CPU time growing no faster than N log N
+between the two largest sizes; peak at most 350 bytes per pose at the largest.
 """
 
 from __future__ import annotations
@@ -308,6 +320,8 @@ SPEEDUP_FLOORS = {"association": 10.0}
 SCALING_SIZES = (100_000, 1_000_000, 4_000_000)
 SCALING_STEPS = ("associate", "align", "ape", "rpe")
 PEAK_BUDGET = 350.0  # bytes per pose at the largest size (issue 11)
+SCALING_RUNS = 3  # runs of the whole path per size (best time; memory from the first)
+MMAP_THRESHOLD = 1 << 16  # bytes: MALLOC_MMAP_THRESHOLD_ of the scaling subprocesses
 
 
 def xr_path(ref, est, step_peaks=None):
@@ -348,9 +362,9 @@ def _reset_rss_peak():
 
 
 def scaling_child(n):
-    """One size in this (fresh) process: print a JSON line with the best step times (best of up
-    to 3 runs of the whole path, 1 run when the first takes > 2 s) and the first run's peak RSS
-    above the RSS with the inputs built."""
+    """One size in this (fresh) process: print a JSON line with the best step times and CPU time
+    over :data:`SCALING_RUNS` runs of the whole path, and the first run's peak RSS above the RSS
+    with the inputs built."""
     import json
 
     w_ref, w_est = make_recording(2000, 2000, seed=1)
@@ -361,36 +375,50 @@ def scaling_child(n):
     base = _reset_rss_peak()
     best, peak, out = None, None, {}
     step_peaks = {}
-    for k in range(3):
+    for k in range(SCALING_RUNS):
+        cpu = os.times()
         times, s = xr_path(ref, est, step_peaks if peak is None else None)
+        end = os.times()
+        cpu = end.user + end.system - cpu.user - cpu.system
         if peak is None:
             peak = max(step_peaks.values())
             out = {"n": n, "pairs": len(s["r"]), "rpe_pairs": len(s["rpe"].errors), "step_peaks": step_peaks}
         del s
         gc.collect()
         times["total"] = sum(times.values())
+        times["cpu"] = cpu
         best = times if best is None else {key: min(best[key], v) for key, v in times.items()}
-        if times["total"] > 2.0:
-            break
-    out.update(times=best, runs=k + 1, peak_bytes=peak, base_bytes=base,
+    out.update(times=best, runs=SCALING_RUNS, peak_bytes=peak, base_bytes=base,
                input_bytes=int(sum(a.nbytes for tr in (ref, est)
                                    for a in (tr.timestamps, tr.positions, tr.orientations))))
     print(json.dumps(out), flush=True)
 
 
-def run_scaling(sizes, log):
-    """Each size in a fresh subprocess (so that one size's memory never counts for another)."""
+def _child(n, env):
     import json
     import subprocess
 
+    proc = subprocess.run([sys.executable, __file__, "--scaling-child", str(n)], capture_output=True, text=True,
+                          env=env)
+    if proc.returncode:
+        raise SystemExit(f"scaling run for N={n} failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def run_scaling(sizes, log):
+    """Each size in two fresh subprocesses (so that one size's memory never counts for another):
+    one with glibc's default allocator (``times``: what a user gets) and one where every
+    allocation of :data:`MMAP_THRESHOLD` bytes or more gets its own pages, returned when freed
+    (``MALLOC_MMAP_THRESHOLD_``): there RSS follows the live memory at every N, and the
+    allocator works the same way at every N (``peak_bytes``, ``fixed``: its times)."""
     rows = []
     for n in sizes:
-        proc = subprocess.run([sys.executable, __file__, "--scaling-child", str(n)], capture_output=True, text=True)
-        if proc.returncode:
-            raise SystemExit(f"scaling run for N={n} failed:\n{proc.stderr}")
-        row = json.loads(proc.stdout.strip().splitlines()[-1])
+        row = _child(n, dict(os.environ))
+        fixed = _child(n, {**os.environ, "MALLOC_MMAP_THRESHOLD_": str(MMAP_THRESHOLD)})
+        row.update(peak_bytes=fixed["peak_bytes"], step_peaks=fixed["step_peaks"], fixed=fixed["times"])
         log(f"  N={n}: " + ", ".join(f"{k} {v:.3f} s" for k, v in row["times"].items())
-            + f"; peak {row['peak_bytes'] / 2**20:.0f} MB = {row['peak_bytes'] / n:.0f} B/pose ({row['runs']} runs; "
+            + f"; fixed mmap threshold: cpu {row['fixed']['cpu']:.3f} s, peak {row['peak_bytes'] / 2**20:.0f} MB = "
+            f"{row['peak_bytes'] / n:.0f} B/pose (peak per step "
             + ", ".join(f"{k} {v / n:.0f}" for k, v in row["step_peaks"].items()) + " B/pose)")
         rows.append(row)
     return rows
@@ -400,18 +428,24 @@ def _nlogn(n):
     return n * math.log(n)
 
 
+def _growth(a, b, key, times="times"):
+    """``(T(N2) / T(N1)) / (N2 ln N2 / (N1 ln N1))``: <= 1 when T grows no faster than N log N."""
+    return (b[times][key] / a[times][key]) / (_nlogn(b["n"]) / _nlogn(a["n"]))
+
+
 def scaling_checks(rows):
-    """``(growth ratio, peak bytes per pose at the largest N, failures)``. The growth ratio is
-    ``(T(N2) / T(N1)) / (N2 ln N2 / (N1 ln N1))`` for the total time of the two largest sizes:
-    <= 1 means the time grows no faster than N log N."""
+    """``(growth ratio, peak bytes per pose at the largest N, failures)``; the growth ratio
+    (:func:`_growth`) is that of the path's CPU time between the two largest sizes with the
+    allocator working the same way at both (the fixed mmap threshold; CPU time: less sensitive
+    than wall time to the other jobs on a shared machine)."""
     rows = sorted(rows, key=lambda r: r["n"])
     fails = []
     ratio = None
     if len(rows) >= 2:
-        a, b = rows[-2], rows[-1]
-        ratio = (b["times"]["total"] / a["times"]["total"]) / (_nlogn(b["n"]) / _nlogn(a["n"]))
+        ratio = _growth(rows[-2], rows[-1], "cpu", "fixed")
         if ratio > 1.0:
-            fails.append(f"time grows faster than N log N from N={a['n']} to {b['n']} (ratio {ratio:.2f} > 1)")
+            fails.append(f"CPU time grows faster than N log N from N={rows[-2]['n']} to {rows[-1]['n']} "
+                         f"(ratio {ratio:.2f} > 1)")
     bpp = rows[-1]["peak_bytes"] / rows[-1]["n"]
     if bpp > PEAK_BUDGET:
         fails.append(f"peak {bpp:.0f} B/pose > {PEAK_BUDGET:.0f} at N={rows[-1]['n']}")
@@ -434,32 +468,44 @@ def scaling_table(rows, cmd):
         "RPE 0.1 m all pairs (point distance).",
         "",
         "| N poses per trajectory | pairs | associate [s] | align [s] | APE [s] | RPE 0.1 m all pairs [s] | "
-        "total [s] | total / (N ln N) [ns] | peak RSS above inputs [MB] | peak [bytes per pose] |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "total [s] | CPU [s] | CPU, fixed mmap threshold [s] | CPU fixed / (N ln N) [ns] | "
+        "peak RSS above inputs [MB] | peak [bytes per pose] |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        t = r["times"]
+        t, f = r["times"], r["fixed"]
         lines.append(f"| {r['n']:,} | {r['pairs']:,} | " + " | ".join(f"{t[k]:.3f}" for k in SCALING_STEPS)
-                     + f" | {t['total']:.3f} | {1e9 * t['total'] / _nlogn(r['n']):.1f} | "
+                     + f" | {t['total']:.3f} | {t['cpu']:.2f} | {f['cpu']:.2f} | {1e9 * f['cpu'] / _nlogn(r['n']):.1f} | "
                      f"{r['peak_bytes'] / 2**20:.0f} | {r['peak_bytes'] / r['n']:.0f} |")
     a = rows[-2] if len(rows) >= 2 else None
     lines += [""]
     if ratio is not None:
-        lines.append(f"Growth from N = {a['n']:,} to {rows[-1]['n']:,}: total time x"
-                     f"{rows[-1]['times']['total'] / a['times']['total']:.2f} for N ln N x"
-                     f"{_nlogn(rows[-1]['n']) / _nlogn(a['n']):.2f}: ratio {ratio:.2f} "
-                     f"({'<= 1, no faster than N log N' if ratio <= 1 else '> 1: faster than N log N'}).  ")
+        b = rows[-1]
+        lines.append(f"Growth from N = {a['n']:,} to {b['n']:,} (N ln N x{_nlogn(b['n']) / _nlogn(a['n']):.2f}): "
+                     f"CPU time with the fixed mmap threshold x{b['fixed']['cpu'] / a['fixed']['cpu']:.2f}, ratio "
+                     f"{ratio:.2f} ({'<= 1: no faster than N log N' if ratio <= 1 else '> 1: faster than N log N'}); "
+                     f"with glibc's default allocator: CPU time ratio {_growth(a, b, 'cpu'):.2f}, wall time ratio "
+                     f"{_growth(a, b, 'total'):.2f} (between these sizes the large arrays cross its adaptive "
+                     "32 MB mmap threshold: at 1M poses freed memory is reused, at 4M every large array gets "
+                     "fresh, zeroed pages).  ")
     lines += [
         f"Peak at N = {rows[-1]['n']:,}: {bpp:.0f} bytes per pose ({'within' if bpp <= PEAK_BUDGET else 'above'} "
         f"the budget of {PEAK_BUDGET:.0f}).  ",
         "",
-        "Each N runs in a fresh subprocess (`--scaling-child N`). Time: best of up to 3 runs of the whole path "
-        "(1 run when the first takes more than 2 s), per step the best over those runs. Peak RSS: the kernel's "
+        f"Each N runs in two fresh subprocesses (`--scaling-child N`), one with glibc's default allocator (the "
+        "step times, total and CPU columns) and one with a fixed mmap threshold (the CPU-fixed and memory "
+        f"columns). Time: best of {SCALING_RUNS} runs of the whole path, per step (wall time) and for the path's "
+        "CPU time (user + system, `os.times`); the growth check uses the CPU time with the fixed threshold, "
+        "where the allocator works alike at every N and the other jobs of a shared machine disturb it less than "
+        "wall time. Peak RSS: the kernel's "
         "peak resident set (VmHWM), reset through `/proc/self/clear_refs` once the inputs are built, minus the "
         "resident set at that moment, during the first run; so it counts everything the path allocates "
         "(numpy buffers, Python objects, library workspaces) and not the inputs "
-        f"({rows[-1]['input_bytes'] / rows[-1]['n']:.0f} bytes per pose for both trajectories). "
-        "Bytes per pose: that peak divided by N.",
+        f"({rows[-1]['input_bytes'] / rows[-1]['n']:.0f} bytes per pose for both trajectories), measured with "
+        f"`MALLOC_MMAP_THRESHOLD_={MMAP_THRESHOLD}` (glibc): every array of 64 KiB or more gets its own pages "
+        "and returns them when freed, so RSS follows the live memory at every N (glibc's default threshold adapts "
+        "up to 32 MB and lets the small sizes reuse freed memory unseen)."
+        " Bytes per pose: that peak divided by N.",
     ]
     return "\n".join(lines), fails
 
@@ -625,6 +671,7 @@ def main(argv=None):
         sizes = ([int(x) for x in args.scaling_sizes.split(",")] if args.scaling_sizes
                  else [n // 10 if args.quick else n for n in SCALING_SIZES])
         cmd = "python benchmarks/bench_vs_evo.py" + (" --quick" if args.quick else "") + \
+            (" --scaling-only" if args.scaling_only else "") + \
             (f" --scaling-sizes {args.scaling_sizes}" if args.scaling_sizes else "")
         log("scaling (each size in a fresh process):")
         table, f = scaling_table(run_scaling(sizes, log), cmd)

@@ -257,3 +257,37 @@ def test_blocked_computation_equals_unblocked(monkeypatch):
     np.testing.assert_array_equal(pairs_by_path(P, 0.05, 0.005, True), bf_path_all(P, 0.05, 0.005))
     for rel, r in zip(("angle_rad", "full"), full_ape):
         np.testing.assert_array_equal(ape(ref, est, rel).errors, r.errors)
+
+
+def bf_time_all(t, delta, tol):
+    out = []
+    for i in range(len(t) - 1):
+        d = t[i + 1:] - t[i]
+        c = int(np.argmin(np.abs(d - delta)))
+        if not np.abs(d[c] - delta) > tol:
+            out.append((i, i + 1 + c))
+    return np.array(out, int).reshape(-1, 2)
+
+
+def bf_time_consecutive(t, delta):
+    out, s = [], 0
+    while True:
+        later = np.flatnonzero(t[s + 1:] - t[s] - delta >= 0)
+        if not len(later):
+            return np.array(out, int).reshape(-1, 2)
+        out.append((s, s + 1 + int(later[0])))
+        s = out[-1][1]
+
+
+@settings(derandomize=True, max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 300), t0=st.sampled_from([0.0, -50.0, 1.7e9]),
+       delta=st.sampled_from([0.0, 0.005, 0.01, 0.02, 0.25]), repeats=st.booleans())
+def test_time_pairs_equal_brute_force_on_unix_scale_stamps(seed, n, t0, delta, repeats):
+    # quantised steps: differences of large stamps land exactly on (or an ulp from) delta, where the
+    # bracketing searches of _first_reaching must defer to the exact predicate
+    rng = np.random.default_rng(seed)
+    steps = rng.choice([0.0, 0.005, 0.01] if repeats else [0.005, 0.01, 0.015], n)
+    t = t0 + np.cumsum(steps)
+    for tol in (0.0, delta * 0.1):
+        np.testing.assert_array_equal(pairs_by_time(t, delta, tol, all_pairs=True), bf_time_all(t, delta, tol))
+    np.testing.assert_array_equal(pairs_by_time(t, delta), bf_time_consecutive(t, delta))

@@ -270,3 +270,44 @@ def test_angular_speed_takes_the_short_way():
     q[1] *= -1  # same rotation, opposite hemisphere
     tr = Trajectory(t, np.zeros((2, 3)), q)
     np.testing.assert_allclose(tr.angular_speeds(), np.deg2rad(10), rtol=1e-12)
+
+
+def test_take_repeats_and_goes_back_only_as_meta_allows():
+    from xrlab.errors import ArgumentError
+    from xrlab.trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY
+
+    tr = make(name="dev", frame="arkit", meta={"k": 1})
+    idx = np.array([0, 2, 2, 5])
+    got = tr.take(idx, meta={REPEATED_TIMESTAMPS_KEY: True})
+    np.testing.assert_array_equal(got.t, tr.t[idx])
+    np.testing.assert_array_equal(got.p, tr.p[idx])
+    np.testing.assert_array_equal(got.q, tr.q[idx])
+    assert (got.name, got.frame, got.meta) == ("dev", "arkit", {REPEATED_TIMESTAMPS_KEY: True})
+    assert not got.p.flags.writeable and not np.shares_memory(got.p, tr.p)
+    assert tr.take(np.array([1, 3])).meta == {"k": 1}
+    with pytest.raises(XrlabError, match="strictly increasing"):
+        tr.take(idx)  # a repeat without the meta flag
+    with pytest.raises(XrlabError, match="strictly increasing"):
+        tr.take(np.array([4, 1]), meta={REPEATED_TIMESTAMPS_KEY: True})
+    back = tr.take(np.array([4, 1, -1]), meta={FILE_ORDER_KEY: True})
+    np.testing.assert_array_equal(back.t, tr.t[[4, 1, -1]])
+    for bad in (np.array([0.5, 1.0]), np.array([[0, 1]]), np.array([0, 99])):
+        with pytest.raises(ArgumentError):
+            tr.take(bad)
+
+
+def test_replace_shares_unchanged_arrays_and_copies_new_ones():
+    tr = make()
+    renamed = tr.replace(name="x", meta={"a": 1})
+    assert renamed.positions is tr.positions and renamed.orientations is tr.orientations
+    p = tr.positions + 1.0
+    moved = tr.replace(positions=p)
+    assert moved.timestamps is tr.timestamps and not np.shares_memory(moved.positions, p)
+    p[0, 0] = 99.0
+    assert moved.positions[0, 0] != 99.0 and not moved.positions.flags.writeable
+    with pytest.raises(XrlabError, match="strictly increasing"):
+        tr.take(np.array([1, 1]), meta={"allow_repeated_timestamps": True}).replace(meta={})
+    with pytest.raises(TypeError):
+        tr.replace(colour="red")
+    tiny = tr[2:4]  # a slice is copied: it does not keep the whole array alive
+    assert tiny.positions.base is None or tiny.positions.base.size == tiny.positions.size

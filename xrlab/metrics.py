@@ -531,9 +531,15 @@ def _all_pairs_nearest(D, delta, tol):
     N = len(D)
     if N < 2:
         return np.zeros((0, 2), np.int64)
-    # blocks of start indices bound the temporaries (about 20 arrays of the block size)
-    return np.concatenate([_all_pairs_block(D, np.arange(s, min(s + _CHUNK, N - 1), dtype=np.int64), delta, tol)
-                           for s in range(0, N - 1, _CHUNK)])
+    # blocks of start indices bound the temporaries (about 20 arrays of the block size); at most
+    # one pair per start, so the pairs go straight into one array
+    out = np.empty((N - 1, 2), np.int64)
+    k = 0
+    for s in range(0, N - 1, _CHUNK):
+        block = _all_pairs_block(D, np.arange(s, min(s + _CHUNK, N - 1), dtype=np.int64), delta, tol)
+        out[k:k + len(block)] = block
+        k += len(block)
+    return out[:k] if 2 * k >= len(out) else out[:k].copy()  # (a copy when most starts found no pair)
 
 
 def _all_pairs_block(D, i, delta, tol):

@@ -257,7 +257,10 @@ class Trajectory:
 
     def _select(self, index, meta):
         try:
-            t, p, q = self.timestamps[index], self.positions[index], self.orientations[index]
+            if isinstance(index, np.ndarray) and index.dtype.kind in "iu":  # ndarray.take: ~5x faster on (N, k)
+                t, p, q = (a.take(index, axis=0) for a in (self.timestamps, self.positions, self.orientations))
+            else:
+                t, p, q = self.timestamps[index], self.positions[index], self.orientations[index]
         except (IndexError, TypeError) as exc:
             raise ArgumentError("index", f"a Trajectory takes an int, a slice, an integer array or a boolean "
                                          f"mask of {len(self)}; got {index!r} ({exc})") from None

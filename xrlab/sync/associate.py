@@ -283,12 +283,13 @@ def _with_meta(traj, report, *, repeated=False, file_order=False):
 
 
 def _take(traj, idx, report):
-    t = traj.timestamps[idx]
+    # the order is checked once the flags are known (replace() shares the arrays)
+    out = traj.take(idx, meta={FILE_ORDER_KEY: True})
+    t = out.timestamps
     # the pairs follow the driving trajectory; when that one is in file order (evo semantics on
     # an unsorted file) the other side's picks go back in time too
-    meta = _with_meta(traj, report, repeated=bool((t[1:] == t[:-1]).any()), file_order=bool((t[1:] < t[:-1]).any()))
-    del t
-    return traj.take(idx, meta=meta)
+    return out.replace(meta=_with_meta(traj, report, repeated=bool((t[1:] == t[:-1]).any()),
+                                       file_order=bool((t[1:] < t[:-1]).any())))
 
 
 def _n_unused(n, idx):
