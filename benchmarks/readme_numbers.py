@@ -80,6 +80,7 @@ CAL = "bench_calib.md"
 SYNC = "bench_sync.md"
 FEAT = "bench_features.md"
 STATS = "bench_stats.md"
+SCALE = "bench_scaling.md"
 PAPER_RPE = "RPE 0.1 m all pairs, point distance (paper)"
 SYM = "5 ms each way, +-3 ms, 10 % loss"
 ASYM = "2 ms up / 8 ms down"
@@ -117,6 +118,11 @@ CLAIMS = [
     ("peak memory", "xrlab", 1, _column(EVO, "xrlab peak [MB]", "xrlab peak [MB]", "max")),
     ("peak memory", "baseline", 0, _column(EVO, "evo peak [MB]", "evo peak [MB]", "min")),
     ("peak memory", "baseline", 1, _column(EVO, "evo peak [MB]", "evo peak [MB]", "max")),
+    ("whole path", "what", 1, _cell(SCALE, "4,000,000", "N poses per trajectory")),
+    ("whole path", "xrlab", 0, _cell(SCALE, "4,000,000", "total [s]")),
+    ("whole path", "xrlab", 1, _cell(SCALE, "4,000,000", "peak [bytes per pose]")),
+    ("whole path", "baseline", 0, _regex(SCALE, r"the budget of (\d+)")),
+    ("whole path", "ratio", 0, _regex(SCALE, r"CPU time with the fixed mmap threshold x[\d.]+, ratio ([\d.]+)")),
     ("lever-arm calibration", "xrlab", 0, _cell(CAL, "translation-only (authors' model)", "CPU (s)")),
     ("lever-arm calibration", "xrlab", 1, _cell(CAL, "translation-only (authors' model)", "APE RMSE at solution (mm)")),
     ("lever-arm calibration", "baseline", 0, _cell(CAL, "authors' grid search", "CPU (s)")),

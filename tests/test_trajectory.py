@@ -311,3 +311,12 @@ def test_replace_shares_unchanged_arrays_and_copies_new_ones():
         tr.replace(colour="red")
     tiny = tr[2:4]  # a slice is copied: it does not keep the whole array alive
     assert tiny.positions.base is None or tiny.positions.base.size == tiny.positions.size
+
+
+def test_take_of_a_long_contiguous_run_shares_the_rows():
+    tr = make(20)
+    run = tr.take(np.arange(3, 18))
+    assert np.shares_memory(run.positions, tr.positions) and not run.positions.flags.writeable
+    np.testing.assert_array_equal(run.q, tr.q[3:18])
+    assert not np.shares_memory(tr.take(np.arange(3, 6)).positions, tr.positions)  # short: copied
+    assert len(tr.take(np.arange(0))) == 0

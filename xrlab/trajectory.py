@@ -241,7 +241,9 @@ class Trajectory:
         says so: its timestamps are checked as in the constructor (strictly increasing;
         non-decreasing with ``meta[REPEATED_TIMESTAMPS_KEY]``; any order with
         ``meta[FILE_ORDER_KEY]``). The poses are not checked again (they were when this
-        trajectory was built) and are copied once: ``O(len(indices))`` time and memory.
+        trajectory was built) and are copied once: ``O(len(indices))`` time and memory; a
+        contiguous increasing run of at least half the poses is not copied at all (the result
+        shares this trajectory's read-only rows).
 
         Raises
         ------
@@ -253,7 +255,16 @@ class Trajectory:
         idx = np.asarray(indices)
         if idx.ndim != 1 or (idx.dtype.kind not in "iu" and len(idx)):
             raise ArgumentError("indices", f"must be a 1-D array of integers, got {idx.dtype} of shape {idx.shape}")
-        return self._select(idx.astype(np.intp, copy=False), self.meta if meta is None else meta)
+        meta = self.meta if meta is None else meta
+        k = len(idx)
+        if 2 * k >= len(self) > 0 and 0 <= idx[0] and int(idx[-1]) - int(idx[0]) == k - 1 < len(self) \
+                and (k < 2 or (idx[1:] > idx[:-1]).all()):
+            # a contiguous run of most poses: share this trajectory's read-only rows instead of copying
+            rows = slice(int(idx[0]), int(idx[0]) + k)
+            return Trajectory._adopt(self.timestamps[rows], self.positions[rows], self.orientations[rows],
+                                     name=self.name, frame=self.frame, meta=meta, adopted=("t", "p", "q"),
+                                     valid=("t", "p", "q"))
+        return self._select(idx.astype(np.intp, copy=False), meta)
 
     def _select(self, index, meta):
         try:
