@@ -122,7 +122,7 @@ CLAIMS = [
     ("whole path", "xrlab", 0, _cell(SCALE, "4,000,000", "total [s]")),
     ("whole path", "xrlab", 1, _cell(SCALE, "4,000,000", "peak [bytes per pose]")),
     ("whole path", "baseline", 0, _regex(SCALE, r"the budget of (\d+)")),
-    ("whole path", "ratio", 0, _regex(SCALE, r"CPU time with the fixed mmap threshold x[\d.]+, ratio ([\d.]+)")),
+    ("whole path", "ratio", 2, _regex(SCALE, r"CPU time with the fixed mmap threshold x[\d.]+, ratio ([\d.]+)")),
     ("lever-arm calibration", "xrlab", 0, _cell(CAL, "translation-only (authors' model)", "CPU (s)")),
     ("lever-arm calibration", "xrlab", 1, _cell(CAL, "translation-only (authors' model)", "APE RMSE at solution (mm)")),
     ("lever-arm calibration", "baseline", 0, _cell(CAL, "authors' grid search", "CPU (s)")),

@@ -33,7 +33,11 @@ def make(n=300, seed=0, stationary=True, noise=0.0, rot_step=0.03):
 
 # ------------------------------------------------------------------ brute-force rules
 def bf_path_all(P, delta, tol):
-    D = np.concatenate(([0.0], np.cumsum(np.linalg.norm(P[:-1] - P[1:], axis=1))))
+    return bf_nearest_all(np.concatenate(([0.0], np.cumsum(np.linalg.norm(P[:-1] - P[1:], axis=1)))), delta, tol)
+
+
+def bf_nearest_all(D, delta, tol):
+    """evo's all-pairs rule on a non-decreasing array (cumulative path or time), one start at a time."""
     out = []
     for i in range(len(D) - 1):
         d = D[i + 1:] - D[i]
@@ -259,16 +263,6 @@ def test_blocked_computation_equals_unblocked(monkeypatch):
         np.testing.assert_array_equal(ape(ref, est, rel).errors, r.errors)
 
 
-def bf_time_all(t, delta, tol):
-    out = []
-    for i in range(len(t) - 1):
-        d = t[i + 1:] - t[i]
-        c = int(np.argmin(np.abs(d - delta)))
-        if not np.abs(d[c] - delta) > tol:
-            out.append((i, i + 1 + c))
-    return np.array(out, int).reshape(-1, 2)
-
-
 def bf_time_consecutive(t, delta):
     out, s = [], 0
     while True:
@@ -289,5 +283,5 @@ def test_time_pairs_equal_brute_force_on_unix_scale_stamps(seed, n, t0, delta, r
     steps = rng.choice([0.0, 0.005, 0.01] if repeats else [0.005, 0.01, 0.015], n)
     t = t0 + np.cumsum(steps)
     for tol in (0.0, delta * 0.1):
-        np.testing.assert_array_equal(pairs_by_time(t, delta, tol, all_pairs=True), bf_time_all(t, delta, tol))
+        np.testing.assert_array_equal(pairs_by_time(t, delta, tol, all_pairs=True), bf_nearest_all(t, delta, tol))
     np.testing.assert_array_equal(pairs_by_time(t, delta), bf_time_consecutive(t, delta))

@@ -30,11 +30,11 @@ def test_speed_table_is_the_benchmarks_output():
 
 
 def test_a_wrong_readme_figure_is_caught():
-    """The comparison fails on a README that prints another figure (here 239x -> 240x)."""
+    """The comparison fails on a README that prints another figure (here 547x -> 548x)."""
     mod = _script()
     text = readme_text()
-    assert "**239×**" in text
-    rows = mod.compare(text.replace("**239×**", "**240×**"))
+    assert "**547×**" in text
+    rows = mod.compare(text.replace("**547×**", "**548×**"))
     bad = [(key, col) for key, col, _, _, problem in rows if problem]
     assert bad == [("RPE Δ = 0.1 m", "ratio")]
 
@@ -47,7 +47,7 @@ def test_intro_speed_range_is_the_tables():
     for key in ("RPE Δ = 0.1 m", "SE(3) Umeyama", "nearest-time association", "APE translation", "RPE 1 frame",
                 "RPE 10° all pairs"):
         ratios += [float(t) for t in numbers(row_with("Speed (measured here, 2 shared cores)", key)["ratio"])]
-    # the intro's range is the table's (as printed there: 5.8x -> 6)
+    # the intro's range is the table's (as printed there: 21.1x -> 21)
     assert_printed(min(ratios), m.group(1), "slowest speed-up in the intro")
     assert_printed(max(ratios), m.group(2), "fastest speed-up in the intro")
 
