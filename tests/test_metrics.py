@@ -34,7 +34,11 @@ def make(n=300, seed=0, stationary=True, noise=0.0, rot_step=0.03):
 
 # ------------------------------------------------------------------ brute-force rules
 def bf_path_all(P, delta, tol):
-    D = np.concatenate(([0.0], np.cumsum(np.linalg.norm(P[:-1] - P[1:], axis=1))))
+    return bf_nearest_all(np.concatenate(([0.0], np.cumsum(np.linalg.norm(P[:-1] - P[1:], axis=1)))), delta, tol)
+
+
+def bf_nearest_all(D, delta, tol):
+    """evo's all-pairs rule on a non-decreasing array (cumulative path or time), one start at a time."""
     out = []
     for i in range(len(D) - 1):
         d = D[i + 1:] - D[i]
@@ -258,3 +262,27 @@ def test_blocked_computation_equals_unblocked(monkeypatch):
     np.testing.assert_array_equal(pairs_by_path(P, 0.05, tol=0.005, all_pairs=True), bf_path_all(P, 0.05, 0.005))
     for rel, r in zip(("angle_rad", "full"), full_ape):
         np.testing.assert_array_equal(ape(ref, est, relation=rel).errors, r.errors)
+
+
+def bf_time_consecutive(t, delta):
+    out, s = [], 0
+    while True:
+        later = np.flatnonzero(t[s + 1:] - t[s] - delta >= 0)
+        if not len(later):
+            return np.array(out, int).reshape(-1, 2)
+        out.append((s, s + 1 + int(later[0])))
+        s = out[-1][1]
+
+
+@settings(derandomize=True, max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 300), t0=st.sampled_from([0.0, -50.0, 1.7e9]),
+       delta=st.sampled_from([0.0, 0.005, 0.01, 0.02, 0.25]), repeats=st.booleans())
+def test_time_pairs_equal_brute_force_on_unix_scale_stamps(seed, n, t0, delta, repeats):
+    # quantised steps: differences of large stamps land exactly on (or an ulp from) delta, where the
+    # bracketing searches of _first_reaching must defer to the exact predicate
+    rng = np.random.default_rng(seed)
+    steps = rng.choice([0.0, 0.005, 0.01] if repeats else [0.005, 0.01, 0.015], n)
+    t = t0 + np.cumsum(steps)
+    for tol in (0.0, delta * 0.1):
+        np.testing.assert_array_equal(pairs_by_time(t, delta, tol=tol, all_pairs=True), bf_nearest_all(t, delta, tol))
+    np.testing.assert_array_equal(pairs_by_time(t, delta), bf_time_consecutive(t, delta))
