@@ -170,7 +170,7 @@ class Quiet:
 # ------------------------------------------------------------------------------------ steps
 def xr_steps():
     def assoc(s):
-        return associate(s["ref"], s["est"], 0.01)
+        return associate(s["ref"], s["est"], max_diff=0.01)
 
     def al(s):
         return align(s["r"], s["e"], method="se3", check_handedness=False)[0]

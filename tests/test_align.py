@@ -549,7 +549,7 @@ def test_real_quest_half_mirrored_is_refused(real_dir, part):
 
     d = real_dir / "quest_head_trajectory/data/experiments/linked_tum_paper_manual/traj1_cut"
     ref, est, _ = associate_with_report(io.read(d / "traj1_tool1_gt_cut.txt"),
-                                        io.read(d / "traj1_quest2_to_tool1_cut.txt"), 0.01, 0.0)
+                                        io.read(d / "traj1_quest2_to_tool1_cut.txt"), max_diff=0.01, offset=0.0)
     assert check_mirror(ref, est).verdict == "proper"
     for axis, W in AXIS_MIRRORS.items():
         bad = half_mirrored(est, W, part).replace(frame="unknown")

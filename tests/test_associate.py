@@ -44,14 +44,14 @@ def brute_force(t_short, t_long, max_diff):
 # ------------------------------------------------------------------ the rule
 def test_midway_tie_goes_to_lower_index():
     # dyadic stamps: 0.25 is exactly midway between 0 and 0.5
-    si, li = nearest_indices([0.25], [0.0, 0.5], 0.25)
+    si, li = nearest_indices([0.25], [0.0, 0.5], max_diff=0.25)
     assert si.tolist() == [0] and li.tolist() == [0]
 
 
 def test_max_diff_is_inclusive():
-    si, li = nearest_indices([0.0078125], [0.0], 0.0078125)  # 2**-7 exactly
+    si, li = nearest_indices([0.0078125], [0.0], max_diff=0.0078125)  # 2**-7 exactly
     assert li.tolist() == [0]
-    si, li = nearest_indices([0.0078125], [0.0], np.nextafter(0.0078125, 0))
+    si, li = nearest_indices([0.0078125], [0.0], max_diff=np.nextafter(0.0078125, 0))
     assert len(si) == 0
 
 
@@ -123,7 +123,7 @@ def test_matching_equals_brute_force(seed, n_ref, n_est, max_diff, offset):
     # quantised stamps create exact ties and exact midpoints
     t_ref = np.unique(np.round(np.cumsum(rng.uniform(0, 0.03, n_ref)) * 256) / 256 + rng.integers(0, 3) / 64)
     t_est = np.unique(np.round(np.cumsum(rng.uniform(0, 0.03, n_est)) * 256) / 256)
-    ref_idx, est_idx = matching_indices(t_ref, t_est, max_diff, offset)
+    ref_idx, est_idx = matching_indices(t_ref, t_est, max_diff=max_diff, offset=offset)
     if len(t_est) > len(t_ref):
         ri, ei = brute_force(t_ref, t_est + offset, max_diff)
     else:

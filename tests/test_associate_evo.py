@@ -60,7 +60,7 @@ def check_same(evo_ref, evo_est, ref, est, max_diff, offset, method="nearest"):
     sync = SyncMethod.interpolation if method == "interpolate" else SyncMethod.nearest_time
     a, b = evo_sync.associate_trajectories(evo_ref, evo_est, sync_method=sync, max_diff=max_diff,
                                            offset_2=offset)
-    r, e, rep = associate_with_report(ref, est, max_diff, offset, method)
+    r, e, rep = associate_with_report(ref, est, max_diff=max_diff, offset=offset, method=method)
     return a, b, r, e, rep
 
 
@@ -79,9 +79,9 @@ def test_real_pairs_identical(real_dir):
                     a, b = evo_sync.associate_trajectories(ge, ee, max_diff=max_diff, offset_2=offset)
                 except evo_sync.SyncException:
                     with pytest.raises(AssociationError, match="no matching timestamps"):
-                        associate(g, e, max_diff, offset)
+                        associate(g, e, max_diff=max_diff, offset=offset)
                     continue
-                r, x = associate(g, e, max_diff, offset)
+                r, x = associate(g, e, max_diff=max_diff, offset=offset)
                 np.testing.assert_array_equal(r.timestamps, a.timestamps, err_msg=label)
                 np.testing.assert_array_equal(x.timestamps, b.timestamps, err_msg=label)
                 np.testing.assert_array_equal(r.positions, a.positions_xyz, err_msg=label)
@@ -93,7 +93,7 @@ def test_real_pairs_identical(real_dir):
         off = 0.004
         si, li = evo_sync.matching_time_indices(short.timestamps, long_.timestamps, 0.01,
                                                 off if est_longer else -off)
-        ri, ei = matching_indices(ge.timestamps, ee.timestamps, 0.01, off)
+        ri, ei = matching_indices(ge.timestamps, ee.timestamps, max_diff=0.01, offset=off)
         np.testing.assert_array_equal(ri, si if est_longer else li)
         np.testing.assert_array_equal(ei, li if est_longer else si)
     assert n_checked > 50
@@ -138,9 +138,9 @@ def check_against_evo(ref, est, max_diff, offset):
         a, b = evo_sync.associate_trajectories(er, ee, max_diff=max_diff, offset_2=offset)
     except evo_sync.SyncException:
         with pytest.raises(AssociationError, match="no matching timestamps"):
-            associate(ref, est, max_diff, offset)
+            associate(ref, est, max_diff=max_diff, offset=offset)
         return "none"
-    r, e, rep = associate_with_report(ref, est, max_diff, offset)
+    r, e, rep = associate_with_report(ref, est, max_diff=max_diff, offset=offset)
     np.testing.assert_array_equal(r.timestamps, a.timestamps)
     np.testing.assert_array_equal(e.timestamps, b.timestamps)
     np.testing.assert_array_equal(r.positions, a.positions_xyz)
@@ -187,7 +187,7 @@ def test_repeated_poses_ties_and_no_match_are_identical_to_evo():
     t_ref = np.arange(0, 20) * 0.125
     t_mid = t_ref[:-1] + 0.0625
     assert check_against_evo(_traj(t_ref, rng, "r"), _traj(t_mid, rng, "e"), 0.0625, 0.0) == "matched"
-    r, e = associate(_traj(t_ref, rng, "r"), _traj(t_mid, rng, "e"), 0.0625)
+    r, e = associate(_traj(t_ref, rng, "r"), _traj(t_mid, rng, "e"), max_diff=0.0625)
     np.testing.assert_array_equal(r.timestamps, t_ref[:-1])
     # equal lengths, shifted by a quarter period, with an offset
     assert check_against_evo(_traj(t_ref, rng, "r"), _traj(t_ref + 0.03, rng, "e"), 0.01, -0.03) == "matched"

@@ -227,7 +227,7 @@ def test_nearest_indices_is_evo_on_any_order(long_k, short_k, max_diff, offset):
     t_short = 100 + np.array(short_k) * 0.0025
     logging.getLogger("evo").setLevel(logging.ERROR)
     ev_s, ev_l = evo_sync.matching_time_indices(t_short, t_long, max_diff, offset)
-    xs, xl = nearest_indices(t_short, t_long + offset, max_diff)
+    xs, xl = nearest_indices(t_short, t_long + offset, max_diff=max_diff)
     assert xs.tolist() == ev_s and xl.tolist() == ev_l
 
 

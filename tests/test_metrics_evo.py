@@ -93,7 +93,7 @@ def compare(key, evo_metric, result):
 def pipeline(ref_evo, est_evo, max_diff, alignment):
     """Associate and align with both tools; return (evo ref, evo est, xrlab ref, xrlab est)."""
     a, b = evo_sync.associate_trajectories(ref_evo, est_evo, max_diff=max_diff)
-    r, e = associate(to_xrlab(ref_evo, "ref"), to_xrlab(est_evo, "est"), max_diff)
+    r, e = associate(to_xrlab(ref_evo, "ref"), to_xrlab(est_evo, "est"), max_diff=max_diff)
     np.testing.assert_array_equal(r.timestamps, a.timestamps)
     np.testing.assert_array_equal(e.timestamps, b.timestamps)
     if alignment in ("se3", "sim3"):

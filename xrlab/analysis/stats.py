@@ -26,7 +26,7 @@ for atanh. ``ŝ`` for the data is the exact block-bootstrap variance of ``mean(�
 block-boundary bias ``G / (n ℓ)`` (``G = Σ |k| γ_ψ(k)``, estimated with the Politis–White
 flat-top window; the bias of the block variance is ``-G / (n ℓ)``, Künsch 1989, Politis & White
 2004), so that ``(ẑ - z) / ŝ`` and its bootstrap copy have the same scale. Why not the
-percentile interval of r* (``interval="percentile"``, what this module did before): at n of a few
+percentile interval of r* (still offered as ``interval="percentile"``): at n of a few
 hundred the block bootstrap variance is too small (by ``1 - c/ℓ`` from the blocks' joins, and
 by ``1 - ℓ/n`` from centring) and the percentile interval also ignores that the variance itself
 is estimated from few blocks; studentizing absorbs the second and the ``G / ℓ`` term the first.

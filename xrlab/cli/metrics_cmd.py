@@ -148,7 +148,7 @@ def _prepare(args):
         r, e = associate_by_index(ref, est)
         _say(f"association: by frame (KITTI files have no timestamps): {r.meta['association'].summary()}")
     else:
-        r, e, report = associate_with_report(ref, est, args.max_diff, args.offset)
+        r, e, report = associate_with_report(ref, est, max_diff=args.max_diff, offset=args.offset)
         _say(f"association: {report.summary()}")
     check = not args.no_handedness_check
     if args.align != "none":

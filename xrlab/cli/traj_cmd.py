@@ -147,7 +147,7 @@ def run_traj(args):
     for path in args.files:
         tr = _read(path, args, "file")
         if args.align != "none":
-            r, e, rep = associate_with_report(ref, tr, args.max_diff)
+            r, e, rep = associate_with_report(ref, tr, max_diff=args.max_diff)
             _, res = align(r, e, method=args.align)
             tr = res.apply(tr)
             _say(f"  aligned ({args.align}) on {rep.n_matched} pairs, fit rmse {res.rmse:.6g} m")

@@ -352,6 +352,35 @@ def _axis_sign_mismatch(p_est, p_ref, sign, G_ref, Q):
     return Q @ U[:, k], why
 
 
+def _position_block(ref, est):
+    """check_mirror's position evidence: ``(Cp, G_ref, usable)`` with ``Cp = pe^T pr / (|pe| |pr|)``
+    of the centred positions (unit-free), ``G_ref = pr^T pr`` (m^2), and whether both move."""
+    n = len(est)
+    ee, rr, C_er, G_ref = 0.0, 0.0, np.zeros((3, 3)), np.zeros((3, 3))
+    for be, br in _centred_blocks(est.positions, ref.positions):
+        ee += np.einsum("ij,ij->", be, be)
+        rr += np.einsum("ij,ij->", br, br)
+        C_er += be.T @ br
+        G_ref += br.T @ br
+    ne, nr = np.sqrt(ee), np.sqrt(rr)
+    usable = n >= 4 and ne > 1e-9 * np.sqrt(n) and nr > 1e-9 * np.sqrt(n)
+    return (C_er / (ne * nr) if usable else np.zeros((3, 3))), G_ref, usable
+
+
+def _rotation_block(ref, est, max_pairs):
+    """check_mirror's orientation evidence: ``(Cv, used, n_pairs)``, the normalised cross-covariance
+    of the relative rotation vectors, used only when some rotation maps est's onto ref's well
+    (residual <= ``_ROT_FIT_MAX``) from at least 10 pairs; else zeros and ``used`` False."""
+    if len(est) < 4:
+        return np.zeros((3, 3)), False, 0
+    ve, vr = _relative_rotvecs(est.orientations, ref.orientations, max_pairs)
+    if len(ve) >= 10:
+        Cv = (ve / np.linalg.norm(ve)).T @ (vr / np.linalg.norm(vr))
+        if 2.0 - 2.0 * proper_trace(Cv) <= _ROT_FIT_MAX:
+            return Cv, True, len(ve)
+    return np.zeros((3, 3)), False, len(ve)
+
+
 def check_mirror(ref, est, *, max_pairs=4000):
     """Test from the data whether ``est`` is a mirror image of ``ref`` (a reflection, det -1).
 
@@ -401,27 +430,8 @@ def check_mirror(ref, est, *, max_pairs=4000):
     _check_pair(ref, est)
     max_pairs = checks.integer(max_pairs, "max_pairs", low=10, error=AlignmentError)
     n = len(est)
-    # sums over the centred positions pe, pr: |pe|^2, |pr|^2, pe^T pr, pr^T pr
-    ee, rr, C_er, G_ref = 0.0, 0.0, np.zeros((3, 3)), np.zeros((3, 3))
-    for be, br in _centred_blocks(est.positions, ref.positions):
-        ee += np.einsum("ij,ij->", be, be)
-        rr += np.einsum("ij,ij->", br, br)
-        C_er += be.T @ br
-        G_ref += br.T @ br
-    ne, nr = np.sqrt(ee), np.sqrt(rr)
-    blocks_pos = n >= 4 and ne > 1e-9 * np.sqrt(n) and nr > 1e-9 * np.sqrt(n)
-    Cp = C_er / (ne * nr) if blocks_pos else np.zeros((3, 3))
-
-    used_rot = False
-    n_pairs = 0
-    Cv = np.zeros((3, 3))
-    if n >= 4:
-        ve, vr = _relative_rotvecs(est.orientations, ref.orientations, max_pairs)
-        n_pairs = len(ve)
-        if n_pairs >= 10:
-            Cv_try = (ve / np.linalg.norm(ve)).T @ (vr / np.linalg.norm(vr))
-            if 2.0 - 2.0 * proper_trace(Cv_try) <= _ROT_FIT_MAX:
-                Cv, used_rot = Cv_try, True
+    Cp, G_ref, blocks_pos = _position_block(ref, est)
+    Cv, used_rot, n_pairs = _rotation_block(ref, est, max_pairs)
     n_blocks = int(blocks_pos) + int(used_rot)
     if not blocks_pos:
         return MirrorCheck("inconclusive", np.nan, np.nan, used_rot, n, n_pairs,

@@ -120,7 +120,7 @@ class Association:
 
 
 # --------------------------------------------------------------------------- index level
-def nearest_indices(t_short, t_long, max_diff):
+def nearest_indices(t_short, t_long, *, max_diff):
     """For each time in ``t_short``, the index of the nearest time in the sorted ``t_long``.
 
     The rule (evo 1.38.1 ``matching_time_indices`` on sorted input, vectorised): times outside
@@ -205,7 +205,7 @@ def _first_nearest_unsorted(s, L, max_diff):
     return np.flatnonzero(keep).astype(np.int64), best[keep].astype(np.int64)
 
 
-def matching_indices(t_ref, t_est, max_diff=0.01, offset=0.0):
+def matching_indices(t_ref, t_est, *, max_diff=0.01, offset=0.0):
     """Index pairs of the nearest-time association of evo 1.38.1.
 
     The array with fewer stamps drives (on equal length the estimate drives); ``offset`` (s) is
@@ -238,10 +238,10 @@ def matching_indices(t_ref, t_est, max_diff=0.01, offset=0.0):
     # (no shifted copy for a zero offset: t + 0.0 equals t in every comparison and difference)
     if est_longer:
         # the estimate is searched: shift it onto the reference clock
-        ref_idx, est_idx = nearest_indices(t_ref, t_est + offset if offset else t_est, max_diff)
+        ref_idx, est_idx = nearest_indices(t_ref, t_est + offset if offset else t_est, max_diff=max_diff)
     else:
         # the estimate drives: shift the reference onto the estimate clock
-        est_idx, ref_idx = nearest_indices(t_est, t_ref + (-offset) if offset else t_ref, max_diff)
+        est_idx, ref_idx = nearest_indices(t_est, t_ref + (-offset) if offset else t_ref, max_diff=max_diff)
     return ref_idx, est_idx
 
 
@@ -299,7 +299,7 @@ def _n_unused(n, idx):
     return n - int(np.count_nonzero(used))
 
 
-def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest", *, max_gap=None):
+def associate_with_report(ref, est, *, max_diff=0.01, offset=0.0, method="nearest", max_gap=None):
     """Like :func:`associate`, and also return the :class:`Association` report.
 
     Returns
@@ -319,7 +319,7 @@ def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest",
     if len(ref) == 0 or len(est) == 0:
         raise AssociationError(f"cannot associate an empty trajectory (reference {len(ref)} poses, "
                                f"estimate {len(est)} poses)")
-    ref_idx, est_idx = matching_indices(ref.timestamps, est.timestamps, max_diff, offset)
+    ref_idx, est_idx = matching_indices(ref.timestamps, est.timestamps, max_diff=max_diff, offset=offset)
     if len(ref_idx) == 0:
         raise _no_match_error(ref, est, max_diff, offset)
     est_longer = len(est) > len(ref)
@@ -373,7 +373,7 @@ def associate_with_report(ref, est, max_diff=0.01, offset=0.0, method="nearest",
     return long_m, short_m, report
 
 
-def associate(ref, est, max_diff=0.01, offset=0.0, method="nearest", *, max_gap=None):
+def associate(ref, est, *, max_diff=0.01, offset=0.0, method="nearest", max_gap=None):
     """Pair the poses of ``ref`` and ``est`` by timestamp.
 
     ``method="nearest"`` reproduces evo 1.38.1's ``associate_trajectories`` (nearest time):
@@ -429,7 +429,7 @@ def associate(ref, est, max_diff=0.01, offset=0.0, method="nearest", *, max_gap=
     >>> e.meta["association"].n_matched
     3
     """
-    r, e, _ = associate_with_report(ref, est, max_diff, offset, method, max_gap=max_gap)
+    r, e, _ = associate_with_report(ref, est, max_diff=max_diff, offset=offset, method=method, max_gap=max_gap)
     return r, e
 
 

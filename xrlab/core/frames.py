@@ -19,7 +19,8 @@ name            handedness  right   up         forward
 ==============  ==========  ======  =========  ==========================================
 
 The standard Unity -> right-handed conversion, ``(x, y, z) -> (x, y, -z)`` and
-``(qx, qy, qz, qw) -> (-qx, -qy, qz, qw)``, is ``convert(traj, "arkit")`` from ``"unity"``.
+``(qx, qy, qz, qw) -> (-qx, -qy, qz, qw)``, is ``traj.in_frame("arkit")`` of a trajectory whose
+frame is ``"unity"`` (:func:`convert_pq` on arrays).
 """
 
 from __future__ import annotations
