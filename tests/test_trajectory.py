@@ -274,7 +274,7 @@ def test_angular_speed_takes_the_short_way():
 
 def test_take_repeats_and_goes_back_only_as_meta_allows():
     from xrlab.errors import ArgumentError
-    from xrlab.trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY
+    from xrlab.core.trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY
 
     tr = make(name="dev", frame="arkit", meta={"k": 1})
     idx = np.array([0, 2, 2, 5])

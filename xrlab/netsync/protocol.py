@@ -100,7 +100,7 @@ __all__ = [
     "SyncClient",
 ]
 
-log = logging.getLogger("xrlab.sync")
+log = logging.getLogger("xrlab.netsync")
 
 DEFAULT_SERVER_PORT = 6666
 DEFAULT_DEVICE_PORT = 8888
