@@ -20,7 +20,6 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from xrlab.core import checks
 from xrlab.core import frames as _frames
@@ -294,6 +293,8 @@ def _relative_rotvecs(qe, qr, max_pairs):
     These are invariant to a body-frame offset (hand-eye) and transform as axial vectors under a
     world change ``W``: ``v_est = det(W) W v_ref``.
     """
+    from scipy.spatial.transform import Rotation  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     n = len(qe)
     lags = np.unique(np.geomspace(1, max(n - 1, 1), num=min(16, max(n - 1, 1))).astype(int))
     per_lag = max(1, max_pairs // max(len(lags), 1))

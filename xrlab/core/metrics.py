@@ -34,8 +34,6 @@ import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from xrlab.core import checks
 from xrlab.core.align import GRAVITY_AXES
@@ -655,6 +653,8 @@ def pairs_by_time(timestamps, delta, *, tol=0.0, all_pairs=False):
 
 
 def _scipy_rotations(R):
+    from scipy.spatial.transform import Rotation  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     return Rotation.from_matrix(R)
 
 
@@ -703,6 +703,8 @@ def pairs_by_angle(rotations, delta, *, tol=0.0, all_pairs=False, chunk=1024):
     orientations, or a wide window), no method can be; for XR head motion with a 10 deg window
     it is typically far below ``N^2`` (measured in ``benchmarks/bench_vs_evo.py``).
     """
+    from scipy.spatial import cKDTree  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     R = np.asarray(rotations, dtype=np.float64)
     N = len(R)
     if N < 2:

@@ -44,8 +44,6 @@ import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import fft as sfft
-from scipy.optimize import minimize_scalar
 
 from xrlab.core import checks
 from xrlab.errors import SyncError
@@ -186,6 +184,8 @@ def angular_speed_signal(traj: Trajectory, grid_dt: float, *, window=0.1, max_ga
 
 def _xcorr_fft(a, b, nfft):
     """``c[L] = sum_i a[i + L] b[i]`` for all L, as a circular array of length ``nfft``."""
+    from scipy import fft as sfft  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     return sfft.irfft(sfft.rfft(a, nfft) * np.conj(sfft.rfft(b, nfft)), nfft)
 
 
@@ -213,6 +213,8 @@ def normalized_xcorr(x, y, mx=None, my=None, *, min_overlap=1):
     n : ndarray (Nx + Ny - 1,)
         Overlap sample count at each lag.
     """
+    from scipy import fft as sfft  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     mx = np.ones(len(x), bool) if mx is None else np.asarray(mx, bool)
@@ -627,6 +629,8 @@ def _bootstrap_xcorr(pk, xr, mr, xd, md, rng, s):
 def _minimise_offset(obj, off_par, span):
     """Bounded Brent search of the correction to ``off_par``, widened once when it ends at the
     bracket edge; returns (offset, at_edge, n_evaluations)."""
+    from scipy.optimize import minimize_scalar  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     nfev = 0
     centre, off, at_edge = off_par, off_par, True
     for widen in (1.0, 3.0):

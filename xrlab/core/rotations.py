@@ -11,7 +11,6 @@ Conventions used everywhere in xrlab:
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from xrlab.errors import AlignmentError
 
@@ -73,6 +72,8 @@ def matrix_from_quat(q):
 
 def quat_from_matrix(R):
     """``x y z w`` unit quaternions (w >= 0) from rotation matrices ``(N, 3, 3)`` or ``(3, 3)``."""
+    from scipy.spatial.transform import Rotation  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     R = np.asarray(R, dtype=np.float64)
     q = Rotation.from_matrix(R).as_quat()
     q = np.atleast_2d(q)

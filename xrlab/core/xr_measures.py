@@ -27,8 +27,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.distance import pdist
-from scipy.spatial.transform import Rotation
 
 from xrlab.core.align import segment_tracking
 from xrlab.core.offset import OffsetSearch, estimate_time_offset
@@ -143,6 +141,8 @@ def _mean_quat(q):
 
 
 def _window_jitter(p, q):
+    from scipy.spatial.distance import pdist  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     c = p - p.mean(axis=0)
     pos_rms = math.sqrt(float(np.mean(np.sum(c * c, axis=1))))
     pos_p2p = float(pdist(p).max()) if len(p) > 1 else 0.0
@@ -219,6 +219,8 @@ class DriftRate:
 
 
 def _rotvecs(R):
+    from scipy.spatial.transform import Rotation  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     return Rotation.from_matrix(R).as_rotvec()
 
 

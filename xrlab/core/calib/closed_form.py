@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from xrlab.errors import CalibrationError
 from xrlab.core.rotations import nearest_rotation, umeyama
@@ -50,6 +49,8 @@ def rotvec_from_matrix(R):
     ``v = vee(R - R^T)``: exact and stable for angles up to about 170 degrees; larger angles (where
     the axis is ill-conditioned in this form) go through scipy.
     """
+    from scipy.spatial.transform import Rotation  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     R = np.asarray(R, dtype=np.float64)
     v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
     s = 0.5 * np.linalg.norm(v, axis=1)

@@ -23,8 +23,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from xrlab.core import frames as _frames
 from xrlab.core.align import check_mirror, mirror_message
@@ -56,6 +54,8 @@ def _skew(v):
 
 
 def _exp(phi):
+    from scipy.spatial.transform import Rotation  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     return Rotation.from_rotvec(phi).as_matrix()
 
 
@@ -588,6 +588,8 @@ def _closed_form_start(p_a, R_a, p_b, R_b, rotation, delta0, opt):
 def _solve_window(prob, start, delta0, window, refine, rotation, fs, opt):
     """Least squares within one offset window (re-centred passes); reports whether the offset
     ran into a bound of the window."""
+    from scipy.optimize import least_squares  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
     R_x, p_x, R_y, p_y = start
     delta_centre = delta_new = delta0
     hit_bound = False
