@@ -55,11 +55,22 @@ def _resolve(executor, n_jobs, setup):
     workers = min(workers, n_jobs)
     if workers <= 1:
         return None, False
-    # spawn, not fork: forking a process that holds OpenCV / BLAS thread pools can deadlock. A
-    # script that runs jobs this way needs the usual `if __name__ == "__main__":` guard.
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=setup,
-                               mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=setup, mp_context=_context())
     return pool, True
+
+
+#: modules the fork server imports once, so that its workers start with them loaded
+_PRELOAD = ["xrlab.analysis.study", "xrlab.analysis.extrinsics", "xrlab.analysis.features.extract"]
+
+
+def _context():
+    """The start method of xrlab's pools: a fork server. Forking the caller itself can deadlock
+    when it holds OpenCV / BLAS thread pools; the server is a fresh single-threaded process, and
+    forking it is as fast as fork after its first start (spawn re-imports xrlab in every worker).
+    A script that runs jobs this way needs the usual ``if __name__ == "__main__":`` guard."""
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(_PRELOAD)
+    return ctx
 
 
 def _name(fn, job, i, n):

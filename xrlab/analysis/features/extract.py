@@ -6,10 +6,10 @@ int, any ``concurrent.futures.Executor``, a ``dask.distributed.Client(...).get_e
 included), except that ``None`` runs in this process for fewer than :data:`PARALLEL_MIN_FRAMES`
 frames to compute (a pool's start, ~1-2 s, would cost more) and in a local pool of at most 4
 processes above. The pools built for ``None`` or an int run one OpenCV thread per process; they
-start with ``spawn``, so a *script* calling this needs the ``if __name__ == "__main__":`` guard
-(notebooks need nothing), or ``executor="serial"``. A process pool of your own should spawn too
-(``ProcessPoolExecutor(mp_context=multiprocessing.get_context("spawn"))``): a worker forked from a
-process that has run OpenCV's threads can deadlock. Results are identical and in input order
+start from a fork server (:mod:`xrlab.analysis.jobs`), so a *script* calling this needs the
+``if __name__ == "__main__":`` guard (notebooks need nothing), or ``executor="serial"``. A process
+pool of your own should not fork this process (``mp_context=multiprocessing.get_context("spawn")``
+or ``"forkserver"``): a worker forked from a process that has run OpenCV's threads can deadlock. Results are identical and in input order
 whatever the executor.
 """
 
