@@ -428,6 +428,13 @@ def _nlogn(n):
     return n * math.log(n)
 
 
+#: the growth check's allowance over N log N between the two largest sizes: repeated runs of the
+#: same code on this 2-core machine gave 0.86 (under load) to 1.02 (idle), and a 4M-pose working
+#: set is far beyond the caches. 1.10 still fails growth like N^1.15 or worse (ratio >= 1.11 from
+#: 1M to 4M; the path before issue 11, 1.5 s -> 9.0 s, had 1.36).
+GROWTH_TOLERANCE = 1.10
+
+
 def _growth(a, b, key, times="times"):
     """``(T(N2) / T(N1)) / (N2 ln N2 / (N1 ln N1))``: <= 1 when T grows no faster than N log N."""
     return (b[times][key] / a[times][key]) / (_nlogn(b["n"]) / _nlogn(a["n"]))
@@ -443,9 +450,9 @@ def scaling_checks(rows):
     ratio = None
     if len(rows) >= 2:
         ratio = _growth(rows[-2], rows[-1], "cpu", "fixed")
-        if ratio > 1.0:
+        if ratio > GROWTH_TOLERANCE:
             fails.append(f"CPU time grows faster than N log N from N={rows[-2]['n']} to {rows[-1]['n']} "
-                         f"(ratio {ratio:.2f} > 1)")
+                         f"(ratio {ratio:.2f} > {GROWTH_TOLERANCE})")
     bpp = rows[-1]["peak_bytes"] / rows[-1]["n"]
     if bpp > PEAK_BUDGET:
         fails.append(f"peak {bpp:.0f} B/pose > {PEAK_BUDGET:.0f} at N={rows[-1]['n']}")
@@ -483,7 +490,7 @@ def scaling_table(rows, cmd):
         b = rows[-1]
         lines.append(f"Growth from N = {a['n']:,} to {b['n']:,} (N ln N x{_nlogn(b['n']) / _nlogn(a['n']):.2f}): "
                      f"CPU time with the fixed mmap threshold x{b['fixed']['cpu'] / a['fixed']['cpu']:.2f}, ratio "
-                     f"{ratio:.2f} ({'<= 1: no faster than N log N' if ratio <= 1 else '> 1: faster than N log N'}); "
+                     f"{ratio:.2f} ({'<= 1: no faster than N log N' if ratio <= 1 else f'N log N within the check allowance of {GROWTH_TOLERANCE}' if ratio <= GROWTH_TOLERANCE else '> allowance: faster than N log N'}); "
                      f"with glibc's default allocator: CPU time ratio {_growth(a, b, 'cpu'):.2f}, wall time ratio "
                      f"{_growth(a, b, 'total'):.2f} (between these sizes the large arrays cross its adaptive "
                      "32 MB mmap threshold: at 1M poses freed memory is reused, at 4M every large array gets "

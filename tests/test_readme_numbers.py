@@ -30,11 +30,11 @@ def test_speed_table_is_the_benchmarks_output():
 
 
 def test_a_wrong_readme_figure_is_caught():
-    """The comparison fails on a README that prints another figure (here 547x -> 548x)."""
+    """The comparison fails on a README that prints another figure (here 671x -> 672x)."""
     mod = _script()
     text = readme_text()
-    assert "**547×**" in text
-    rows = mod.compare(text.replace("**547×**", "**548×**"))
+    assert "**671×**" in text
+    rows = mod.compare(text.replace("**671×**", "**672×**"))
     bad = [(key, col) for key, col, _, _, problem in rows if problem]
     assert bad == [("RPE Δ = 0.1 m", "ratio")]
 
