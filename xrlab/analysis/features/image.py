@@ -366,8 +366,8 @@ def _compute_chunk(lefts, rights, settings):
     """Worker task: features of a list of frames.
 
     Returns ``(values (m, K) float64, failures [(j, source, message)])``; errors are returned as
-    data, not raised, because xrlab's exceptions carry several constructor arguments and do not
-    survive pickling between processes.
+    data, not raised, so that the caller can report the first failure in input order whichever
+    chunk finishes first.
     """
     k = len(settings.columns)
     values = np.full((len(lefts), k), np.nan)
