@@ -131,19 +131,16 @@ def _call_serial(fn, job, i, n, bar):
 def _call_pooled(ex, fn, jobs, bar):
     n = len(jobs)
     futures = [ex.submit(fn, *job) for job in jobs]
-    index = {f: i for i, f in enumerate(futures)}
-    failed = []
     for f in as_completed(futures):
         if f.exception() is not None:
-            failed.append(index[f])
             break
         bar.update()
-    if failed:
-        for f in futures:
-            f.cancel()
-        # report the first failure in job order among those that have finished
-        i = min(index[f] for f in futures if f.done() and not f.cancelled() and f.exception() is not None)
-        exc = futures[i].exception()
-        exc.add_note(_name(fn, jobs[i], i, n))
-        raise exc
-    return [f.result() for f in futures]
+    else:
+        return [f.result() for f in futures]
+    for f in futures:
+        f.cancel()
+    # report the first failure in job order among those that have finished
+    i = min(i for i, f in enumerate(futures) if f.done() and not f.cancelled() and f.exception() is not None)
+    exc = futures[i].exception()
+    exc.add_note(_name(fn, jobs[i], i, n))
+    raise exc

@@ -413,17 +413,11 @@ def score_loaded(recordings, extrinsics, *, ways=("authors",), keep_errors=()):
     ways, keep_errors : sequence of str
         As for :func:`score_dataset`.
     """
-    for w in ways:
-        checks.choice(w, "ways", tuple(WAYS))
+    _check_ways(ways)
     recs = list(recordings)
     results = [score_devices(r.pairs, extrinsics, ways=[WAYS[w] for w in ways], keep_errors=tuple(keep_errors),
                              recording=r.name) for r in recs]
-    scores, errors, logs = _assemble(recs, results)
-    result = StudyResult(scores, errors, pd.DataFrame(logs))
-    not_scored = _log_omissions(logs)
-    for df in (result.scores, result.errors, result.log):
-        df.attrs["not_scored"] = [dict(e) for e in not_scored]
-    return result
+    return _study_result(recs, results, _log_omissions)
 
 
 #: recording-folder prefixes of each kind (a folder starting so that does not parse was meant as one)
@@ -503,10 +497,7 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
         scored, with why.
     """
     root = Path(checks.path(root, "root"))
-    if isinstance(ways, str) or not ways:  # checked before any work
-        raise ArgumentError("ways", f"must be a non-empty sequence of {tuple(WAYS)}, e.g. ('authors',); got {ways!r}")
-    for w in ways:
-        checks.choice(w, "ways", tuple(WAYS))
+    _check_ways(ways)  # before any work
     if work is not None:
         work = _cache.work_dir(work, option="work=")
     _check_root(root)
@@ -515,6 +506,13 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
                  progress=progress)
     res.log.attrs["calibration"] = {"source": source, "path": str(calibration_path(root, work=work))}
     return res
+
+
+def _check_ways(ways):
+    if isinstance(ways, str) or not ways:
+        raise ArgumentError("ways", f"must be a non-empty sequence of {tuple(WAYS)}, e.g. ('authors',); got {ways!r}")
+    for w in ways:
+        checks.choice(w, "ways", tuple(WAYS))
 
 
 def _check_root(root):
@@ -532,8 +530,14 @@ def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress):
                          "S1_Rotation_Featurerich_50/data0/); generate one with `xrlab simulate --out DIR`")
     jobs = [(r, extrinsics, tuple(ways), tuple(keep_errors)) for r in recs]
     results = map_jobs(_score_job, jobs, executor=executor, progress=progress, desc="scoring")
+    return _study_result(recs, results, lambda logs: _not_scored(found, kinds, logs))
+
+
+def _study_result(recs, results, omissions):
+    """The :class:`StudyResult` of per-recording results, every frame's ``attrs["not_scored"]``
+    set to ``omissions(log rows)``."""
     scores, errors, logs = _assemble(recs, results)
-    not_scored = _not_scored(found, kinds, logs)
+    not_scored = omissions(logs)
     result = StudyResult(scores, errors, pd.DataFrame(logs))
     for df in (result.scores, result.errors, result.log):
         df.attrs["not_scored"] = [dict(e) for e in not_scored]
