@@ -68,6 +68,11 @@ from scipy import stats as _st
 from xrlab.analysis.features.merge import smooth_trailing
 from xrlab.errors import StatsError
 
+#: ``1 - |r|`` at or below this is a perfectly linear sample: ``r`` computed in float64 from a few
+#: hundred points carries a rounding error of ~1e-14, so a sample on a line can give
+#: ``r = -0.9999999999999999`` as well as ``-1.0`` (which ``1 - r*r`` then divides by)
+LINEAR_TOLERANCE = 1e-12
+
 __all__ = [
     "pearson_r",
     "CorrelationResult",
@@ -491,7 +496,7 @@ class CorrelationResult:
 def _p_from_neff(r, n_eff):
     if not np.isfinite(r) or n_eff <= 2:
         return float("nan")
-    if abs(r) >= 1.0:
+    if 1.0 - abs(r) <= LINEAR_TOLERANCE:
         return 0.0
     df = n_eff - 2.0
     t = r * math.sqrt(df / (1.0 - r * r))
@@ -598,7 +603,7 @@ def correlate(x, y, method="pearson", *, block_bootstrap=True, n_boot=2000, bloc
         else:
             lo, hi = (float(v) for v in np.quantile(rb, [alpha / 2, 1 - alpha / 2]))
         return CorrelationResult(r, lo, hi, p, n, n_eff, method, "block_bootstrap", L, int(len(rb)), n_bad)
-    if r * r >= 1.0:  # a perfectly linear sample: so is every resample, and z and its SE are infinite
+    if 1.0 - abs(r) <= LINEAR_TOLERANCE:  # a perfectly linear sample: so is every resample, and z and its SE are infinite
         return CorrelationResult(r, r, r, p, n, n_eff, method, "exact", L, int(ok.sum()), n_bad)
     # symmetric bootstrap-t on Fisher's z (see the module docstring)
     zh = math.atanh(min(max(r, -1 + 1e-15), 1 - 1e-15))
