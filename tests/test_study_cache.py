@@ -180,3 +180,88 @@ def test_json_entries_are_checked(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert cache.save_json(tmp_path / "sub" / "d.json", [1], {})
+
+
+def test_kinds_are_part_of_the_key(fake):
+    """Another set of recording kinds is another entry: the scenario-only scores are never
+    returned for a call that asked for the case study as well (a key without kinds would)."""
+    root, _, calls, _ = fake
+    scen = study.load_or_score(root, kinds=("scenario",), progress=False)
+    both = study.load_or_score(root, kinds=("scenario", "case_study"), progress=False)
+    assert both.log.attrs["cache"]["status"] == "miss" and both.scores["n"].tolist() == [2]
+    assert [c["kinds"] for c in calls] == [("scenario",), ("scenario", "case_study")]
+    assert both.log.attrs["cache"]["path"] != scen.log.attrs["cache"]["path"]
+    again = study.load_or_score(root, kinds=("scenario",), progress=False)
+    assert again.log.attrs["cache"]["status"] == "hit" and again.scores["n"].tolist() == [1]
+
+
+def test_changed_settings_of_a_way_rescore(fake, monkeypatch):
+    """The key holds every field of each way's ScoringSettings, not only its name: a notebook that
+    changes ``study.WAYS["authors"]`` gets scores made with its settings, and the old entry back
+    when it restores them."""
+    import dataclasses
+
+    root, _, calls, _ = fake
+    first = study.load_or_score(root, ways=("authors",), progress=False)
+    monkeypatch.setitem(study.WAYS, "authors", dataclasses.replace(study.AUTHORS, max_diff_s=0.02))
+    changed = study.load_or_score(root, ways=("authors",), progress=False)
+    assert changed.log.attrs["cache"]["status"] == "miss" and changed.scores["n"].tolist() == [2]
+    assert changed.log.attrs["cache"]["path"] != first.log.attrs["cache"]["path"]
+    # a field ScoringSettings does not have today counts as well (the key is asdict of the settings)
+    Extended = dataclasses.make_dataclass("Extended", [("speed_limit_m_s", float, 6.0)],
+                                          bases=(study.ScoringSettings,), frozen=True)
+    monkeypatch.setitem(study.WAYS, "authors", Extended("authors"))
+    a = study.load_or_score(root, ways=("authors",), progress=False)
+    monkeypatch.setitem(study.WAYS, "authors", Extended("authors", speed_limit_m_s=2.75))
+    b = study.load_or_score(root, ways=("authors",), progress=False)
+    assert (a.log.attrs["cache"]["status"], b.log.attrs["cache"]["status"]) == ("miss", "miss")
+    assert b.scores["n"].tolist() == [4]
+    assert study.load_or_score(root, ways=("authors",), progress=False).log.attrs["cache"]["status"] == "hit"
+    monkeypatch.setitem(study.WAYS, "authors", study.AUTHORS)
+    back = study.load_or_score(root, ways=("authors",), progress=False)
+    assert back.log.attrs["cache"]["status"] == "hit" and back.scores["n"].tolist() == [1]
+
+
+def test_settings_of_any_json_type_keep_the_entry_valid(fake, monkeypatch):
+    """A settings field that JSON does not keep as it is (a tuple) still gives a hit the second time:
+    the stamp is compared as JSON values."""
+    import dataclasses
+
+    root, _, calls, _ = fake
+    Extended = dataclasses.make_dataclass("Extended", [("rules", tuple, ("speed", "zero"))],
+                                          bases=(study.ScoringSettings,), frozen=True)
+    monkeypatch.setitem(study.WAYS, "authors", Extended("authors"))
+    study.load_or_score(root, ways=("authors",), progress=False)
+    assert study.load_or_score(root, ways=("authors",), progress=False).log.attrs["cache"]["status"] == "hit"
+    assert len(calls) == 1
+
+
+def test_scoring_jobs_carry_the_settings_not_the_way_names(tmp_path, monkeypatch):
+    """The workers score with the settings of the caller's WAYS: a process pool's or dask's
+    workers import their own xrlab, where a notebook's change to WAYS does not exist."""
+    import dataclasses
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(fn, jobs, **kw):
+        seen["fn"], seen["jobs"] = fn, list(jobs)
+        raise Stop
+
+    changed = dataclasses.replace(study.AUTHORS, max_diff_s=0.02)
+    monkeypatch.setitem(study.WAYS, "authors", changed)
+    monkeypatch.setattr(study, "map_jobs", capture)
+    rec = type("Rec", (), {"kind": "scenario", "name": "S1_Rotation_Featurerich_50"})()
+    monkeypatch.setattr(study._io, "discover", lambda root: [rec])
+    with pytest.raises(Stop):
+        study._score(tmp_path, {}, ways=("authors", "sound"), kinds=("scenario",), keep_errors=(), executor="serial",
+                     progress=False)
+    (job,) = seen["jobs"]
+    assert job[2] == (changed, study.SOUND)
+    # and the job scores with exactly those settings
+    got = {}
+    monkeypatch.setattr(study, "score_recording", lambda rec, ex, ways, keep: got.setdefault("ways", ways))
+    seen["fn"](*job)
+    assert got["ways"] == [changed, study.SOUND]

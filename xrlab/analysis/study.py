@@ -368,9 +368,10 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
     return rows, errors, log
 
 
-def _score_job(rec, extrinsics, way_names, keep_errors):
-    ways = [WAYS[w] for w in way_names]
-    return score_recording(rec, extrinsics, ways, keep_errors)
+def _score_job(rec, extrinsics, ways, keep_errors):
+    # ``ways`` are the ScoringSettings themselves, resolved in the caller's process: a worker
+    # (a fork server's child, a dask worker) has its own WAYS, without a notebook's changes to it
+    return score_recording(rec, extrinsics, list(ways), keep_errors)
 
 
 @dataclass(frozen=True)
@@ -528,7 +529,8 @@ def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress):
     if not recs:
         raise XrlabError(f"{root}: no {'/'.join(kinds)} recordings found (expected folders like "
                          "S1_Rotation_Featurerich_50/data0/); generate one with `xrlab simulate --out DIR`")
-    jobs = [(r, extrinsics, tuple(ways), tuple(keep_errors)) for r in recs]
+    settings = tuple(WAYS[w] for w in ways)
+    jobs = [(r, extrinsics, settings, tuple(keep_errors)) for r in recs]
     results = map_jobs(_score_job, jobs, executor=executor, progress=progress, desc="scoring")
     return _study_result(recs, results, lambda logs: _not_scored(found, kinds, logs))
 
@@ -566,14 +568,28 @@ def _assemble(recs, results):
 
 
 # --------------------------------------------------------------------------- cached scoring
+def _cache_args(ways, kinds, keep_errors):
+    """The arguments that shape a study entry, as JSON values (what the entry's stamp holds after
+    a round trip through JSON, so that the comparison with a stored stamp is exact): the ways by
+    name with every field of their settings (``dataclasses.asdict``, whatever fields
+    :class:`ScoringSettings` has), the kinds and the ways whose errors are kept."""
+    import json
+    from dataclasses import asdict
+
+    _check_ways(ways)
+    doc = {"ways": [[w, asdict(WAYS[w])] for w in ways], "kinds": list(kinds), "keep_errors": list(keep_errors)}
+    return json.loads(json.dumps(doc, default=str))
+
+
 def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
                   executor=None, progress=True, refresh=False, work=None):
     """:func:`score_dataset`, cached so that several notebooks (and ``xrlab study``) share it.
 
     The entry lives in the cache folder (``work``, else :func:`xrlab.config.cache_dir`), never
     in the dataset, as data only (``.npz`` read without pickle; :mod:`xrlab.analysis.cache`). It is keyed
-    on the dataset's absolute path and the arguments (``ways``, ``kinds``, ``keep_errors``) and
-    is valid while the dataset's files (paths, sizes and modification times), the calibration
+    on the dataset's absolute path and the arguments (``ways``, with every field of each way's
+    :class:`ScoringSettings` as :data:`WAYS` holds it at the call, so a changed ``WAYS["authors"]``
+    is scored again; ``kinds``; ``keep_errors``) and is valid while the dataset's files (paths, sizes and modification times), the calibration
     used and the whole xrlab source (:func:`xrlab.analysis.cache.package_hash`) are unchanged; otherwise,
     or when it cannot be read, the dataset is scored again and the entry replaced. The file is
     written atomically, so concurrent notebooks never read a half-written one; an unwritable
@@ -600,12 +616,12 @@ def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
     import json
 
     root = Path(root)
+    args = _cache_args(ways, kinds, keep_errors)  # checks the ways before any work
     if work is not None:
         work = _cache.work_dir(work, option="work=")
     _check_root(root)
     # the calibration is part of the input: make sure it exists before fingerprinting
     extrinsics, source = ensure_calibration(root, executor=executor, progress=progress, work=work)
-    args = [list(ways), list(kinds), list(keep_errors)]
     where = str(root.resolve())
     path = _cache.entry_path("study", {"root": where, "args": args}, ".npz", work=work)
     fingerprint, n_files = _cache.tree_fingerprint(root)
