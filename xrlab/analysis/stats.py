@@ -73,7 +73,15 @@ from xrlab.errors import StatsError
 #: ``r = -0.9999999999999999`` as well as ``-1.0`` (which ``1 - r*r`` then divides by)
 LINEAR_TOLERANCE = 1e-12
 
+#: a series whose RMS deviation from its own mean is at most this fraction of its largest
+#: magnitude is constant: the computed mean of n equal float64 values is not always that value,
+#: so ``x - mean(x)`` of a constant series is rounding noise (measured: at most 5.4e-16 of |x|
+#: for n up to 1e6), not exactly 0, and ``r`` or ``R²`` divided by its square would be noise too
+CONSTANT_TOLERANCE = 1e-13
+
 __all__ = [
+    "LINEAR_TOLERANCE",
+    "CONSTANT_TOLERANCE",
     "pearson_r",
     "CorrelationResult",
     "BootstrapResult",
@@ -108,6 +116,17 @@ def _vec(a, name):
     return v.reshape(-1)
 
 
+def _is_constant(v, d=None):
+    """True when the series ``v`` is constant to :data:`CONSTANT_TOLERANCE` (``d``: ``v - mean(v)``
+    if already computed); an empty series is constant."""
+    if len(v) == 0:
+        return True
+    if d is None:
+        d = v - v.mean()
+    scale = float(np.max(np.abs(v)))
+    return math.sqrt(float(d @ d) / len(v)) <= CONSTANT_TOLERANCE * scale
+
+
 def _pairs(x, y, nan_policy, extra=None):
     x = _vec(x, "x")
     y = _vec(y, "y")
@@ -125,15 +144,15 @@ def _pairs(x, y, nan_policy, extra=None):
 
 
 def lag1_autocorrelation(x):
-    """Sample lag-1 autocorrelation ``sum (x_t - m)(x_{t+1} - m) / sum (x_t - m)²`` (NaN if constant)."""
+    """Sample lag-1 autocorrelation ``sum (x_t - m)(x_{t+1} - m) / sum (x_t - m)²`` (NaN if
+    constant to :data:`CONSTANT_TOLERANCE`, or fewer than 3 samples)."""
     x = _vec(x, "x")
     if len(x) < 3:
         return float("nan")
     d = x - x.mean()
-    den = float(d @ d)
-    if den <= 0:
+    if _is_constant(x, d):
         return float("nan")
-    return float(d[:-1] @ d[1:]) / den
+    return float(d[:-1] @ d[1:]) / float(d @ d)
 
 
 def effective_sample_size(x, y):
@@ -254,12 +273,14 @@ def fisher_ci(r, n, alpha=0.05, *, spearman=False):
 
 def pearson_r(x, y):
     """Pearson's r of two equal-length 1-D float arrays, clipped to [-1, 1]; NaN (no warning) when
-    either series is constant. No NaN handling: drop missing pairs first."""
+    either series is constant (to :data:`CONSTANT_TOLERANCE`: a constant series' deviations from
+    its computed mean are rounding noise, whose r would be noise). No NaN handling: drop missing
+    pairs first."""
     dx = x - x.mean()
     dy = y - y.mean()
-    den = math.sqrt(float(dx @ dx) * float(dy @ dy))
-    if den <= 0:
+    if _is_constant(x, dx) or _is_constant(y, dy):
         return float("nan")
+    den = math.sqrt(float(dx @ dx) * float(dy @ dy))
     return float(np.clip(float(dx @ dy) / den, -1.0, 1.0))
 
 
@@ -775,7 +796,9 @@ def average_authors_way(table, *, over="scenario", value="r", keys=None, ci=True
         if present, plus ``feature``).
     ci : bool
         Add ``nanmean_ci_low/high``: a percentile bootstrap interval of the nanmean treating
-        the scenarios as i.i.d. (they are separate recordings).
+        the scenarios as i.i.d. (they are separate recordings; :func:`bootstrap_ci`, whose
+        coverage over few scenarios is well below nominal), and ``nanmean_no_interval``: why a
+        row has none (fewer than two finite values, all equal), ``""`` when it has one.
 
     Returns
     -------
@@ -799,11 +822,13 @@ def average_authors_way(table, *, over="scenario", value="r", keys=None, ci=True
         row["n_groups"] = int(len(v))
         row["n_nan"] = int(len(v) - len(finite))
         if ci:
-            if len(finite) >= 2:
+            if len(finite):
                 b = bootstrap_ci(finite, np.mean, n_boot=n_boot, alpha=alpha, seed=seed)
-                row["nanmean_ci_low"], row["nanmean_ci_high"] = b.ci_low, b.ci_high
+                row["nanmean_ci_low"], row["nanmean_ci_high"], row["nanmean_no_interval"] = (
+                    b.ci_low, b.ci_high, b.no_interval)
             else:
                 row["nanmean_ci_low"] = row["nanmean_ci_high"] = float("nan")
+                row["nanmean_no_interval"] = f"no finite {value} in {len(v)} {over} values"
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -939,15 +964,23 @@ def r2_identity(y_true, y_pred, *, nan_policy="omit"):
 
     ``1 - sum (y_true - y_pred)² / sum (y_true - mean(y_true))²`` (sklearn's ``r2_score``): the
     identity line is the model, so bias and scale errors lower it; it can be negative, and it
-    is not symmetric.
+    is not symmetric: the variance in the denominator is that of ``y_true``. NaN with fewer than
+    two pairs or a constant ``y_true`` (to :data:`CONSTANT_TOLERANCE`).
+
+    Examples
+    --------
+    >>> r2_identity([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 5.0])  # 1 - 1 / 5
+    0.8
+    >>> round(r2_identity([1.0, 2.0, 3.0, 5.0], [1.0, 2.0, 3.0, 4.0]), 4)  # 1 - 1 / 8.75
+    0.8857
     """
     yt, yp, _, _ = _pairs(y_true, y_pred, nan_policy)
     if len(yt) < 2:
         return float("nan")
-    ss_tot = float(((yt - yt.mean()) ** 2).sum())
-    if ss_tot <= 0:
+    d = yt - yt.mean()
+    if _is_constant(yt, d):  # no variance to explain (to CONSTANT_TOLERANCE)
         return float("nan")
-    return 1.0 - float(((yt - yp) ** 2).sum()) / ss_tot
+    return 1.0 - float(((yt - yp) ** 2).sum()) / float(d @ d)
 
 
 @dataclass(frozen=True)
@@ -1030,7 +1063,22 @@ def bland_altman(a, b, *, alpha=0.05, limits_sd=1.96, n_eff=None, nan_policy="om
 
 @dataclass(frozen=True)
 class BootstrapResult:
-    """Percentile bootstrap interval of a statistic."""
+    """Percentile bootstrap interval of a statistic.
+
+    Attributes
+    ----------
+    estimate : float
+        ``statistic(values)`` of the finite values.
+    ci_low, ci_high : float
+        The ``1 - alpha`` percentile interval; both NaN when there is none, never a zero-width
+        interval (``no_interval`` says why).
+    n, n_boot, block_len, n_omitted : int
+        Values used, resamples with a finite statistic (0 without an interval), block length,
+        values dropped for NaN/inf.
+    no_interval : str
+        Why there is no interval (``""`` when there is one): fewer than two values, values all
+        equal, or replicates that do not vary.
+    """
 
     estimate: float
     ci_low: float
@@ -1039,6 +1087,7 @@ class BootstrapResult:
     n_boot: int
     block_len: int
     n_omitted: int = 0
+    no_interval: str = ""
 
     def as_dict(self):
         return asdict(self)
@@ -1061,19 +1110,60 @@ def bootstrap_ci(values, statistic=np.mean, *, n_boot=2000, alpha=0.05, block_le
         None or 1: i.i.d. resampling; an int: circular blocks of that many samples; "auto":
         :func:`block_length` (Politis–White).
     seed : int or numpy.random.Generator
+        With a Generator, the same ``n_boot x n`` draws are taken from it whether or not an
+        interval results, so the intervals of later calls on the same stream do not depend on
+        whether an earlier one had one.
     nan_policy : {"omit", "raise"}
 
     Returns
     -------
     BootstrapResult
+        No interval (``ci_low``/``ci_high`` NaN, the reason in ``no_interval``) from fewer than
+        two finite values, from values that are all equal (to :data:`CONSTANT_TOLERANCE`) or
+        when the replicates do not vary: a zero-width interval would claim a certainty that
+        resampling one value (or copies of it) cannot give.
+
+    Raises
+    ------
+    StatsError
+        No finite value at all (there is no estimate either); NaN/inf with ``nan_policy="raise"``;
+        ``block_len < 1``.
+
+    Notes
+    -----
+    **Coverage at small n.** The percentile interval of a mean over n independent values covers
+    the true mean less often than its nominal level when n is small. At n = 2 and 3 it is the
+    range of the values (a resample made only of the lowest one has probability n^-n, 25 % and
+    3.7 %), which holds the mean only when the values are not all on one side of it: 0.50 and
+    0.75 for a symmetric distribution, less for a skewed one. Measured, nominal 95 %, n_boot =
+    2000, 20,000 draws per cell, Monte-Carlo s.e. 0.15-0.35 points
+    (``python benchmarks/bench_bootstrap_small_n.py``, ``benchmarks/results/bench_bootstrap_small_n.md``):
+
+    ======================  =====  =====  =====  =====  ======
+    values                  n = 2  n = 3  n = 4  n = 8  n = 16
+    ======================  =====  =====  =====  =====  ======
+    normal                  0.500  0.746  0.795  0.885  0.918
+    uniform                 0.498  0.752  0.808  0.898  0.926
+    log-normal (σ = 0.5)    0.477  0.718  0.767  0.861  0.903
+    exponential             0.465  0.692  0.748  0.843  0.894
+    ======================  =====  =====  =====  =====  ======
+
+    (The Student-t interval of the same draws: 0.95 for normal values at every n, 0.88-0.95
+    otherwise.) So the "95 %" intervals of :func:`xrlab.analysis.study.overall_table` (16
+    scenarios) hold the mean 0.89-0.93 of the time, and those over fewer scenarios far less.
 
     Examples
     --------
     >>> res = bootstrap_ci([1.0, 2.0, 3.0, 4.0, 5.0], n_boot=1000)
     >>> res.estimate, res.ci_low <= 3.0 <= res.ci_high
     (3.0, True)
+    >>> one = bootstrap_ci([2.5])
+    >>> one.estimate, one.ci_low, one.no_interval
+    (2.5, nan, '1 value: an interval needs at least two')
     """
     v = _vec(values, "values")
+    if nan_policy not in ("omit", "raise"):
+        raise StatsError(f"nan_policy must be 'omit' or 'raise', got {nan_policy!r}")
     ok = np.isfinite(v)
     n_bad = int((~ok).sum())
     if n_bad and nan_policy == "raise":
@@ -1094,6 +1184,12 @@ def bootstrap_ci(values, statistic=np.mean, *, n_boot=2000, alpha=0.05, block_le
     rng = np.random.default_rng(seed)
     bounds = [(0, n)]
     idx = _boot_indices(bounds, min(L, n), _draw_starts(bounds, min(L, n), int(n_boot), rng))
+    nan = float("nan")
+    if n < 2:
+        return BootstrapResult(est, nan, nan, n, 0, L, n_bad, f"{n} value: an interval needs at least two")
+    if _is_constant(v):
+        return BootstrapResult(est, nan, nan, n, 0, L, n_bad,
+                               f"all {n} values equal: resampling them gives no spread")
     samples = v[idx]
     try:
         reps = np.asarray(statistic(samples, axis=1), dtype=np.float64)
@@ -1102,5 +1198,11 @@ def bootstrap_ci(values, statistic=np.mean, *, n_boot=2000, alpha=0.05, block_le
     except TypeError:
         reps = np.array([statistic(s) for s in samples], dtype=np.float64)
     reps = reps[np.isfinite(reps)]
-    lo, hi = (float(q) for q in np.quantile(reps, [alpha / 2, 1 - alpha / 2])) if len(reps) else (np.nan,) * 2
+    if len(reps) < 2:
+        return BootstrapResult(est, nan, nan, n, int(len(reps)), L, n_bad,
+                               f"{len(reps)} of {len(samples)} bootstrap replicates of the statistic finite")
+    if _is_constant(reps):
+        return BootstrapResult(est, nan, nan, n, int(len(reps)), L, n_bad,
+                               f"the {len(reps)} bootstrap replicates of the statistic do not vary")
+    lo, hi = (float(q) for q in np.quantile(reps, [alpha / 2, 1 - alpha / 2]))
     return BootstrapResult(est, lo, hi, n, int(len(reps)), L, n_bad)

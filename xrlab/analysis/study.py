@@ -685,8 +685,13 @@ def overall_table(scores, *, way="authors", statistic="mean", ci=False, n_boot=2
     """Mean over the 16 per-scenario values per device and metric, and % of AVP (the paper's table).
 
     With ``ci=True`` adds a percentile bootstrap 95 % interval over scenarios (``ci_low_cm``,
-    ``ci_high_cm``). ``n_scenarios`` counts the scenarios a device was scored in, and
-    ``attrs["not_scored"]`` lists what could not be scored (see :class:`StudyResult`).
+    ``ci_high_cm``; :func:`xrlab.analysis.stats.bootstrap_ci`) and ``no_interval``: why a row has
+    none (``""`` when it has one): a device scored in fewer than two scenarios, or with a scenario
+    value missing, gets NaN, never a zero-width interval. The interval treats the scenarios as
+    independent draws; over 16 it holds the mean 0.89-0.93 of the time, not 0.95, and far less
+    over fewer (0.47-0.50 over 2, 0.69-0.75 over 3: measured in ``bootstrap_ci``'s Notes).
+    ``n_scenarios`` counts the scenarios a device was scored in, and ``attrs["not_scored"]``
+    lists what could not be scored (see :class:`StudyResult`).
     """
     sc = scenario_table(scores, way=way, statistic=statistic)
     g = sc.groupby(["device", "metric"], observed=True)["value_cm"]
@@ -694,18 +699,20 @@ def overall_table(scores, *, way="authors", statistic="mean", ci=False, n_boot=2
     out["n_scenarios"] = g.size().to_numpy()
     if ci:
         rng = np.random.default_rng(seed)  # one stream over the groups, in groupby order
-        lo, hi = [], []
+        lo, hi, why = [], [], []
         for (_d, _m), v in g:
             v = v.to_numpy(np.float64)
             if np.isfinite(v).all():
                 b = bootstrap_ci(v, np.mean, n_boot=n_boot, alpha=0.05, seed=rng)
                 lo.append(b.ci_low)
                 hi.append(b.ci_high)
+                why.append(f"over scenarios: {b.no_interval}" if b.no_interval else "")
             else:  # no interval with a missing scenario value; draw as many as for a full one
                 rng.integers(0, len(v), size=(n_boot, len(v)))
                 lo.append(np.nan)
                 hi.append(np.nan)
-        out["ci_low_cm"], out["ci_high_cm"] = lo, hi
+                why.append(f"{int((~np.isfinite(v)).sum())} of {len(v)} scenario values missing")
+        out["ci_low_cm"], out["ci_high_cm"], out["no_interval"] = lo, hi, why
     avp = out[out["device"] == "AVP"].set_index("metric")["value_cm"]
     out["pct_of_avp"] = 100.0 * out["value_cm"] / out["metric"].map(avp)
     order = {d: i for i, d in enumerate(_paper.DEVICES)}

@@ -85,7 +85,11 @@ def run_study(args):
         for dev, g in mean.groupby("device"):
             for _, r in g.iterrows():
                 k = r["metric"].lower()
-                d[dev][f"{k}_mean_ci95_m"] = [float(r["ci_low_cm"]) / 100.0, float(r["ci_high_cm"]) / 100.0]
+                if r["no_interval"]:  # null, never NaN (not JSON) nor a zero-width [x, x]; and why
+                    d[dev][f"{k}_mean_ci95_m"] = None
+                    d[dev][f"{k}_mean_ci95_missing"] = r["no_interval"]
+                else:
+                    d[dev][f"{k}_mean_ci95_m"] = [float(r["ci_low_cm"]) / 100.0, float(r["ci_high_cm"]) / 100.0]
         doc["sound"] = d
     not_scored = res.scores.attrs.get("not_scored", [])
     doc["not_scored"] = not_scored
@@ -97,16 +101,34 @@ def run_study(args):
         pap = paper.overall_cm().set_index(["device", "metric"])["value_cm"]
         for title, t in tables.items():
             print(f"\n{title}")
-            t = t.assign(paper_cm=[pap.get((d, m)) for d, m in zip(t["device"], t["metric"])])
-            wide = t.pivot_table(index="device", columns="metric", values=["value_cm", "paper_cm", "pct_of_avp"],
-                                 sort=False)
-            print(wide.round(2).to_string())
+            print(_text_table(t, pap))
     for _, r in problems.iterrows():
         print(f"note: {r['recording']} {r['device']} ({r['way']}): {r['problem']}", file=sys.stderr)
     _print_not_scored(not_scored)
     if args.write_calibration:
         return _write_calibration(args.root, work)
     return 0
+
+
+def _text_table(t, pap):
+    """One overall table as text: per device and metric this run's value, the paper's and % of AVP
+    (cm), and the 95 % interval where the table has one ("—" where a row has none, the reasons
+    listed under the table)."""
+    import pandas as pd
+
+    rows, missing = [], []
+    for _, r in t.iterrows():
+        row = {"device": r["device"], "metric": r["metric"], "value_cm": round(float(r["value_cm"]), 2),
+               "paper_cm": pap.get((r["device"], r["metric"])), "pct_of_avp": round(float(r["pct_of_avp"]), 1)}
+        if "ci_low_cm" in t.columns:
+            if r["no_interval"]:
+                row["95% CI (cm)"] = "—"
+                missing.append(f"  — {r['device']} {r['metric']}: {r['no_interval']}")
+            else:
+                row["95% CI (cm)"] = f"[{r['ci_low_cm']:.2f}, {r['ci_high_cm']:.2f}]"
+        rows.append(row)
+    text = pd.DataFrame(rows).to_string(index=False)
+    return "\n".join([text, *(["no interval:"] + missing if missing else [])])
 
 
 def _report_warnings(caught, CacheWarning):
