@@ -29,7 +29,13 @@ relative tolerance ``tol`` (default :data:`TOLERANCE` = 0.25, i.e. 25 %):
 - a ranking, a sign, a yes/no: ``agrees`` if the same, else ``disagrees``;
 - a count ``k of n`` (cells where an effect shows): the shares compared as numbers; ``direction
   only`` when both are on the same side of one half (a majority both times, or a minority);
-- anything whose run value is missing (NaN, None): ``not testable here``.
+- anything whose run value is missing (NaN, None): ``not testable here``;
+- a run value with a confidence interval (:func:`verdict_interval`, :func:`verdict_span`): the
+  verdict every value of the interval gets, so ``agrees`` only when the whole interval is inside
+  the tolerance band around the paper's value, ``disagrees`` when it is entirely outside, and
+  ``inconclusive`` when it reaches both; a ranking or yes/no drawn from values with intervals
+  likewise (the verdict at both extremes of the intervals, ``inconclusive`` when they differ).
+  A row whose interval is missing gets the verdict of its value, and says "[no interval]".
 
 What the simulator injects is read from its profile file (:func:`simulator_injections`), so the
 ``by_construction`` column follows the simulator: the device profiles' ``drift`` and ``jitter``
@@ -59,8 +65,9 @@ from xrlab.sim import load_profiles
 from xrlab.sim.generate import MANIFEST
 
 __all__ = [
-    "TOLERANCE", "VERDICTS", "BY_CONSTRUCTION", "COLUMNS", "Claim", "Injection", "Ledger",
-    "verdict_value", "verdict_same", "verdict_share", "is_simulated", "simulator_injections",
+    "TOLERANCE", "VERDICTS", "BY_CONSTRUCTION", "COLUMNS", "RULES_TEXT", "Claim", "Injection", "Ledger",
+    "verdict_value", "verdict_same", "verdict_share", "verdict_interval", "verdict_span", "is_simulated",
+    "simulator_injections",
     "summary_markdown", "counts", "counts_markdown", "collect", "write_ledger", "read_ledger", "fmt_ci",
     "LEDGER_FILE", "add_overall", "add_per_scenario", "add_quoted", "add_effect_counts", "add_motion_pattern",
     "add_camera_claims", "add_featureless_claims", "add_hl2_claims", "add_speed_by_environment",
@@ -69,10 +76,14 @@ __all__ = [
 
 #: default relative tolerance of a numeric agreement (25 %)
 TOLERANCE = 0.25
-VERDICTS = ("agrees", "direction only", "disagrees", "not testable here")
+VERDICTS = ("agrees", "direction only", "inconclusive", "disagrees", "not testable here")
 BY_CONSTRUCTION = ("yes", "partly", "no")
 COLUMNS = ("section", "claim", "paper", "run", "verdict", "by_construction", "where", "injected")
 LEDGER_FILE = "claims.csv"
+#: the verdict rules in one sentence (``{pct}``: the tolerance in %), for the closing cells and the summary
+RULES_TEXT = ("numbers agree within ±{pct} % of the paper's, all of the 95 % interval where a row has one, and are "
+              "inconclusive when the interval reaches both inside and outside that band; rankings, signs and yes/no "
+              "must be the same, at both ends of the intervals where they are drawn from values with one")
 
 
 def _missing(v):
@@ -108,6 +119,61 @@ def verdict_value(paper, run, *, tolerance=TOLERANCE, baseline=None):
     if baseline is not None and np.sign(run - baseline) == np.sign(paper - baseline) != 0:
         return "direction only"
     return "disagrees"
+
+
+def verdict_interval(paper, run, low, high, *, tolerance=TOLERANCE, baseline=None):
+    """Verdict on a number whose run value has a confidence interval ``[low, high]``: the
+    :func:`verdict_value` that every value of the interval gets when they all get the same one,
+    else ``inconclusive``.
+
+    So ``agrees`` when the whole interval lies inside the band ``paper ± tolerance · |paper|``,
+    ``disagrees`` when it lies entirely outside (``direction only`` when, with ``baseline``, it
+    lies entirely on the paper's side of the baseline as well), ``inconclusive`` when it reaches
+    both inside and outside the band (or, outside it, both sides of the baseline). Without an
+    interval (``low`` or ``high`` missing) the verdict is :func:`verdict_value` of ``run``;
+    ``not testable here`` when ``run`` is missing.
+
+    Examples
+    --------
+    >>> verdict_interval(0.83, 0.80, 0.70, 0.90), verdict_interval(0.83, 0.667, 0.0, 0.992)
+    ('agrees', 'inconclusive')
+    >>> verdict_interval(0.83, 0.30, 0.20, 0.40), verdict_interval(0.83, 0.30, float("nan"), float("nan"))
+    ('disagrees', 'disagrees')
+    """
+    if tolerance < 0:
+        raise XrlabError(f"tolerance must be >= 0, got {tolerance!r}")
+    if _missing(run) or _missing(paper):
+        return "not testable here"
+    if _missing(low) or _missing(high):
+        return verdict_value(paper, run, tolerance=tolerance, baseline=baseline)
+    paper, low, high = float(paper), float(low), float(high)
+    if low > high:
+        raise XrlabError(f"interval [{low!r}, {high!r}]: its low end is above its high end")
+    # verdict_value is constant between the band's edges and the baseline: probe the interval's
+    # ends, every such edge inside it, and a point between each two of these
+    half = tolerance * abs(paper) + 1e-12
+    edges = {paper - half, paper + half} | ({float(baseline)} if baseline is not None else set())
+    points = [low] + sorted(e for e in edges if low < e < high) + [high]
+    probes = points + [(a + b) / 2.0 for a, b in zip(points[:-1], points[1:])]
+    return verdict_span(*(verdict_value(paper, x, tolerance=tolerance, baseline=baseline) for x in probes))
+
+
+def verdict_span(*verdicts):
+    """One verdict for a claim whose run value is uncertain, from the verdicts it gets at the
+    extremes of the uncertainty (e.g. a ranking at both ends of its values' intervals): that
+    verdict when they are all the same, ``not testable here`` when any is, else ``inconclusive``.
+
+    Examples
+    --------
+    >>> verdict_span("agrees", "agrees"), verdict_span("agrees", "disagrees")
+    ('agrees', 'inconclusive')
+    """
+    found = set(verdicts)
+    if not found:
+        raise XrlabError("verdict_span: no verdict given")
+    if "not testable here" in found:
+        return "not testable here"
+    return found.pop() if len(found) == 1 else "inconclusive"
 
 
 def verdict_same(paper, run):
@@ -315,15 +381,30 @@ class Ledger:
         return row
 
     def value(self, section, claim, paper, run, *, built="none", where="", baseline=None, digits=2, unit="",
-              paper_text=None, run_text=None):
-        """A numeric claim (:func:`verdict_value`)."""
-        v = verdict_value(paper, run, tolerance=self.tolerance, baseline=baseline)
-        return self.add(section, claim, paper_text or _text(paper, digits, unit), run_text or _text(run, digits, unit),
-                        v, built=built, where=where)
+              paper_text=None, run_text=None, interval=None):
+        """A numeric claim (:func:`verdict_value`); with ``interval=(low, high)``, a confidence
+        interval of ``run``, :func:`verdict_interval` (``run`` then reads ``"0.67 [0.00, 0.99]"``,
+        or ``"[no interval]"`` where the interval is missing)."""
+        if interval is None:
+            v = verdict_value(paper, run, tolerance=self.tolerance, baseline=baseline)
+            text = _text(run, digits, unit)
+        else:
+            low, high = interval
+            v = verdict_interval(paper, run, low, high, tolerance=self.tolerance, baseline=baseline)
+            text = fmt_ci(run, low, high, digits) + (unit if not _missing(run) else "")
+        return self.add(section, claim, paper_text or _text(paper, digits, unit), run_text or text, v, built=built,
+                        where=where)
 
-    def same(self, section, claim, paper, run, *, built="none", where="", paper_text=None, run_text=None):
-        """A ranking, sign or yes/no (:func:`verdict_same`)."""
-        return self.add(section, claim, paper_text or _text(paper), run_text or _text(run), verdict_same(paper, run),
+    def same(self, section, claim, paper, run, *, built="none", where="", paper_text=None, run_text=None,
+             run_bounds=None):
+        """A ranking, sign or yes/no (:func:`verdict_same`). ``run_bounds``: the run's value at the
+        two extremes of the confidence intervals it is drawn from (a claim monotone in those
+        values, e.g. the lowest device with each at the top, then the bottom, of its interval);
+        the verdict is then :func:`verdict_span` of the three (``inconclusive`` when they differ)."""
+        v = verdict_same(paper, run)
+        if run_bounds is not None:
+            v = verdict_span(v, *(verdict_same(paper, b) for b in run_bounds))
+        return self.add(section, claim, paper_text or _text(paper), run_text or _text(run), v,
                         built=built, where=where)
 
     def share(self, section, claim, paper_k, paper_n, run_k, run_n, *, built="none", where=""):
@@ -406,8 +487,8 @@ def summary_markdown(rows, *, tolerance=TOLERANCE):
     df = _as_frame(rows)
     if df.empty:
         return "*No claim of the paper is checked in this notebook.*"
-    lines = [f"**The paper's claims checked here: {len(df)}** (numbers agree within ±{100 * tolerance:g} % of the "
-             "paper's; rankings, signs and yes/no must be the same).", "", counts_markdown(df), ""]
+    lines = [f"**The paper's claims checked here: {len(df)}** ({RULES_TEXT.format(pct=f'{100 * tolerance:g}')}).",
+             "", counts_markdown(df), ""]
     for r in df.itertuples(index=False):
         built = ""
         if r.by_construction in ("yes", "partly"):
@@ -454,7 +535,8 @@ def write_ledger(out_dir, *, notebooks=None):
     tols = sorted({float(t) for t in df.get("tolerance", []) if str(t) != ""})
     tol_text = ", ".join(f"{t:g}" for t in tols) if tols else f"{TOLERANCE:g}"
     header = (f"# xrlab claims ledger; tolerance={tol_text} (relative: a number agrees when |run - paper| <= "
-              f"tolerance * |paper|); verdicts: {', '.join(VERDICTS)}; by_construction: "
+              f"tolerance * |paper|, for all of its 95 % interval where it has one, and is inconclusive when the "
+              f"interval reaches both inside and outside); verdicts: {', '.join(VERDICTS)}; by_construction: "
               f"{', '.join(BY_CONSTRUCTION)}\n")
     body = df.reindex(columns=list(COLUMNS))
     path = out / LEDGER_FILE
@@ -487,15 +569,53 @@ def _lookup(table):
     return table.set_index(["device", "metric"])["value_cm"]
 
 
+def _bounds(table, value="value_cm", low="ci_low_cm", high="ci_high_cm"):
+    """``{key: (low, high)}`` of a table indexed by its keys: its interval where it has one, else the
+    value itself at both ends (a row without an interval counts as known exactly); None when the
+    table has no interval columns at all."""
+    if low not in table.columns or high not in table.columns:
+        return None
+    out = {}
+    for key, r in table.iterrows():
+        lo, hi = r[low], r[high]
+        if _missing(lo) or _missing(hi):
+            lo = hi = r[value]
+        out[key] = (float(lo), float(hi))
+    return out
+
+
+def _extreme(bounds, keys, favoured, pick):
+    """``pick`` (min or max) over ``keys`` with ``favoured`` at the end of its interval that helps
+    it win and every other key at the end that helps it most: ``(favourable, unfavourable)``
+    winners, the two extremes of a "``favoured`` is the lowest/highest" claim over the intervals."""
+    lowest = pick is min
+    fav = {k: bounds[k][0 if (k == favoured) == lowest else 1] for k in keys}
+    unf = {k: bounds[k][1 if (k == favoured) == lowest else 0] for k in keys}
+    return pick(keys, key=fav.get), pick(keys, key=unf.get)
+
+
+def _span_text(run, bounds):
+    """``run`` and, where the intervals leave it open, what it is at their two extremes."""
+    a, b = bounds
+    if a == b == run:
+        return f"{_text(run)} (at both ends of the 95 % intervals)"
+    return f"{_text(run)} (at the ends of the 95 % intervals: {_text(a)} / {_text(b)})"
+
+
 def add_overall(ledger, run_overall, *, where="04_overall"):
     """Section 5, Table ``tab:OverallTrackingResult`` and the opening paragraph's quotes.
 
     ``run_overall``: :func:`xrlab.analysis.study.overall_table` of this run (``device metric value_cm
-    pct_of_avp``). Every row is of kind ``overall`` (the profiles were fitted to this table).
+    pct_of_avp``, and ``ci_low_cm ci_high_cm`` with ``ci=True``). Every row is of kind ``overall``
+    (the profiles were fitted to this table). With the interval columns, each device's mean is
+    judged by its interval (:func:`verdict_interval`) and the rankings drawn from the means at
+    both ends of the intervals (:func:`verdict_span`); the % of AVP and the quoted ratios have no
+    interval here (the bootstrap is per device, not of the ratio) and are judged by their value.
     """
     pap = paper.overall_cm().set_index(["device", "metric"])
     run = run_overall.set_index(["device", "metric"])
     rv = run["value_cm"]
+    ci = _bounds(run)
 
     def get(dev, metric, col="value_cm"):
         return float(run[col].get((dev, metric), np.nan)) if (dev, metric) in run.index else np.nan
@@ -503,7 +623,8 @@ def add_overall(ledger, run_overall, *, where="04_overall"):
     for dev in paper.DEVICES:
         for metric in paper.METRICS:
             ledger.value("5", f"{dev} mean {metric} (cm)", pap.loc[(dev, metric), "value_cm"], get(dev, metric),
-                         built="overall", where=where)
+                         built="overall", where=where,
+                         interval=None if ci is None else ci.get((dev, metric), (np.nan, np.nan)))
     for dev in paper.DEVICES:
         if dev == "AVP":
             continue
@@ -538,12 +659,25 @@ def add_overall(ledger, run_overall, *, where="04_overall"):
     for metric in paper.METRICS:
         have = [d for d in others if (d, metric) in rv.index]
         ok = all(rv[("AVP", metric)] < rv[(d, metric)] for d in have) if ("AVP", metric) in rv.index and have else None
-        ledger.same("5", f"AVP has the lowest {metric} of the six", True, ok, built="overall", where=where)
+        b = {d: ci[(d, metric)] for d in have + ["AVP"] if (d, metric) in ci} if ci is not None else None
+        if b is not None and ok is not None:  # AVP at the bottom of its interval and the others at the top; then the reverse
+            bounds = (all(b["AVP"][0] < b[d][1] for d in have), all(b["AVP"][1] < b[d][0] for d in have))
+            ledger.same("5", f"AVP has the lowest {metric} of the six", True, ok, built="overall", where=where,
+                        run_bounds=bounds, run_text=_span_text(ok, bounds))
+        else:
+            ledger.same("5", f"AVP has the lowest {metric} of the six", True, ok, built="overall", where=where)
         have_xr = [d for d in xr if (d, metric) in rv.index]
         best = min(have_xr, key=lambda d: rv[(d, metric)]) if have_xr else None
         worst = max(have_xr, key=lambda d: rv[(d, metric)]) if have_xr else None
-        ledger.same("5", f"best headset after AVP ({metric})", "MQ3", best, built="overall", where=where)
-        ledger.same("5", f"largest {metric} among the headsets", "HL2", worst, built="overall", where=where)
+        for claim, want, got, pick in ((f"best headset after AVP ({metric})", "MQ3", best, min),
+                                       (f"largest {metric} among the headsets", "HL2", worst, max)):
+            if ci is not None and want in have_xr:
+                bx = {d: ci[(d, metric)] for d in have_xr}
+                bounds = _extreme(bx, have_xr, want, pick)
+                ledger.same("5", claim, want, got, built="overall", where=where, run_bounds=bounds,
+                            run_text=_span_text(got, bounds))
+            else:
+                ledger.same("5", claim, want, got, built="overall", where=where)
     return ledger
 
 
@@ -770,15 +904,28 @@ def add_correlation_claims(ledger, sign_table, averaged, pooled, *, where="08_si
     AVP r all below 0.15 in magnitude.
 
     ``sign_table``: :func:`xrlab.analysis.correlation.sign_summary`; ``averaged``: the authors' average
-    (``device feature r_nanmean``); ``pooled``: pooled r (``device feature r``).
+    (``device feature r_nanmean``, and ``nanmean_ci_low/high``: then the sign claims count the
+    devices at both ends of those intervals); ``pooled``: pooled r (``device feature r``, and
+    ``ci_low/ci_high``: then the |r| < 0.15 claim is judged at both ends of the intervals).
+    The strength comparisons (mean |r| over features) have no interval and are judged by value.
     """
     groups = {f: g for f, _lab, g, _s in paper.CORRELATION_FEATURES}
+    has_ci = {"nanmean_ci_low", "nanmean_ci_high"} <= set(averaged.columns)
     for _, s in sign_table.iterrows():
         k, n = int(s["devices_with_paper_sign"]), int(s["devices"])
         sign = "negative" if s["paper_sign"] < 0 else "positive"
-        ledger.add("5.4", f"r(RPE, {s['label']}) {sign} for most devices", f"{sign} for most devices",
-                   f"{k} of {n} devices" if n else "no device",
-                   verdict_same(True, k > n / 2) if n else "not testable here", built="view", where=where)
+        v = verdict_same(True, k > n / 2) if n else "not testable here"
+        text = f"{k} of {n} devices" if n else "no device"
+        if has_ci and n:
+            # devices whose interval of the mean r lies wholly on the paper's side, or wholly on the other
+            f = averaged[(averaged["feature"] == s["feature"]) & averaged["r_nanmean"].notna()]
+            lo = f["nanmean_ci_low"].fillna(f["r_nanmean"]) * s["paper_sign"]
+            hi = f["nanmean_ci_high"].fillna(f["r_nanmean"]) * s["paper_sign"]
+            sure, against = int((np.minimum(lo, hi) > 0).sum()), int((np.maximum(lo, hi) < 0).sum())
+            v = verdict_span(v, verdict_same(True, sure > n / 2), verdict_same(True, n - against > n / 2))
+            text += f" ({sure} with all of the 95 % interval on that side, {against} with all of it on the other)"
+        ledger.add("5.4", f"r(RPE, {s['label']}) {sign} for most devices", f"{sign} for most devices", text, v,
+                   built="view", where=where)
     a = averaged.assign(abs_r=averaged["r_nanmean"].abs())
     strength = a.groupby("device")["abs_r"].mean()
     if len(strength) > 1:
@@ -797,16 +944,24 @@ def add_correlation_claims(ledger, sign_table, averaged, pooled, *, where="08_si
     if len(avp):
         top = float(avp["r"].abs().max())
         paper_top = max(abs(v) for v in paper.AVP_POOLED_R.values())
+        bounds, text = None, f"{'yes' if top < 0.15 else 'no'} (max {top:.3f})"
+        if {"ci_low", "ci_high"} <= set(avp.columns):
+            lo, hi = avp["ci_low"].fillna(avp["r"]), avp["ci_high"].fillna(avp["r"])
+            nearest = np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(lo.abs(), hi.abs()))  # smallest |r| in each
+            farthest = np.maximum(lo.abs(), hi.abs())
+            bounds = (bool((nearest < 0.15).all()), bool((farthest < 0.15).all()))
+            text = f"{'yes' if top < 0.15 else 'no'} (max {top:.3f}; of its 95 % interval {float(farthest.max()):.3f})"
         ledger.same("5.4", "AVP pooled |r| < 0.15 for every feature (authors' notebook)", True, bool(top < 0.15),
-                    built="view", where="08_avp_pooled", paper_text=f"yes (max {paper_top:.3f})",
-                    run_text=f"{'yes' if top < 0.15 else 'no'} (max {top:.3f})")
+                    built="view", where="08_avp_pooled", paper_text=f"yes (max {paper_top:.3f})", run_text=text,
+                    run_bounds=bounds)
     return ledger
 
 
 def add_case_study(ledger, table, per_motion, *, where="09_agreement"):
     """Section 6: the R² of the target's error w.r.t. the AVP-derived truth against w.r.t. mocap,
-    one row per mapping x granularity x metric with its interval, the conclusion R²(RPE) >
-    R²(APE) at each, and the per-motion underestimation of APE.
+    one row per mapping x granularity x metric judged by its interval (:func:`verdict_interval`),
+    the conclusion R²(RPE) > R²(APE) at each (at both ends of the two intervals: ``inconclusive``
+    when they overlap), and the per-motion underestimation of APE.
 
     ``table``: :func:`xrlab.analysis.casestudy.agreement_table` rows with a ``mapping`` column;
     ``per_motion``: ``motion metric mocap_cm avp_cm`` (one mapping).
@@ -819,13 +974,15 @@ def add_case_study(ledger, table, per_motion, *, where="09_agreement"):
             r = r2.loc[metric]
             ledger.value("6.3", f"R² {metric}, {mapping} mapping, per {gran}", paper.CASE_STUDY["r2"][metric],
                          r["r2_regression"], built="case_study" if metric == "APE" else "case_study_rpe",
-                         where=f"{where} (n = {int(r['n'])})", digits=3,
-                         run_text=fmt_ci(r["r2_regression"], r["r2_ci_low"], r["r2_ci_high"], digits=3))
+                         where=f"{where} (n = {int(r['n'])})", digits=3, interval=(r["r2_ci_low"], r["r2_ci_high"]))
         if {"RPE", "APE"} <= set(r2.index):
             a, b = float(r2.loc["RPE", "r2_regression"]), float(r2.loc["APE", "r2_regression"])
+            ci = _bounds(r2, "r2_regression", "r2_ci_low", "r2_ci_high")
+            (a_lo, a_hi), (b_lo, b_hi) = ci["RPE"], ci["APE"]
             ledger.same("6.3", f"R² RPE > R² APE, {mapping} mapping, per {gran}", True, bool(a > b),
                         built="case_study", where=where, paper_text="yes ({RPE:.3f} > {APE:.3f})".format(**paper.CASE_STUDY["r2"]),
-                        run_text=f"{'yes' if a > b else 'no'} ({a:.3f} vs {b:.3f})")
+                        run_bounds=(bool(a_hi > b_lo), bool(a_lo > b_hi)),
+                        run_text=f"{'yes' if a > b else 'no'} ({fmt_ci(a, a_lo, a_hi, 3)} vs {fmt_ci(b, b_lo, b_hi, 3)})")
     ape = per_motion[per_motion["metric"] == "APE"].set_index("motion")
     rel = (ape["avp_cm"] - ape["mocap_cm"]) / ape["mocap_cm"]
     for motion in ("Inspect", "Patrol"):
@@ -842,17 +999,29 @@ def add_case_study(ledger, table, per_motion, *, where="09_agreement"):
 
 def add_tolerance_claims(ledger, run_overall, *, where="10_statement"):
     """Section 7: every headset's mean RPE within the VR tolerance and above the AR one, and the
-    area -> drift conversion of Guan et al.'s figures (drift = radius of a circle of that area)."""
-    rpe = run_overall[(run_overall["metric"] == "RPE") & run_overall["device"].isin(_HEADSETS)]
-    rpe = rpe.set_index("device")["value_cm"]
+    area -> drift conversion of Guan et al.'s figures (drift = radius of a circle of that area).
+
+    With ``ci_low_cm``/``ci_high_cm`` in ``run_overall`` (``overall_table(..., ci=True)``) the
+    two statements are judged at both ends of the headsets' intervals (``inconclusive`` when a
+    tolerance falls inside one)."""
+    sel = run_overall[(run_overall["metric"] == "RPE") & run_overall["device"].isin(_HEADSETS)].set_index("device")
+    rpe = sel["value_cm"]
+    ci = _bounds(sel)
     ar, vr = 100 * paper.AR_TOLERANCE_M, 100 * paper.VR_TOLERANCE_M
     ok = len(rpe) > 0
-    ledger.same("7", "all five headsets' mean RPE within the VR tolerance (1.56 cm)", True,
-                bool((rpe <= vr).all()) if ok else None, built="overall", where=where,
-                run_text=f"{'yes' if (rpe <= vr).all() else 'no'} (max {rpe.max():.2f} cm)" if ok else "n/a")
-    ledger.same("7", "all five headsets' mean RPE above the AR tolerance (0.32 cm)", True,
-                bool((rpe > ar).all()) if ok else None, built="overall", where=where,
-                run_text=f"{'yes' if (rpe > ar).all() else 'no'} (min {rpe.min():.2f} cm)" if ok else "n/a")
+    lo = pd.Series({d: v[0] for d, v in ci.items()}) if ci and ok else None
+    hi = pd.Series({d: v[1] for d, v in ci.items()}) if ci and ok else None
+    within, above = bool((rpe <= vr).all()), bool((rpe > ar).all())
+    ledger.same("7", "all five headsets' mean RPE within the VR tolerance (1.56 cm)", True, within if ok else None,
+                built="overall", where=where,
+                run_bounds=(bool((lo <= vr).all()), bool((hi <= vr).all())) if lo is not None else None,
+                run_text=(f"{'yes' if within else 'no'} (max {rpe.max():.2f} cm"
+                          + (f", top of its 95 % interval {hi.max():.2f} cm)" if hi is not None else ")")) if ok else "n/a")
+    ledger.same("7", "all five headsets' mean RPE above the AR tolerance (0.32 cm)", True, above if ok else None,
+                built="overall", where=where,
+                run_bounds=(bool((hi > ar).all()), bool((lo > ar).all())) if lo is not None else None,
+                run_text=(f"{'yes' if above else 'no'} (min {rpe.min():.2f} cm"
+                          + (f", bottom of its 95 % interval {lo.min():.2f} cm)" if lo is not None else ")")) if ok else "n/a")
     for app, t in paper.TOLERANCES.items():
         area_mm2 = t["area_mean"] * (100.0 if t["area_unit"] == "cm^2" else 1.0)
         radius = math.sqrt(area_mm2 / math.pi)

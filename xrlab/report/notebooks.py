@@ -18,8 +18,8 @@ the running interpreter (nbconvert's ExecutePreprocessor), with ``XRLAB_DATA``,
 ``XRLAB_REPORTS`` and ``XRLAB_NOTEBOOK`` set, writes ``<reports>/<name>.html``, collects the
 notebooks' claims-ledger rows (``tables/NN_claims.csv``, :mod:`xrlab.report.claims`) into
 ``<reports>/claims.csv``, and then writes ``<reports>/summary.md``: the ledger's counts (verdict x
-by construction) and every claim that disagrees, one line per notebook (status, time, the failing
-cell), every ``paper_vs_run`` table as Markdown, and the list of figures.
+by construction), every claim that disagrees and every inconclusive one, one line per notebook
+(status, time, the failing cell), every ``paper_vs_run`` table as Markdown, and the list of figures.
 
 The kernels are started with ``KernelManager.transport_encryption = "auto"`` (:data:`KERNEL_CONFIG`):
 the local TCP channels get CurveZMQ keys where pyzmq and the kernelspec support them, which is
@@ -53,7 +53,7 @@ import pandas as pd
 
 from xrlab import __version__, config
 from xrlab.errors import XrlabError
-from xrlab.report.claims import LEDGER_FILE, counts_markdown, read_ledger, write_ledger
+from xrlab.report.claims import LEDGER_FILE, RULES_TEXT, counts_markdown, read_ledger, write_ledger
 from xrlab.report.tables import format_cell, markdown_table
 
 __all__ = [
@@ -345,7 +345,8 @@ def _error_text(exc):
 
 
 def _ledger_lines(out):
-    """The summary's opening: the claims ledger's counts and every claim that disagrees."""
+    """The summary's opening: the claims ledger's counts, every claim that disagrees and every one that is
+    inconclusive."""
     path = Path(out) / LEDGER_FILE
     lines = ["## The paper's claims against this run", ""]
     if not path.is_file():
@@ -354,20 +355,24 @@ def _ledger_lines(out):
         ledger, tol = read_ledger(path)
     except (OSError, ValueError, pd.errors.ParserError) as exc:
         return lines + [f"*could not read `{LEDGER_FILE}`: {exc}*", ""]
-    tol_text = f"±{100 * tol:g} %" if tol is not None else "see its header"
+    rules = RULES_TEXT.format(pct=f"{100 * tol:g}") if tol is not None else "the tolerance is in its header"
     lines += [f"[`{LEDGER_FILE}`]({LEDGER_FILE}): {len(ledger)} claims of the paper checked by the notebooks "
-              f"(numbers agree within {tol_text} of the paper's; rankings, signs and yes/no must be the same). "
+              f"({rules}). "
               "`by construction`: yes where the simulator was fitted or built to make the claim hold, partly "
               "where hand-set ingredients push it that way.", "", counts_markdown(ledger), ""]
-    bad = ledger[ledger["verdict"] == "disagrees"]
-    lines += [f"### Disagrees ({len(bad)})", ""]
-    if bad.empty:
-        lines.append("*No claim disagrees.*")
-    for r in bad.itertuples(index=False):
-        built = f"; by construction: {r.by_construction}" if r.by_construction != "no" else ""
-        lines.append(f"- §{format_cell(r.section)} {format_cell(r.claim)}: paper {format_cell(r.paper)}, this run {format_cell(r.run)} "
-                     f"({format_cell(r.where)}{built})")
-    return lines + [""]
+    for verdict, title, none in (("disagrees", "Disagrees", "*No claim disagrees.*"),
+                                 ("inconclusive", "Inconclusive (the interval reaches both inside and outside)",
+                                  "*No claim is inconclusive.*")):
+        rows = ledger[ledger["verdict"] == verdict]
+        lines += [f"### {title} ({len(rows)})", ""]
+        if rows.empty:
+            lines.append(none)
+        for r in rows.itertuples(index=False):
+            built = f"; by construction: {r.by_construction}" if r.by_construction != "no" else ""
+            lines.append(f"- §{format_cell(r.section)} {format_cell(r.claim)}: paper {format_cell(r.paper)}, this run "
+                         f"{format_cell(r.run)} ({format_cell(r.where)}{built})")
+        lines.append("")
+    return lines
 
 
 def write_summary(out_dir, results, *, data_root=None, started=None):
