@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from xrlab.analysis import casestudy, paper
 from xrlab.analysis.paper import AUTHORS_AVP_TO_XR2U_M
@@ -66,3 +67,28 @@ def test_run_case_study_reports_both_mappings_and_no_single_granularity(tiny_dat
     assert np.allclose(np.asarray(res["rigs"]["authors"]["T_avp_target"])[:3, :3], np.eye(3))
     # the returned table is the requested mapping's (method="mocap" by default)
     assert set(res["table"]["mapping"]) == {"mocap"}
+
+
+def test_agreement_table_r2_identity_takes_the_mocap_errors_as_the_truth():
+    """The identity R² is of the AVP-based errors as predictions of the mocap-based ones:
+    1 - SSE / SS_tot(mocap). Here the AVP-based errors have half the spread, so the swapped reading
+    (SS_tot of the AVP-based errors) differs by far more than the tolerance."""
+    rng = np.random.default_rng(7)
+    rows = []
+    for k, motion in enumerate(paper.MOTIONS):
+        t = np.arange(0.0, 20.0, 0.02)
+        mocap = 0.02 + 0.01 * k + 0.01 * np.abs(np.sin(t * (1 + k))) + 0.002 * rng.standard_normal(len(t))
+        avp = 0.5 * mocap + 0.004
+        for source, v in (("mocap", mocap), ("avp", avp)):
+            rows.append(pd.DataFrame({"recording": f"AVPGT_{motion}", "motion": motion, "metric": "APE",
+                                      "source": source, "t": t, "value_m": v}))
+    errors = pd.concat(rows, ignore_index=True)
+    errors = pd.concat([errors, errors.assign(metric="RPE")], ignore_index=True)
+    table, paired = casestudy.agreement_table(errors, n_boot=50)
+    for _, r in table.iterrows():
+        p = paired[(r["metric"], r["granularity"])]
+        mocap, avp = p["mocap_m"].to_numpy(), p["avp_m"].to_numpy()
+        want = 1 - ((mocap - avp) ** 2).sum() / ((mocap - mocap.mean()) ** 2).sum()
+        swapped = 1 - ((mocap - avp) ** 2).sum() / ((avp - avp.mean()) ** 2).sum()
+        assert r["r2_identity"] == pytest.approx(want, rel=1e-9, abs=1e-12), (r["metric"], r["granularity"])
+        assert abs(want - swapped) > 0.1

@@ -181,7 +181,7 @@ def test_bootstrap_t_is_the_default_interval_and_percentile_stays_available():
     t = correlate(x, y, n_boot=400)
     pct = correlate(x, y, n_boot=400, interval="percentile")
     assert (t.ci_method, pct.ci_method) == ("block_bootstrap_t", "block_bootstrap")
-    assert t.r == pct.r and t.block_len == pct.block_len
+    assert t.r == pytest.approx(pct.r, abs=1e-15) and t.block_len == pct.block_len  # r does not depend on the interval
     assert t.ci_low < t.r < t.ci_high and pct.ci_low < pct.r < pct.ci_high
     assert t.n_boot == 400
     assert t.ci_high - t.ci_low > pct.ci_high - pct.ci_low  # the percentile interval is too short here
@@ -189,6 +189,26 @@ def test_bootstrap_t_is_the_default_interval_and_percentile_stays_available():
     assert sp.ci_method == "block_bootstrap_t" and sp.ci_low < sp.r < sp.ci_high
     with pytest.raises(StatsError):
         correlate(x, y, interval="bca")
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.2])
+@pytest.mark.parametrize("groups", [None, np.repeat([0, 1, 2], [100, 37, 103])])
+def test_percentile_interval_is_the_alpha_over_2_quantiles_of_explicit_resamples(alpha, groups):
+    """The percentile interval's bounds are the alpha/2 and 1 - alpha/2 quantiles of r over the
+    block-bootstrap resamples, rebuilt here from the same draws (circular blocks of 8 within each
+    group) with np.corrcoef; bounds at alpha and 1 - alpha would be off by far more than 1e-9."""
+    rng = np.random.default_rng(21)
+    x, y = ar1_pair(240, 0.6, 0.4, rng)
+    res = correlate(x, y, n_boot=500, block_len=8, seed=3, interval="percentile", groups=groups, alpha=alpha)
+    bounds = xs._group_bounds(groups, 240)
+    idx = xs._boot_indices(bounds, 8, xs._draw_starts(bounds, 8, 500, np.random.default_rng(3)))
+    rb = np.array([np.corrcoef(x[i], y[i])[0, 1] for i in idx])
+    want = np.quantile(rb, [alpha / 2, 1 - alpha / 2])
+    assert res.ci_method == "block_bootstrap" and res.n_boot == 500
+    assert (res.ci_low, res.ci_high) == (pytest.approx(want[0], abs=1e-9), pytest.approx(want[1], abs=1e-9))
+    # the two sides are alpha/2 each: the share of resamples outside the interval is alpha (to one resample each)
+    outside = np.mean((rb < res.ci_low - 1e-12) | (rb > res.ci_high + 1e-12))
+    assert abs(outside - alpha) <= 2.5 / 500
 
 
 def test_degenerate_and_nan_inputs():
@@ -303,8 +323,8 @@ def test_ols_equals_statsmodels():
 
 def test_r_squared_variants():
     truth = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
-    assert r2_identity(truth, truth) == 1.0
-    assert r2_identity(truth, np.full(5, 3.0)) == 0.0  # predicting the mean
+    assert r2_identity(truth, truth) == pytest.approx(1.0, abs=1e-12)
+    assert r2_identity(truth, np.full(5, 3.0)) == pytest.approx(0.0, abs=1e-12)  # predicting the mean
     biased = 2 * truth + 1  # perfectly linear, wrong scale and offset
     assert r2_regression(biased, truth) == pytest.approx(1.0)
     assert r2_identity(truth, biased) < 0
@@ -317,13 +337,28 @@ def test_r_squared_variants():
     assert both.regression >= both.identity  # OLS line is the best affine predictor
 
 
+def test_r2_identity_is_not_symmetric_and_its_denominator_is_the_truths_variance():
+    """r2_identity(y_true, y_pred) = 1 - SSE / SS_tot(y_true): swapping the arguments keeps SSE and
+    changes SS_tot, so the two orders differ wherever the variances do."""
+    truth = np.array([1.0, 2.0, 3.0, 4.0])
+    pred = np.array([1.0, 2.0, 3.0, 5.0])
+    assert r2_identity(truth, pred) == pytest.approx(1 - 1 / 5, rel=1e-12)       # SS_tot(truth) = 5
+    assert r2_identity(pred, truth) == pytest.approx(1 - 1 / 8.75, rel=1e-12)    # SS_tot(pred) = 8.75
+    rs = r_squared(truth, pred)  # r_squared(y_true, y_pred) reads them in that order too
+    assert rs.identity == pytest.approx(0.8, rel=1e-12)
+    # a prediction with half the spread of the truth: 1 - SSE/SS_tot is 0.75 one way, 0 the other
+    t = np.array([-2.0, -1.0, 1.0, 2.0])
+    assert r2_identity(t, t / 2) == pytest.approx(0.75, rel=1e-12)
+    assert r2_identity(t / 2, t) == pytest.approx(0.0, abs=1e-12)
+
+
 def test_bland_altman_known_data():
     b = np.array([10.0, 20.0, 30.0, 40.0, 50.0])
     a = b + np.array([1.0, 2.0, 3.0, 4.0, 5.0])
     ba = bland_altman(a, b)
     sd = np.std([1, 2, 3, 4, 5], ddof=1)
     t4 = st.t.ppf(0.975, 4)
-    assert ba["bias"] == 3.0 and ba["sd"] == pytest.approx(sd) and ba["n"] == 5
+    assert ba["bias"] == pytest.approx(3.0, rel=1e-12) and ba["sd"] == pytest.approx(sd) and ba["n"] == 5
     assert ba["loa_low"] == pytest.approx(3 - 1.96 * sd) and ba["loa_high"] == pytest.approx(3 + 1.96 * sd)
     assert ba["bias_ci_low"] == pytest.approx(3 - t4 * sd / math.sqrt(5))
     se_loa = sd * math.sqrt(1 / 5 + 1.96 ** 2 / 8)
