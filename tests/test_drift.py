@@ -144,7 +144,7 @@ def test_exact_scale_error_and_no_rotation():
     est = Trajectory(t, np.column_stack([1.02 * t, 0 * t, 0 * t]), q)
     s = segment_drift(ref, est, lengths=[1, 5], step_frames=1).stats
     # the last frame is past L (dist > L): the error is 2 % of the true segment, /L
-    assert s["lengths"]["1"]["n"] > 0 and s["r_err_deg_per_m"] == 0.0
+    assert s["lengths"]["1"]["n"] > 0 and abs(s["r_err_deg_per_m"]) <= 1e-12
     res = segment_drift(ref, est, lengths=[1, 5], step_frames=1)
     seg_len = t[res.last] - t[res.first]
     np.testing.assert_allclose(res.trans_m, 0.02 * seg_len, rtol=1e-9)

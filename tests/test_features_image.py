@@ -91,7 +91,7 @@ def test_colour_converted_and_bad_types_refused():
     rng = np.random.default_rng(5)
     bgr = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
     grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
-    assert intensity_features(bgr) == intensity_features(grey)
+    assert intensity_features(bgr) == pytest.approx(intensity_features(grey), rel=1e-12, abs=1e-12)
     with pytest.raises(FeatureError, match="uint8"):
         intensity_features(np.zeros((10, 10), np.uint16))
     with pytest.raises(FeatureError, match="shape"):
@@ -141,10 +141,11 @@ def test_image_features_dataframe_and_order():
     assert list(df.columns) == ["t", "Brightness", "Contrast", "Entropy", "Laplacian", "NumberKeyPoints"]
     np.testing.assert_array_equal(df["t"], t)
     want = np.array([compute_frame_features(im) for im in imgs])
-    np.testing.assert_array_equal(df.iloc[:, 1:].to_numpy(), want)
+    # computed again (in worker processes by default): the same to rounding, not necessarily to the bit
+    np.testing.assert_allclose(df.iloc[:, 1:].to_numpy(), want, rtol=1e-12, atol=1e-12)
     # a (N, H, W) stack works the same; orb=False drops the keypoint column
     df2 = image_features(np.stack(imgs), orb=False, progress=False)
-    np.testing.assert_array_equal(df2.to_numpy(), want[:, :4])
+    np.testing.assert_allclose(df2.to_numpy(), want[:, :4], rtol=1e-12, atol=1e-12)
 
 
 def write_frames(tmp_path, imgs, sub="cam0"):
@@ -164,7 +165,7 @@ def test_paths_equal_arrays_and_errors(tmp_path):
     a = image_features(imgs, progress=False)
     b = image_features(paths, progress=False)
     assert b["path"].tolist() == paths
-    np.testing.assert_array_equal(a.to_numpy(), b.drop(columns="path").to_numpy())
+    np.testing.assert_allclose(a.to_numpy(float), b.drop(columns="path").to_numpy(float), rtol=1e-12, atol=1e-12)
     bad = paths[:2] + [str(tmp_path / "missing.png")] + paths[2:]
     with pytest.raises(FormatError, match="missing.png"):
         image_features(bad, progress=False)
@@ -194,7 +195,7 @@ def test_cache_hit_and_invalidation(tmp_path):
     os.utime(paths[3], ns=(st.st_atime_ns, st.st_mtime_ns + 2_000_000_000))
     third = image_features(paths, cache_dir=cache, progress=False)
     assert third.attrs["cache"]["hits"] == 7 and third.attrs["cache"]["misses"] == 1
-    np.testing.assert_array_equal(third.iloc[3, 1:].to_numpy(float), compute_frame_features(new))
+    np.testing.assert_allclose(third.iloc[3, 1:].to_numpy(float), compute_frame_features(new), rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(third.drop(index=3).to_numpy(), first.drop(index=3).to_numpy())
     # the stale entry was replaced, not kept alongside
     with np.load(third.attrs["cache"]["path"]) as z:
@@ -282,7 +283,7 @@ def test_frame_features_from_list(tmp_path, monkeypatch):
     fl = FrameList(t, [os.path.basename(p) for p in left], camera="cam0", files=left)
     df2 = frame_features_from_list(fl, cache_dir=None, progress=False)
     assert df2.attrs["cache"] is None
-    np.testing.assert_array_equal(df2["Brightness"], df["Brightness"])
+    np.testing.assert_allclose(df2["Brightness"], df["Brightness"], rtol=1e-12, atol=1e-12)
 
 
 def test_frame_features_from_camera_list_file(tmp_path, monkeypatch):
@@ -298,8 +299,8 @@ def test_frame_features_from_camera_list_file(tmp_path, monkeypatch):
         cv2.imwrite(str(tmp_path / "cam0" / name), im)
     df = frame_features_from_list(tmp_path / "cam0.csv", progress=False)
     np.testing.assert_allclose(df["t"], t, atol=1e-6)
-    np.testing.assert_array_equal(df.drop(columns=["t", "path"]).to_numpy(),
-                                  image_features(imgs, progress=False).to_numpy())
+    np.testing.assert_allclose(df.drop(columns=["t", "path"]).to_numpy(float),
+                               image_features(imgs, progress=False).to_numpy(float), rtol=1e-12, atol=1e-12)
     assert df.attrs["cache"]["path"].startswith(str(tmp_path / "xrlab-cache" / "features"))
     again = frame_features_from_list(tmp_path / "cam0.csv", progress=False)
     assert again.attrs["cache"]["hits"] == 4

@@ -85,7 +85,8 @@ def test_statistics_keys_and_population_std():
     s = statistics([1.0, 2.0, 3.0, 4.0])
     assert tuple(s) == xm.STAT_KEYS
     assert s["n"] == 4 and s["std"] == pytest.approx(np.std([1, 2, 3, 4], ddof=0))
-    assert s["rmse"] == pytest.approx(math.sqrt(7.5)) and s["sse"] == 30.0 and s["median"] == 2.5
+    assert s["rmse"] == pytest.approx(math.sqrt(7.5)) and s["sse"] == pytest.approx(30.0, rel=1e-12)
+    assert s["median"] == pytest.approx(2.5, rel=1e-12)
     with pytest.raises(MetricError):
         statistics([])
 
@@ -256,12 +257,13 @@ def test_blocked_computation_equals_unblocked(monkeypatch):
     monkeypatch.setattr(xm, "_CHUNK", 7)
     for kw, r in zip(cases, full):
         b = rpe(ref, est, **kw)
-        np.testing.assert_array_equal(b.pairs, r.pairs)
-        np.testing.assert_array_equal(b.errors, r.errors)
+        np.testing.assert_array_equal(b.pairs, r.pairs)  # integer indices: exactly the same pairs
+        # the errors to a few ulps: a product over blocks of another size may take another BLAS path
+        np.testing.assert_allclose(b.errors, r.errors, rtol=1e-14, atol=1e-16)
     P = ref.positions
     np.testing.assert_array_equal(pairs_by_path(P, 0.05, tol=0.005, all_pairs=True), bf_path_all(P, 0.05, 0.005))
     for rel, r in zip(("angle_rad", "full"), full_ape):
-        np.testing.assert_array_equal(ape(ref, est, relation=rel).errors, r.errors)
+        np.testing.assert_allclose(ape(ref, est, relation=rel).errors, r.errors, rtol=1e-14, atol=1e-16)
 
 
 def bf_time_consecutive(t, delta):

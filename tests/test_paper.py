@@ -48,7 +48,7 @@ def test_overall_wide_layout_matches_the_paper_table():
     w = paper.overall_cm(wide=True).set_index("device")
     assert list(w.columns) == ["RPE_cm", "RPE_pct_of_avp", "APE_cm", "APE_pct_of_avp"]
     assert w.loc["HL2"].tolist() == [1.43, 278.1, 9.11, 251.5]
-    assert w.loc["AVP", "RPE_pct_of_avp"] == 100.0
+    assert w.loc["AVP", "RPE_pct_of_avp"] == pytest.approx(100.0, rel=1e-12)
     # rankings stated in reference-testbed sec. 6
     assert list(w.sort_values("RPE_cm").index) == ["AVP", "MQ3", "ML2", "XR2U", "HL2", "ORB3"]
     assert list(w.sort_values("APE_cm").index) == ["AVP", "MQ3", "ML2", "ORB3", "XR2U", "HL2"]

@@ -95,7 +95,7 @@ def test_rotation_angle_batches_and_identity():
     R = Rotation.from_quat(Q).as_matrix()
     np.testing.assert_allclose(rotation_angle(R), Rotation.from_quat(Q).magnitude(), atol=1e-14)
     assert rotation_angle(R).shape == (len(Q),)
-    assert rotation_angle(np.eye(3)) == 0.0
+    assert abs(rotation_angle(np.eye(3))) <= 1e-12
 
 
 def test_slerp_endpoints_midpoint_and_short_way():

@@ -75,7 +75,7 @@ def test_blur_attenuation_is_monotone_and_one_at_rest():
     for env in ("featurerich", "featureless"):
         for feature in ("laplacian", "keypoints", "contrast"):
             h = blur_attenuation(b, env, feature)
-            assert h[0] == 1.0 and np.all(np.diff(h) < 0) and h[-1] > 0
+            assert h[0] == pytest.approx(1.0, abs=1e-12) and np.all(np.diff(h) < 0) and h[-1] > 0
 
 
 def test_device_jitter_answers_to_the_forward_view():

@@ -19,7 +19,7 @@ from xrlab import io
 from xrlab.plots import trajectory as trajplots  # noqa: E402
 from xrlab.cli import main  # noqa: E402
 from xrlab.core.facts import trajectory_facts  # noqa: E402
-from xrlab.errors import FormatError  # noqa: E402
+from xrlab.errors import FormatError, XrlabError  # noqa: E402
 from xrlab.core.trajectory import Trajectory  # noqa: E402
 
 FACT_KEYS = ["name", "n", "duration_s", "path_length_m", "rate_hz", "t_start", "t_end", "gaps"]
@@ -131,7 +131,7 @@ def test_write_bag_ros2_and_refuses_overwrite(tmp_path):
     back = io.read(p)
     assert back.meta["topic"] == "/head_set"
     np.testing.assert_array_equal(back.positions, tr.positions)
-    with pytest.raises(Exception, match="exists"):
+    with pytest.raises(XrlabError, match=r"ros2bag exists; a bag is not overwritten, remove it or choose another name"):
         io.write_bag(p, tr)
 
 

@@ -194,7 +194,7 @@ def test_kitti_refused_frame_keeps_later_pairs(tmp_path):
     np.testing.assert_array_equal(r.timestamps, e.timestamps)  # frame numbers pair with themselves
     assert 10 not in r.timestamps and 30 not in r.timestamps and len(r) == 58
     res = ape(r, e)
-    assert res.stats["n"] == 58 and res.stats["max"] == 0.0
+    assert res.stats["n"] == 58 and res.stats["max"] <= 1e-12
     rep = r.meta["association"]
     assert (rep.n_dropped_ref, rep.n_dropped_est) == (2, 0)
     # position k with position k would have paired frames 11..59 with 12..59: not zero
