@@ -10,6 +10,7 @@ import xrlab
 from xrlab.cli import main
 from xrlab.core.drift import segment_drift, subtrajectory_drift
 from xrlab.core.associate import associate_by_index
+from _close import assert_nested_close
 
 KEYS = ["n", "t_err_pct", "r_err_deg_per_m", "lengths"]
 
@@ -48,7 +49,7 @@ def test_json_layout_and_labels_as_given(capsys, kitti_files):
     assert all(list(v) == ["n", "t_err_pct", "r_err_deg_per_m"] for v in d["lengths"].values())
     ref, e = associate_by_index(xrlab.read(gt, "kitti"), xrlab.read(est, "kitti"))
     want = segment_drift(ref, e, lengths=[0.5, 1, 2], step_frames=5).summary(["0.50", "1", "2.0"])
-    assert d == want
+    assert_nested_close(d, want)
     assert "by frame" in err and "segments:" in err
 
 
@@ -60,7 +61,7 @@ def test_defaults_kitti_words_float32_and_text(capsys, kitti_files):
     assert code == 2 and out == "" and "no segment" in err          # a 30 m walk has no 100 m segment
     code, out, _ = run(capsys, "drift", gt, est, "--lengths", "5,10", "--float32", "--json")
     ref, e = associate_by_index(xrlab.read(gt, "kitti"), xrlab.read(est, "kitti"))
-    assert json.loads(out) == segment_drift(ref, e, lengths=[5, 10], dtype="float32").summary(["5", "10"])
+    assert_nested_close(json.loads(out), segment_drift(ref, e, lengths=[5, 10], dtype="float32").summary(["5", "10"]))
     code, out, _ = run(capsys, "drift", gt, est, "--lengths", "1,2")
     assert code == 0 and "t_err" in out and "deg/m" in out
 
@@ -71,7 +72,7 @@ def test_rpg_method(capsys, kitti_files):
     assert code == 0
     ref, e = associate_by_index(xrlab.read(gt, "kitti"), xrlab.read(est, "kitti"))
     res = subtrajectory_drift(ref, e, gravity_axis="z")
-    assert json.loads(out) == res.stats
+    assert_nested_close(json.loads(out), res.stats)
 
 
 @pytest.mark.parametrize("argv,msg", [

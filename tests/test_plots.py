@@ -59,10 +59,10 @@ def test_scenario_bars_reads_metres_and_a_subset():
     df = df[df.device.isin(["AVP", "MQ3"]) & df.motion.isin(["Rotate"]) & (df.pace_bpm == 50)]
     fig = _check(plots.scenario_bars(df, "RPE"))
     ax = fig.axes[0]
-    heights = sorted(round(p.get_height(), 4) for p in ax.patches)
-    want = sorted(round(v * 1.1, 4) for v in paper.per_scenario_table().query(
+    heights = sorted(p.get_height() for p in ax.patches)
+    want = sorted(v * 1.1 for v in paper.per_scenario_table().query(
         "device in ['AVP', 'MQ3'] and motion == 'Rotate' and pace_bpm == 50 and metric == 'RPE'").value_cm)
-    assert heights == want   # value_m was converted back to cm
+    assert heights == pytest.approx(want, rel=1e-12)   # value_m was converted back to cm
 
 
 def test_scenario_bars_refuses_bad_input():

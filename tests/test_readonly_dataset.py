@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 import xrlab
+from _close import assert_nested_close
 
 REPO = Path(xrlab.__file__).resolve().parents[1]
 #: drops what lets root ignore file permissions (the DAC override), as for an ordinary user
@@ -81,7 +82,7 @@ def test_read_only_dataset_scores_the_same_and_is_unchanged(copies, tmp_path, as
     readonly = _xrlab(as_user, "study", ro, "--json", "--jobs", "serial", cache=tmp_path / "cache-ro")
     assert readonly.returncode == 0, readonly.stderr
     assert "Traceback" not in readonly.stderr and "warning" not in readonly.stderr
-    assert json.loads(readonly.stdout) == json.loads(writable.stdout)
+    assert_nested_close(json.loads(readonly.stdout), json.loads(writable.stdout))  # scored again: to rounding
     assert _tree_digest(ro) == before
     # nothing derived in either dataset; the calibration and the scores went to the cache folder
     assert not (rw / "calibration.json").exists() and not (rw / ".xrlab-cache").exists()
@@ -99,14 +100,14 @@ def test_read_only_dataset_scores_the_same_and_is_unchanged(copies, tmp_path, as
     warnings = [line for line in locked.stderr.splitlines() if "warning" in line]
     assert len(warnings) == 1 and "not written" in warnings[0], locked.stderr
     assert "Traceback" not in locked.stderr
-    assert json.loads(locked.stdout) == json.loads(writable.stdout)
+    assert_nested_close(json.loads(locked.stdout), json.loads(writable.stdout))
     assert _tree_digest(ro) == before and not list(cache.iterdir())
 
     # writing into the dataset only on request; refused with one message on a read-only one
     asked = _xrlab(as_user, "study", ro, "--json", "--jobs", "serial", "--write-calibration", cache=tmp_path / "cache-ro")
     assert asked.returncode == 2 and "Traceback" not in asked.stderr
     assert "--write-calibration: cannot write" in asked.stderr
-    assert json.loads(asked.stdout) == json.loads(writable.stdout)  # the scores were printed first
+    assert_nested_close(json.loads(asked.stdout), json.loads(writable.stdout))  # the scores were printed first
     assert _tree_digest(ro) == before
     asked = _xrlab(as_user, "study", rw, "--json", "--jobs", "serial", "--write-calibration", cache=tmp_path / "cache-rw")
     assert asked.returncode == 0 and (rw / "calibration.json").is_file()

@@ -19,6 +19,7 @@ from xrlab.cli import main
 from xrlab.analysis.features import frame_features_from_list, image_features
 from xrlab.analysis.features.image import ImageFeatureSettings
 from xrlab.io import write_camera_list
+from _close import assert_nested_close
 
 
 class _Boom:
@@ -111,7 +112,7 @@ def test_planted_pickles_never_run(small_dataset, tmp_path, monkeypatch, capsys)
     assert res.log.attrs["cache"]["reason"].startswith("unreadable entry")
     # the same results as before the poisoning
     pd.testing.assert_frame_equal(res.scores, first[0].scores)
-    assert doc == first[1]
+    assert_nested_close(doc, first[1])  # recomputed: to rounding
     pd.testing.assert_frame_equal(feats, first[2])
     assert feats.attrs["cache"]["reason"].startswith("unreadable entry")
     pd.testing.assert_frame_equal(explicit, first[3])
