@@ -132,3 +132,9 @@ def test_constant_series_have_no_correlation_and_no_r2():
         assert np.isnan(stats.r2_identity(x, y)) and np.isnan(stats.lag1_autocorrelation(x))
     # a series that varies by far more than the tolerance is not constant
     assert stats.pearson_r(1e8 + np.arange(10.0) * 1e-3, y) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_a_constant_series_needs_no_blocks():
+    """Its autocovariances are rounding noise (np.full(300, 0.7) gave a block length of 33)."""
+    assert stats.block_length(np.full(300, 0.7)) == 1
+    assert bootstrap_ci(np.full(300, 0.7), block_len="auto").block_len == 1

@@ -224,7 +224,7 @@ def _politis_white(z):
     """Politis–White / Patton–Politis–White circular-block length of one series (float ≥ 1)."""
     z = np.asarray(z, dtype=np.float64)
     n = len(z)
-    if n < 8:
+    if n < 8 or _is_constant(z):  # a constant series' autocovariances are rounding noise
         return 1.0
     kn, m_max = _pw_max_lag(n)
     return _pw_parts(_autocov(z, min(m_max + kn, n - 1)), n)[0]
