@@ -20,6 +20,8 @@ from xrlab.core.metrics import rpe_pairs
 from xrlab.analysis.study import score_dataset
 from xrlab.core.associate import associate_with_report
 from xrlab.core.offset import OffsetSearch, estimate_time_offset
+from xrlab.analysis.stats import bootstrap_ci
+from xrlab.report import claims
 
 Q1 = [0.0, 0.0, 0.0, 1.0]
 
@@ -103,6 +105,14 @@ ROWS = [
     ("score_dataset missing", lambda T: score_dataset("/nonexistent"), "/nonexistent"),
     ("score_dataset ways", lambda T: score_dataset("/nonexistent", ways=["bogus"]), "ways"),
     ("score_dataset ways str", lambda T: score_dataset("/nonexistent", ways="authors"), "ways"),
+    # statistics and the claims ledger's verdicts
+    ("bootstrap_ci no finite value", lambda T: bootstrap_ci([np.nan, np.inf]), "no finite values"),
+    ("bootstrap_ci nan_policy", lambda T: bootstrap_ci([1.0, 2.0], nan_policy="drop"), "nan_policy"),
+    ("bootstrap_ci block_len 0", lambda T: bootstrap_ci([1.0, 2.0], block_len=0), "block_len"),
+    ("verdict_interval reversed", lambda T: claims.verdict_interval(1.0, 1.0, 1.2, 0.8), "low end is above"),
+    ("verdict_interval str", lambda T: claims.verdict_interval(1.0, 1.0, "low", "high"), "must be numbers"),
+    ("verdict_interval tolerance", lambda T: claims.verdict_interval(1.0, 1.0, 0.9, 1.1, tolerance=-1), "tolerance"),
+    ("verdict_span empty", lambda T: claims.verdict_span(), "no verdict"),
 ]
 
 

@@ -146,7 +146,11 @@ def verdict_interval(paper, run, low, high, *, tolerance=TOLERANCE, baseline=Non
         return "not testable here"
     if _missing(low) or _missing(high):
         return verdict_value(paper, run, tolerance=tolerance, baseline=baseline)
-    paper, low, high = float(paper), float(low), float(high)
+    try:
+        paper, low, high = float(paper), float(low), float(high)
+    except (TypeError, ValueError):
+        raise XrlabError(f"verdict_interval: paper, low and high must be numbers, got {paper!r}, {low!r}, "
+                         f"{high!r}") from None
     if low > high:
         raise XrlabError(f"interval [{low!r}, {high!r}]: its low end is above its high end")
     # verdict_value is constant between the band's edges and the baseline: probe the interval's
