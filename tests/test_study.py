@@ -117,7 +117,7 @@ def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
 def test_study_cli_json(tiny_dataset, scored, capsys):
     assert main(["study", str(tiny_dataset), "--json", "--jobs", "serial"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"authors", "sound", "not_scored"} and doc["not_scored"] == []
+    assert set(doc) == {"authors", "sound", "not_scored", "cleaned"} and doc["not_scored"] == doc["cleaned"] == []
     assert set(doc["authors"]) == DEVICES and set(doc["sound"]) == DEVICES
     # the JSON carries the tables' values, in metres
     for way, stat in (("authors", "mean"), ("sound", "mean"), ("sound", "rmse")):

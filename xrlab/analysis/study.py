@@ -17,7 +17,9 @@ Two ways of scoring, each labelled in every output:
     interpolated (lerp + slerp) at the device's stamps after a data-driven clock-offset
     estimate, one SE(3) fit for every system (ORB3 included), RPE as the translation of the
     relative-pose error over 0.1 m sub-trajectories (all pairs), both mean and RMSE, both
-    groups, and bootstrap confidence intervals over scenarios.
+    groups, and bootstrap confidence intervals over scenarios. Motion-capture dropouts (zero
+    rows, held values, jumps no head makes: :func:`xrlab.core.hygiene.find_dropouts`) are
+    dropped from each ground-truth file first, and counted (``attrs["cleaned"]``).
 
 Entry points: :func:`score_dataset` and its cached form :func:`load_or_score` (a dataset's
 files), :func:`score_loaded` (recordings already in memory, e.g. the simulator's:
@@ -49,6 +51,7 @@ from xrlab.analysis.extrinsics import calibration_doc, calibration_path, ensure_
 from xrlab.analysis.stats import bootstrap_ci
 from xrlab.core.metrics import ape, rpe
 from xrlab.core.associate import associate
+from xrlab.core.hygiene import DROPOUT_KINDS, find_dropouts
 from xrlab.core.offset import OffsetSearch, estimate_time_offset
 
 __all__ = [
@@ -104,6 +107,11 @@ class ScoringSettings:
         presets: the ``xr/ORB_traj.csv`` of the dataset layout is the output of their
         ``process_raw_SLAM_data``, which already did it (on the whole log, lost frames included);
         applying it again to the tracked rows only would shift a run whose tracking ends early.
+    clean_reference : bool
+        Drop motion-capture dropouts (zero rows, held values, jumps no head makes) from the
+        ground truth before anything else (:func:`xrlab.core.hygiene.find_dropouts`, default
+        limits); counted in the log (``ref_dropped_*``) and in ``attrs["cleaned"]``. On in
+        ``SOUND`` only.
     """
 
     name: str
@@ -115,11 +123,12 @@ class ScoringSettings:
     rpe_delta_m: float = 0.1
     orb_alignment: str = "piecewise_sim3"
     orb_end_align: bool = False
+    clean_reference: bool = False
 
 
 AUTHORS = ScoringSettings("authors")
 SOUND = ScoringSettings("sound", extrinsic="full", association="interpolate", estimate_offset=True,
-                        rpe_relation="trans", orb_alignment="se3")
+                        rpe_relation="trans", orb_alignment="se3", clean_reference=True)
 WAYS = {"authors": AUTHORS, "sound": SOUND}
 
 
@@ -145,6 +154,10 @@ class StudyResult:
     ``{"recording", "device", "way", "reason"}`` dicts (``device``/``way`` None when the whole
     recording or file was not understood): a device log missing beside its ground truth (or the
     reverse), an unreadable file, a failed alignment, a misnamed recording folder.
+    ``attrs["cleaned"]`` lists every ground-truth file from which a way with
+    ``clean_reference`` dropped rows: ``{"recording", "device", "way", "file", "rows" (per kind),
+    "n_dropped", "n_rows", "share_of_time"}`` (``file`` as ``gt/<name>``, or the trajectory's
+    name when it was not read from a file).
     """
 
     scores: pd.DataFrame
@@ -308,11 +321,13 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
         Per-pose/per-pair errors for the ways in ``keep_errors`` (``t`` on the reference clock, s).
     log : list of dict
         One per device x way: ``recording device way problem scored`` and, when scored, the
-        counts and offset used.
+        counts and offset used; a way with ``clean_reference`` adds ``ref_file``,
+        ``ref_rows`` and ``ref_dropped_<kind>``, ``ref_dropped_share`` (share of the time).
     """
     rows, errors, log = [], [], []
     for dev in sorted(pairs):
         raw = pairs[dev]
+        cleaned = None  # the ground truth without its dropouts, found once per device
         for st in ways:
             entry = {"recording": recording, "device": dev, "way": st.name, "problem": "", "scored": False}
             if isinstance(raw, str):  # the log keeps one row per way (notebooks select rows by way)
@@ -320,7 +335,12 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
                 log.append(entry)
                 continue
             try:
-                ref, est = prepare_pair(raw, dev, extrinsics, st, where=where or recording)
+                pair = raw
+                if st.clean_reference:
+                    cleaned = cleaned or _without_dropouts(raw)
+                    pair = cleaned[0]
+                    entry.update(cleaned[1])
+                ref, est = prepare_pair(pair, dev, extrinsics, st, where=where or recording)
                 offset = 0.0
                 if st.estimate_offset and dev != "ORB3":
                     offset, note = _estimate_offset(ref, est)
@@ -341,6 +361,29 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
                         "value_m": np.asarray(res.errors, dtype=float),
                     }))
     return rows, errors, log
+
+
+def _without_dropouts(raw):
+    """``((ground truth without its dropouts, device poses), log fields)`` of a raw pair."""
+    gt, est = raw
+    found = find_dropouts(gt)
+    source = gt.meta.get("source")
+    fields = {"ref_file": f"{Path(source).parent.name}/{Path(source).name}" if source else gt.name,
+              "ref_rows": len(gt), **{f"ref_dropped_{k}": n for k, n in found.counts.items()},
+              "ref_dropped_share": found.share_of_time}
+    return (found.trajectory, est), fields
+
+
+def _cleaned(log):
+    """The ``attrs["cleaned"]`` entries: the log rows whose ground truth lost rows to dropouts."""
+    out = []
+    for r in log:
+        counts = {k: int(r.get(f"ref_dropped_{k}") or 0) for k in DROPOUT_KINDS}
+        if sum(counts.values()):
+            out.append({"recording": r["recording"], "device": r.get("device"), "way": r.get("way"),
+                        "file": r.get("ref_file"), "rows": counts, "n_dropped": sum(counts.values()),
+                        "n_rows": int(r["ref_rows"]), "share_of_time": float(r["ref_dropped_share"])})
+    return out
 
 
 def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",)):
@@ -538,9 +581,11 @@ def _study_result(recs, results, omissions):
     set to ``omissions(log rows)``."""
     scores, errors, logs = _assemble(recs, results)
     not_scored = omissions(logs)
+    cleaned = _cleaned(logs)
     result = StudyResult(scores, errors, pd.DataFrame(logs))
     for df in (result.scores, result.errors, result.log):
         df.attrs["not_scored"] = [dict(e) for e in not_scored]
+        df.attrs["cleaned"] = [dict(e) for e in cleaned]
     return result
 
 
@@ -656,8 +701,14 @@ def scenario_table(scores, *, way="authors", statistic="mean"):
     else:
         out = df.groupby(keys, as_index=False, observed=True)["value_cm"].mean()
     out = out.assign(way=way, statistic=statistic).reset_index(drop=True)
-    out.attrs = {"not_scored": _omissions_of(scores, way)}
+    out.attrs = _table_attrs(scores, way)
     return out
+
+
+def _table_attrs(scores, way):
+    """A table's ``attrs``: the ``not_scored`` and ``cleaned`` entries of ``scores`` for ``way``."""
+    return {"not_scored": _omissions_of(scores, way),
+            "cleaned": [dict(e) for e in scores.attrs.get("cleaned", []) if e.get("way") == way]}
 
 
 def _omissions_of(scores, way):
@@ -695,7 +746,7 @@ def overall_table(scores, *, way="authors", statistic="mean", ci=False, n_boot=2
     order = {d: i for i, d in enumerate(_paper.DEVICES)}
     out = out.sort_values(["metric", "device"], key=lambda s: s.map(order) if s.name == "device" else s)
     out = out.assign(way=way, statistic=statistic).reset_index(drop=True)
-    out.attrs = {"not_scored": _omissions_of(scores, way)}
+    out.attrs = _table_attrs(scores, way)
     return out
 
 

@@ -5,7 +5,10 @@ kept in the cache folder (``--work DIR``, else ``$XRLAB_CACHE``, ``$XDG_CACHE_HO
 ``~/.cache/xrlab``); ``--write-calibration`` writes ``calibration.json`` into the dataset on
 request. ``--jobs N|serial`` runs the calibration and the scoring in N local processes or in this
 one, ``--scheduler ADDRESS`` on a dask.distributed cluster (the same scores). Every recording/device that could not be scored is named on stderr (``not scored:``)
-and in the JSON (``not_scored``); the exit status is 0 when the rest was scored.
+and in the JSON (``not_scored``); the exit status is 0 when the rest was scored. Every
+ground-truth file from which the sound way dropped motion-capture dropouts is named on stderr
+(``cleaned:``, with the rows dropped by kind and the share of its time) and in the JSON
+(``cleaned``).
 """
 
 from __future__ import annotations
@@ -60,12 +63,14 @@ def run_study(args):
     from xrlab.analysis import paper, study  # local import: pandas and statsmodels only for this command
 
     ways = args.ways
+    # absolute: the jobs carry the recordings' paths to workers that may run in another folder
+    root = Path(args.root).resolve()
     work = cache.work_dir(args.work) if args.work is not None else None
     caught = []
     try:  # the warnings are shown even when scoring fails
         with warnings.catch_warnings(record=True) as caught, open_executor(args) as executor:
             warnings.simplefilter("always", CacheWarning)
-            res = study.load_or_score(args.root, ways=ways, executor=executor,
+            res = study.load_or_score(root, ways=ways, executor=executor,
                                       progress=not args.no_progress and not args.json, refresh=args.refresh,
                                       work=work)
     finally:
@@ -89,6 +94,8 @@ def run_study(args):
         doc["sound"] = d
     not_scored = res.scores.attrs.get("not_scored", [])
     doc["not_scored"] = not_scored
+    cleaned = res.scores.attrs.get("cleaned", [])
+    doc["cleaned"] = cleaned
     scored = res.log["scored"].astype(bool) if "scored" in res.log else True
     problems = res.log[res.log["problem"].astype(bool) & scored] if len(res.log) else res.log
     if args.json:
@@ -104,6 +111,7 @@ def run_study(args):
     for _, r in problems.iterrows():
         print(f"note: {r['recording']} {r['device']} ({r['way']}): {r['problem']}", file=sys.stderr)
     _print_not_scored(not_scored)
+    _print_cleaned(cleaned)
     if args.write_calibration:
         return _write_calibration(args.root, work)
     return 0
@@ -133,6 +141,22 @@ def _print_not_scored(entries):
     if entries:
         print(f"xrlab study: {len(grouped)} recording/device entries not scored (listed above); "
               "the tables are over what was scored", file=sys.stderr)
+
+
+def _print_cleaned(entries):
+    """One ``cleaned:`` line per ground-truth file that lost rows to dropouts (its ways in brackets)."""
+    grouped = {}
+    for e in entries:
+        key = (e["recording"], e["device"], e["file"], e["n_dropped"], e["n_rows"], e["share_of_time"],
+               tuple(sorted(e["rows"].items())))
+        grouped.setdefault(key, []).append(e["way"])
+    for (rec, dev, file, n, n_rows, share, rows), ways in grouped.items():
+        kinds = ", ".join(f"{k} {v}" for k, v in rows if v)
+        print(f"cleaned: {rec} {dev} {file} ({', '.join(w for w in ways if w)}): dropped {n} of {n_rows} rows "
+              f"({kinds}), {100.0 * share:.1f} % of its time", file=sys.stderr)
+    if entries:
+        print(f"xrlab study: motion-capture dropouts dropped from {len(grouped)} ground-truth file(s) (listed "
+              "above; xrlab.core.hygiene.find_dropouts)", file=sys.stderr)
 
 
 def _write_calibration(root, work):

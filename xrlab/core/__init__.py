@@ -19,5 +19,6 @@ Modules, from the bottom up (a module imports only those above it in this list):
 - :mod:`~xrlab.core.metrics` -- APE and RPE (evo to 1e-9) and their statistics;
 - :mod:`~xrlab.core.drift` -- KITTI segment drift and rpg sub-trajectory drift;
 - :mod:`~xrlab.core.xr_measures` -- jitter, tracking loss, latency, drift rate;
+- :mod:`~xrlab.core.hygiene` -- motion-capture dropouts in a reference (zero rows, held values, jumps);
 - :mod:`~xrlab.core.calib` -- hand-eye calibration (closed form, robust solve, the authors' grid).
 """
