@@ -17,11 +17,40 @@ from xrlab.core.align import align_piecewise, check_mirror
 from xrlab.core.calib import CalibrationOptions, calibrate
 from xrlab.errors import ArgumentError, XrlabError
 from xrlab.core.metrics import rpe_pairs
-from xrlab.analysis.study import score_dataset
+from xrlab.analysis.extrinsics import read_calibration
+from xrlab.analysis.study import SOUND, prepare_pair, score_dataset
+from xrlab.core.hygiene import DropoutLimits, find_dropouts
+from xrlab.io import discover
 from xrlab.core.associate import associate_with_report
 from xrlab.core.offset import OffsetSearch, estimate_time_offset
 
 Q1 = [0.0, 0.0, 0.0, 1.0]
+EYE = np.eye(4).tolist()
+
+
+def _calibration_file(doc):
+    """A calibration.json holding ``doc`` (in a fresh temporary folder)."""
+    import json
+    import tempfile
+    from pathlib import Path
+
+    p = Path(tempfile.mkdtemp()) / "calibration.json"
+    p.write_text(json.dumps(doc))
+    return p
+
+
+def _two_logs_of_one_device():
+    """A dataset root whose one recording has two MQ3 logs in xr/."""
+    import tempfile
+    from pathlib import Path
+
+    d = Path(tempfile.mkdtemp()) / "S1_Rotation_Featurerich_50" / "data0"
+    for sub, names in (("gt", ["MetaQuest3_2025-02-20_14-00-00.csv"]),
+                       ("xr", ["MetaQuest3_2025_02_20_14_00.csv", "MetaQuest3_2025_02_20_14_30.csv"])):
+        (d / sub).mkdir(parents=True)
+        for n in names:
+            (d / sub / n).write_text("1 0 0 0 0 0 0 1\n")
+    return d.parent.parent
 
 
 def _traj(n=50):
@@ -98,6 +127,32 @@ ROWS = [
     ("estimate_time_offset max_offset str", lambda T: estimate_time_offset(T, T, max_offset="1"), "max_offset"),
     ("estimate_time_offset max_offset pair", lambda T: estimate_time_offset(T, T, max_offset=(1, np.inf)), "max_offset"),
     ("estimate_time_offset n_boot", lambda T: estimate_time_offset(T, T, search=OffsetSearch(n_boot=-1)), "n_boot"),
+    # find_dropouts / DropoutLimits
+    ("find_dropouts str", lambda T: find_dropouts("gt.csv"), "ref"),
+    ("find_dropouts limits dict", lambda T: find_dropouts(T, limits={"max_speed_m_s": 3}), "limits"),
+    ("DropoutLimits speed <0", lambda T: DropoutLimits(max_speed_m_s=-1), "max_speed_m_s"),
+    ("DropoutLimits floor nan", lambda T: DropoutLimits(min_deviation_m=np.nan), "min_deviation_m"),
+    ("DropoutLimits frozen 1", lambda T: DropoutLimits(min_frozen_samples=1), "min_frozen_samples"),
+    # discover: one log per device per recording
+    ("discover two logs strict", lambda T: discover(_two_logs_of_one_device(), strict=True),
+     "2 device logs for MQ3 in xr/ (MetaQuest3_2025_02_20_14_00.csv, MetaQuest3_2025_02_20_14_30.csv)"),
+    # read_calibration: entries of the wrong type, named with the device and the value
+    ("read_calibration number", lambda T: read_calibration(_calibration_file({"devices": {"MQ3": 0.05}})),
+     "device 'MQ3': expected an object"),
+    ("read_calibration string", lambda T: read_calibration(_calibration_file({"devices": {"MQ3": "0.02 0.07 -0.13"}})),
+     'got a JSON string: "0.02 0.07 -0.13"'),
+    ("read_calibration list", lambda T: read_calibration(_calibration_file({"devices": {"MQ3": [0.02, 0.07]}})),
+     "device 'MQ3': expected an object {\"extrinsic\": 4x4, ...}, got a JSON array: [0.02, 0.07]"),
+    ("read_calibration shape", lambda T: read_calibration(_calibration_file({"devices": {"MQ3": {"extrinsic": EYE[:3]}}})),
+     "device 'MQ3': 'extrinsic' must be 4x4, got a JSON array of shape (3, 4)"),
+    ("read_calibration offset", lambda T: read_calibration(
+        _calibration_file({"devices": {"MQ3": {"extrinsic": EYE, "time_offset_s": [0.1]}}})), "'time_offset_s'"),
+    ("read_calibration alias", lambda T: read_calibration(_calibration_file({"devices": {"Hololens2": {"extrinsic": EYE}}})),
+     "name it by its device id 'HL2'"),
+    ("read_calibration top level", lambda T: read_calibration(_calibration_file({"MQ3": {"extrinsic": EYE}})),
+     'no "devices" object'),
+    ("prepare_pair no entry", lambda T: prepare_pair((T, T), "MQ3", {}, SOUND, where="S1_x"),
+     "S1_x: no calibration for MQ3 in the dataset's calibration.json (it has no devices"),
     # score_dataset
     ("score_dataset None", lambda T: score_dataset(None), "root"),
     ("score_dataset missing", lambda T: score_dataset("/nonexistent"), "/nonexistent"),

@@ -136,11 +136,31 @@ ROWS = [
     ("study {dataset} --jobs 2 --scheduler tcp://127.0.0.1:8786", "not allowed with argument"),
     ("study {cal_list} --jobs serial --no-progress", "calibration.json: expected a JSON object"),
     ("study {cal_bytes} --jobs serial --no-progress", "calibration.json: not UTF-8"),
-    ("study {cal_schema} --jobs serial --no-progress", "calibration.json: device 'MetaQuest3': needs 'extrinsic'"),
-    ("study {cal_offset} --jobs serial --no-progress", "'time_offset_s'"),
+    ("study {cal_schema} --jobs serial --no-progress",
+     "calibration.json: device 'MQ3': 'extrinsic' must be 4x4, got a JSON array of shape (2, 2): [[1, 2], [3, 4]]"),
+    ("study {cal_offset} --jobs serial --no-progress",
+     "device 'MQ3': 'time_offset_s' must be a finite number of seconds, got a JSON string: \"soon\""),
     ("study {cal_json} --jobs serial --no-progress", "calibration.json:1: not valid JSON"),
     ("study {cal_empty} --jobs serial --no-progress", "calibration.json:1: not valid JSON"),
-    ("study {cal_devices} --jobs serial --no-progress", "got 'devices' a JSON list"),
+    ("study {cal_devices} --jobs serial --no-progress", "got 'devices' a JSON array"),
+    # calibration.json entries of the wrong type: the device and the value, not "no calibration" later
+    ("study {cal_number} --jobs serial --no-progress",
+     "calibration.json: device 'MQ3': expected an object {{\"extrinsic\": 4x4, ...}}, got a JSON number: 0.05"),
+    ("study {cal_string} --jobs serial --no-progress", "device 'MQ3': expected an object {{\"extrinsic\": 4x4, ...}}, got a "
+                                                       "JSON string: \"0.024 0.074 -0.130\""),
+    ("study {cal_array} --jobs serial --no-progress", "device 'MQ3': expected an object {{\"extrinsic\": 4x4, ...}}, got a "
+                                                      "JSON array: [0.024, 0.074, -0.13]"),
+    ("study {cal_flat} --jobs serial --no-progress", "device 'MQ3': 'extrinsic' must be 4x4, got a JSON array of shape (16,)"),
+    ("study {cal_text} --jobs serial --no-progress", "device 'MQ3': 'extrinsic' must be 4x4 of JSON numbers, got \"eye(4)\""),
+    ("study {cal_scaled} --jobs serial --no-progress", "device 'MQ3': 'extrinsic' is not a rigid transform"),
+    ("study {cal_lever} --jobs serial --no-progress",
+     "device 'MQ3': 'lever_arm_translation_only_m' must be 3 numbers, got a JSON array of shape (2,): [0.1, 0.2]"),
+    ("study {cal_alias} --jobs serial --no-progress", "device 'MetaQuest3': name it by its device id 'MQ3'"),
+    ("study {cal_top} --jobs serial --no-progress",
+     "no \"devices\" object (keys: 'MQ3'); 'MQ3' at the top level: device entries go under \"devices\""),
+    # one log per device per recording: a Calib_<Device> run with two logs stops the derived calibration
+    ("study {dup_calib} --jobs serial --no-progress --work {tmp}/work",
+     "2 device logs for MQ3 in xr/ (MetaQuest3_2025_02_20_17_05.csv, MetaQuest3_2025_02_20_17_30.csv)"),
     # --- reproduce (all refused before any notebook runs)
     ("reproduce --timeout nan", "argument --timeout"),
     ("reproduce --jobs 0", "argument --jobs: give a number of worker processes"),
@@ -280,14 +300,30 @@ def files(tmp_path_factory):
         "dataset": None,
         "cal_list": "[]",
         "cal_bytes": b"\xff\xfe\x00\x01\x89PNG\r\n",
-        "cal_schema": json.dumps({"devices": {"MetaQuest3": {"extrinsic": [[1, 2], [3, 4]]}}}),
-        "cal_offset": json.dumps({"devices": {"MetaQuest3": dict(entry, time_offset_s="soon")}}),
+        "cal_schema": json.dumps({"devices": {"MQ3": {"extrinsic": [[1, 2], [3, 4]]}}}),
+        "cal_offset": json.dumps({"devices": {"MQ3": dict(entry, time_offset_s="soon")}}),
+        "cal_number": json.dumps({"devices": {"MQ3": 0.05}}),
+        "cal_string": json.dumps({"devices": {"MQ3": "0.024 0.074 -0.130"}}),
+        "cal_array": json.dumps({"devices": {"MQ3": [0.024, 0.074, -0.130]}}),
+        "cal_flat": json.dumps({"devices": {"MQ3": {"extrinsic": sum(EYE, [])}}}),
+        "cal_text": json.dumps({"devices": {"MQ3": {"extrinsic": "eye(4)"}}}),
+        "cal_scaled": json.dumps({"devices": {"MQ3": {"extrinsic": [[2.0, 0, 0, 0]] + EYE[1:]}}}),
+        "cal_lever": json.dumps({"devices": {"MQ3": dict(entry, lever_arm_translation_only_m=[0.1, 0.2])}}),
+        "cal_alias": json.dumps({"devices": {"MetaQuest3": entry}}),
+        "cal_top": json.dumps({"MQ3": entry}),
         "cal_json": "{devices: }",
         "cal_empty": "",
         "cal_devices": json.dumps({"devices": [entry]}),
     }
     for name, cal in roots.items():
         f[name] = str(_recording_root(d / name, cal))
+    dup = _recording_root(d / "dup_calib")
+    for sub, names in (("gt", ["MetaQuest3_2025-02-20_17-05-00.csv"]),
+                       ("xr", ["MetaQuest3_2025_02_20_17_05.csv", "MetaQuest3_2025_02_20_17_30.csv"])):
+        (dup / "Calib_MetaQuest3" / "data0" / sub).mkdir(parents=True)
+        for n in names:
+            (dup / "Calib_MetaQuest3" / "data0" / sub / n).write_text(TUM)
+    f["dup_calib"] = str(dup)
     yield f
     for p in (secret, d / "locked_dir", d / "readonly"):
         p.chmod(0o700)

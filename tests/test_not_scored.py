@@ -84,3 +84,33 @@ def test_missing_ground_truth_is_named(small_dataset, tmp_path, monkeypatch):
     assert entry["device"] == "XR2U" and entry["way"] == "authors"
     assert "no ground-truth file for XR2U" in entry["reason"] and "xr/XReal2Ultra_" in entry["reason"]
     assert "XR2U" not in set(res.scores["device"])
+
+
+def test_two_logs_of_one_device_are_named_not_guessed_between(small_dataset, tmp_path, monkeypatch, capsys):
+    """A second MQ3 session in xr/: MQ3 is not scored in that recording (both files and the fix
+    named on stderr and in the JSON), the other devices are; a Calib_<Device> run with two logs
+    stops the derived calibration (exit 2, the same message)."""
+    root = tmp_path / "data"
+    shutil.copytree(small_dataset, root)
+    monkeypatch.setenv("XRLAB_CACHE", str(tmp_path / "cache"))
+    xr = root / REC / "data0" / "xr"
+    first = next(xr.glob("MetaQuest3_*.csv"))
+    second = xr / "MetaQuest3_2025_02_20_15_30.csv"
+    shutil.copy(first, second)
+    assert main(["study", str(root), "--json", "--jobs", "serial", "--no-progress"]) == 0
+    out = capsys.readouterr()
+    doc = json.loads(out.out)
+    reasons = _reasons(doc["not_scored"], "MQ3")
+    assert set(reasons) == {"authors", "sound"} and len(doc["not_scored"]) == 2
+    for r in reasons.values():
+        assert f"2 device logs for MQ3 in xr/ ({first.name}, {second.name})" in r and "move the other(s)" in r
+    assert "MQ3" not in doc["authors"] and {"AVP", "XR2U", "ORB3"} <= set(doc["authors"])
+    assert any(line.startswith(f"not scored: {REC} MQ3 (authors, sound): ") and second.name in line
+               for line in out.err.splitlines())
+    second.unlink()
+    calib_xr = root / "Calib_MetaQuest3" / "data0" / "xr"
+    shutil.copy(next(calib_xr.glob("MetaQuest3_*.csv")), calib_xr / "MetaQuest3_2025_02_20_18_00.csv")
+    assert main(["study", str(root), "--jobs", "serial", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "2 device logs for MQ3 in xr/" in err and "MetaQuest3_2025_02_20_18_00.csv" in err
+    assert "Traceback" not in err

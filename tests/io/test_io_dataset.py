@@ -131,3 +131,36 @@ def test_datasets_subfolder_and_table(tree, tmp_path):
                                                             "I-FR-75": 2}
     assert len(tidy) == 12 and tidy.scenario_id.isna().sum() == 1 and tidy.kind.value_counts().to_dict() == {
         "scenario": 9, "case_study": 2, "calibration": 1}
+
+
+def test_two_logs_of_one_device_are_neither_used_and_named(tmp_path):
+    """Two app sessions of the MQ3 in xr/ (and, elsewhere, two Vicon files in gt/): no guess."""
+    root = tmp_path / "ds"
+    d = _trial(root, "S1_Petrol_Featurerich_50", gt=["MetaQuest3", "XReal2Ultra"], xr=["MetaQuest3", "XReal2Ultra"])
+    io.write_unity_csv(d / "xr" / "MetaQuest3_2024_01_31_14_10_00.csv", random_traj(n=10))
+    e = _trial(root, "S1_Rotation_Featurerich_50", gt=["MetaQuest3"], xr=["MetaQuest3"])
+    io.write_vicon_csv(e / "gt" / "MetaQuest3_2024_01_31_14_10_00.csv", random_traj(n=10))
+    patrol, rotate = sorted(io.discover(root), key=lambda r: r.name)
+    assert sorted(patrol.device_files) == ["XR2U"] and sorted(patrol.gt_files) == ["MQ3", "XR2U"]
+    assert [f.name for f in patrol.duplicates["MQ3"]] == ["MetaQuest3_2024_01_31_13_00_50.csv",
+                                                          "MetaQuest3_2024_01_31_14_10_00.csv"]
+    why = patrol.duplicate_reason("MQ3")
+    assert "2 device logs for MQ3 in xr/ (MetaQuest3_2024_01_31_13_00_50.csv, MetaQuest3_2024_01_31_14_10_00.csv)" in why
+    assert "move the other(s) out of the recording" in why and str(patrol.path) in why
+    assert patrol.duplicate_reason("XR2U") is None and patrol.skipped == []
+    assert rotate.gt_files == {} and sorted(rotate.device_files) == ["MQ3"]
+    assert "2 ground-truth files for MQ3 in gt/" in rotate.duplicate_reason("MQ3")
+    assert io.recordings_table(root)["duplicates"].tolist() == ["MQ3", "MQ3"]
+    with pytest.raises(FormatError, match="2 (device logs|ground-truth files) for MQ3"):
+        io.discover(root, strict=True)
+
+
+def test_three_copies_in_both_folders_are_all_named(tmp_path):
+    d = _trial(tmp_path / "ds", "Calib_MetaQuest3", gt=["MetaQuest3"], xr=["MetaQuest3"])
+    for folder, write in (("xr", io.write_unity_csv), ("gt", io.write_vicon_csv)):
+        for stamp in ("14_00_00", "15_00_00"):
+            write(d / folder / f"MetaQuest3_2024_01_31_{stamp}.csv", random_traj(n=10))
+    (rec,) = io.discover(tmp_path / "ds")
+    assert rec.device_files == rec.gt_files == {} and len(rec.duplicates["MQ3"]) == 6
+    why = rec.duplicate_reason("MQ3")
+    assert "3 device logs for MQ3 in xr/" in why and "3 ground-truth files for MQ3 in gt/" in why

@@ -42,6 +42,7 @@ from xrlab.core.calib.closed_form import hand_eye_rotation, relative_rotation_ve
 from xrlab.core.rotations import pose_matrix
 from xrlab.errors import FormatError, SyncError, XrlabError
 from xrlab.io import discover
+from xrlab.io.dataset import DEVICE_IDS, device_id
 
 __all__ = [
     "CALIBRATION_FILE",
@@ -125,28 +126,94 @@ def read_calibration(path_or_root):
 
 
 def _parse_calibration(doc, p):
-    """``(extrinsics, source)`` of a calibration document (the parsed JSON of file ``p``)."""
+    """``(extrinsics, source)`` of a calibration document (the parsed JSON of file ``p``).
+
+    Raises a :class:`~xrlab.errors.FormatError` naming ``p``, the device and the offending value
+    for anything that is not the schema (module docstring): no ``devices`` object (device entries
+    at the top level are named), an entry that is not an object, a device named by its file-name
+    prefix instead of its id, an ``extrinsic`` that is not a finite rigid 4x4, a
+    ``lever_arm_translation_only_m`` that is not 3 finite numbers, a ``time_offset_s`` that is
+    not a finite number of seconds.
+    """
     if not isinstance(doc, dict) or not isinstance(doc.get("devices", {}), dict):
-        got = type(doc).__name__ if not isinstance(doc, dict) else f"'devices' a JSON {type(doc['devices']).__name__}"
+        got = _json_type(doc) if not isinstance(doc, dict) else f"'devices' a JSON {_json_type(doc['devices'])}"
         raise FormatError(p, None, 'expected a JSON object {"source": ..., "devices": {NAME: {"extrinsic": 4x4, ...}}}, '
                                    f"got {got}; {_FIX}")
+    if "devices" not in doc:
+        at_top = [k for k in doc if device_id(k)]
+        where = (f"; {', '.join(map(repr, at_top))} at the top level: device entries go under \"devices\""
+                 if at_top else "")
+        raise FormatError(p, None, f'no "devices" object (keys: {", ".join(map(repr, doc)) or "none"}){where}; {_FIX}')
     out = {}
-    for dev, entry in (doc.get("devices") or {}).items():
-        try:
-            X = np.asarray(entry["extrinsic"], dtype=float)
-            t_only = np.asarray(entry.get("lever_arm_translation_only_m", X[:3, 3]), dtype=float)
-            offset = entry.get("time_offset_s", 0.0)
-            ok = (X.shape == (4, 4) and np.isfinite(X).all() and t_only.shape == (3,) and np.isfinite(t_only).all()
-                  and isinstance(offset, (int, float)) and not isinstance(offset, bool) and np.isfinite(offset))
-        except (KeyError, TypeError, ValueError, AttributeError, IndexError):
-            ok = False
-        if not ok:
-            raise FormatError(p, None, f"device {dev!r}: needs 'extrinsic' (a finite 4x4 list of lists), optional "
-                                       f"'lever_arm_translation_only_m' (3 numbers) and 'time_offset_s' (seconds); {_FIX}")
+    for dev, entry in doc["devices"].items():
+        X, t_only, offset = _parse_entry(dev, entry, p)
         info = {k: v for k, v in entry.items()
                 if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s")}
-        out[dev] = DeviceExtrinsics(dev, X, t_only, float(offset), info)
+        out[dev] = DeviceExtrinsics(dev, X, t_only, offset, info)
     return out, str(doc.get("source", ""))
+
+
+def _json_type(value):
+    """The JSON name of a parsed value's type (``object``, ``array``, ``string``, ``number``...)."""
+    if value is None:
+        return "null"
+    for kind, name in ((bool, "boolean"), (dict, "object"), (list, "array"), (str, "string"), ((int, float), "number")):
+        if isinstance(value, kind):
+            return name
+    return type(value).__name__
+
+
+def _shown(value, limit=80):
+    text = json.dumps(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _parse_entry(dev, entry, p):
+    """``(extrinsic 4x4, translation-only lever arm (3,), time offset s)`` of one device entry."""
+    def bad(what):
+        raise FormatError(p, None, f"device {dev!r}: {what}; {_FIX}")
+
+    canonical = device_id(dev)
+    if canonical is not None and canonical != dev:
+        bad(f"name it by its device id {canonical!r}, as xrlab does (ids: {', '.join(sorted(set(DEVICE_IDS.values())))})")
+    if not isinstance(entry, dict):
+        bad(f'expected an object {{"extrinsic": 4x4, ...}}, got a JSON {_json_type(entry)}: {_shown(entry)}')
+    if "extrinsic" not in entry:
+        bad(f"no 'extrinsic' (a 4x4 list of lists: the device pose in its marker frame); keys: {sorted(entry)}")
+    X = _numbers(entry["extrinsic"], (4, 4), "'extrinsic'", bad)
+    R = X[:3, :3]
+    if np.abs(X[3] - [0, 0, 0, 1]).max() > 1e-9 or np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        bad(f"'extrinsic' is not a rigid transform (a rotation to 1e-6 and a last row 0 0 0 1): {_shown(entry['extrinsic'])}")
+    t_only = X[:3, 3]
+    if "lever_arm_translation_only_m" in entry:
+        t_only = _numbers(entry["lever_arm_translation_only_m"], (3,), "'lever_arm_translation_only_m'", bad)
+    offset = entry.get("time_offset_s", 0.0)
+    if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not np.isfinite(offset):
+        bad(f"'time_offset_s' must be a finite number of seconds, got a JSON {_json_type(offset)}: {_shown(offset)}")
+    return X, np.array(t_only, dtype=float), float(offset)
+
+
+def _only_numbers(value):
+    """Whether ``value`` is a JSON number or (nested) arrays of them only."""
+    if isinstance(value, list):
+        return all(_only_numbers(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _numbers(value, shape, name, bad):
+    """``value`` as a finite float array of ``shape``, or ``bad(...)`` naming it and the value."""
+    want = "x".join(map(str, shape)) if len(shape) > 1 else f"{shape[0]} numbers"
+    try:
+        if not _only_numbers(value):  # numpy would read "1.5" as 1.5: JSON strings are not numbers
+            raise TypeError
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        bad(f"{name} must be {want} of JSON numbers, got {_shown(value)}")
+    if a.shape != shape:
+        bad(f"{name} must be {want}, got a JSON {_json_type(value)} of shape {a.shape}: {_shown(value)}")
+    if not np.isfinite(a).all():
+        bad(f"{name} holds a non-finite number: {_shown(value)}")
+    return a
 
 
 def calibration_doc(extrinsics, source):
@@ -247,7 +314,8 @@ def calibrate_dataset(root, *, executor=None, progress=True):
     for r in recs:
         dev = r.device or (r.devices[0] if r.devices else None)
         if dev is None or dev not in r.device_files or dev not in r.gt_files:
-            raise XrlabError(f"{r.path}: calibration recording lacks a device log or its Vicon file")
+            raise XrlabError(r.duplicate_reason(dev) or
+                             f"{r.path}: calibration recording lacks a device log or its Vicon file")
         jobs.append((str(r.path), dev, str(r.gt_files[dev]), str(r.device_files[dev]), r.device_format(dev)))
     results = map_jobs(_calibrate_one, jobs, executor=executor, progress=progress, desc="calibrating")
     ext = {e.device: e for e in results}

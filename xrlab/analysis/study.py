@@ -266,8 +266,9 @@ def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
             est = est.shifted(ref.timestamps[-1] - est.timestamps[-1])
         return ref, est
     if dev not in extrinsics:
-        raise XrlabError(f"{where}: no calibration for {dev} in the dataset's calibration.json "
-                         "(add a Calib_<Device> recording or the device's published offset)")
+        raise XrlabError(f"{where}: no calibration for {dev} in the dataset's calibration.json (it has "
+                         f"{', '.join(sorted(extrinsics)) or 'no devices'}; add a Calib_<Device> recording or the "
+                         "device's published offset)")
     cal = extrinsics[dev]
     X = cal.extrinsic if settings.extrinsic == "full" else cal.translation_only
     ref = gt.transform(X, right=True)
@@ -392,11 +393,14 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
     Each device's files are read once (:func:`read_device`) and scored every way
     (:func:`score_devices`). A device with a ground-truth file but no log (or the reverse), an
     unreadable file or a failed scoring step gets a log entry with ``scored=False`` and the
-    reason in ``problem``. Returns ``(rows, errors, log)`` as :func:`score_devices`.
+    reason in ``problem``; so does a device with two files in ``xr/`` or ``gt/``
+    (:meth:`xrlab.io.Recording.duplicate_reason`). Returns ``(rows, errors, log)`` as :func:`score_devices`.
     """
     pairs = {}
-    for dev in sorted(set(rec.device_files) | set(rec.gt_files)):
-        if dev in rec.device_files and dev in rec.gt_files:
+    for dev in sorted(set(rec.device_files) | set(rec.gt_files) | set(rec.duplicates)):
+        if dev in rec.duplicates:  # two logs of one device: none is guessed at (xrlab.io.dataset)
+            pairs[dev] = rec.duplicate_reason(dev)
+        elif dev in rec.device_files and dev in rec.gt_files:
             try:  # a file that cannot be read is not retried per way
                 pairs[dev] = read_device(rec, dev)
             except XrlabError as exc:
@@ -405,7 +409,7 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
             pairs[dev] = _missing_file_reason(rec, dev)
     rows, errors, log = score_devices(pairs, extrinsics, ways=ways, keep_errors=keep_errors, recording=rec.name,
                                       where=rec.path)
-    if not rec.device_files and not rec.gt_files:
+    if not rec.device_files and not rec.gt_files and not rec.duplicates:
         log.append({"recording": rec.name, "device": None, "way": None, "scored": False,
                     "problem": f"{rec.path}: no device logs in xr/ and no ground truth in gt/"})
     return rows, errors, log
