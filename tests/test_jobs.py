@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -93,27 +94,62 @@ def test_open_executor_gives_the_jobs_value():
 
 
 # ------------------------------------------------------------------------- a dask cluster
-@pytest.mark.timeout(180)
-def test_a_two_process_cluster_scores_as_serial(tmp_path, capsys):
-    """study.load_or_score and `xrlab study --scheduler` on a 2-worker LocalCluster(processes=True):
-    the same scores and per-pose errors as in this process."""
+def _blas_threads(job):
+    from threadpoolctl import threadpool_info
+
+    return sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+
+
+@pytest.mark.parametrize("executor", [SERIAL, 2])
+def test_every_job_runs_on_one_blas_thread_and_the_callers_limit_comes_back(executor):
+    """The thread count decides a threaded BLAS's summation order: every job gets one thread."""
+    import numpy  # noqa: F401  (loads numpy's BLAS before the counts are read)
+    import scipy.linalg  # noqa: F401  (and scipy's)
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    with threadpool_limits(2):
+        before = [i["num_threads"] for i in threadpool_info()]
+        assert map_jobs(_blas_threads, [(i,) for i in range(6)], executor=executor, progress=False) == [[1]] * 6
+        assert [i["num_threads"] for i in threadpool_info()] == before
+
+
+def test_threads_share_the_limit_their_caller_holds():
+    """Threads of one process share OpenBLAS's pool: one_native_thread around the run holds it."""
+    from xrlab.analysis.jobs import one_native_thread
+
+    with one_native_thread(), ThreadPoolExecutor(3) as ex:
+        assert map_jobs(_blas_threads, [(i,) for i in range(6)], executor=ex, progress=False) == [[1]] * 6
+
+
+@pytest.mark.timeout(240)
+def test_a_two_process_cluster_scores_as_serial_to_the_bit(tmp_path, capsys):
+    """study.load_or_score and `xrlab study --scheduler` on a 2-worker LocalCluster(processes=True)
+    against serial runs in this process, each on a cache of its own: every score, per-pose error
+    and log value equal to the bit, and the CLI's JSON byte for byte.
+
+    The serial runs hold this process at two BLAS threads, as a user's shell does on a 2-core
+    machine (the workers' nannies set one): without :func:`xrlab.analysis.jobs.one_native_thread`
+    the calibration's least squares differ in the last bits (RPE means in the 16th digit)."""
     import distributed  # pinned in requirements.txt: missing is an error, not a skip
+    from threadpoolctl import threadpool_limits
 
     root = ensure_test_dataset()
-    serial = study.score_dataset(root, executor=SERIAL, progress=False, work=tmp_path / "serial")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             distributed.Client(cl) as client:
         remote = study.load_or_score(root, executor=client.get_executor(), progress=False, work=tmp_path / "cluster")
         assert remote.log.attrs["cache"]["status"] == "miss"
         assert len(client.scheduler_info()["workers"]) == 2
-        # the CLI on the same cluster: the cache written above is served, the tables are the same
         assert main(["study", str(root), "--json", "--scheduler", cl.scheduler_address,
-                     "--work", str(tmp_path / "cli")]) == 0
-    pd.testing.assert_frame_equal(serial.scores, remote.scores)
-    pd.testing.assert_frame_equal(serial.errors, remote.errors)
-    out = capsys.readouterr().out
-    assert main(["study", str(root), "--json", "--jobs", "serial", "--work", str(tmp_path / "cli")]) == 0
-    assert capsys.readouterr().out == out
+                     "--work", str(tmp_path / "cli-cluster")]) == 0
+        cluster_out = capsys.readouterr().out
+    with threadpool_limits(2):
+        serial = study.load_or_score(root, executor=SERIAL, progress=False, work=tmp_path / "serial")
+        assert serial.log.attrs["cache"]["status"] == "miss"
+        assert main(["study", str(root), "--json", "--jobs", "serial", "--work", str(tmp_path / "cli-serial")]) == 0
+        serial_out = capsys.readouterr().out
+    for a, b in ((serial.scores, remote.scores), (serial.errors, remote.errors), (serial.log, remote.log)):
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+    assert serial_out == cluster_out and json.loads(serial_out)["sound"]
 
 
 def test_reproduce_scores_first_on_the_executor_it_is_given(tmp_path, monkeypatch, capsys):

@@ -41,7 +41,7 @@ THIRD_PARTY = {
     "base": set(),
     "core": {"numpy", "scipy"},
     "io": {"pandas", "rosbags", "yaml"},
-    "analysis": {"pandas", "statsmodels", "cv2", "tqdm"},
+    "analysis": {"pandas", "statsmodels", "cv2", "tqdm", "threadpoolctl"},
     "plots": {"matplotlib", "seaborn"},
     "sim": {"cv2"},
     "report": None,   # anything

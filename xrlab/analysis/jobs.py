@@ -13,7 +13,14 @@ computing image features, simulating recordings) takes one ``executor=`` argumen
   of your own, a ``dask.distributed.Client(...).get_executor()`` (a cluster). It is not shut
   down.
 
-Results are the same whatever the executor: each job is a pure function of its arguments.
+Results are the same whatever the executor, to the last bit on one machine: each job is a pure
+function of its arguments, and every job runs with its native thread pools (BLAS, OpenMP) limited
+to one thread (:mod:`threadpoolctl`), in this process as in a pool or on a cluster. A threaded BLAS
+splits its sums by thread count: the calibration's least squares came out 1e-17 different in
+the extrinsic with two threads (this process, by default one per core) than with one (a dask
+worker, whose nanny sets ``OPENBLAS_NUM_THREADS=1``), and the study's scores up to 2.2e-15
+relative. Machines with another CPU may still differ in the last bits (the BLAS picks its
+kernels by CPU).
 """
 
 from __future__ import annotations
@@ -24,11 +31,12 @@ import os
 import reprlib
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm  # text bar: tqdm.auto warns (TqdmWarning) in kernels without ipywidgets
 
 from xrlab.errors import ArgumentError
 
-__all__ = ["map_jobs", "SERIAL"]
+__all__ = ["map_jobs", "SERIAL", "one_native_thread"]
 
 #: the ``executor`` value that runs every job in this process, in order
 SERIAL = "serial"
@@ -71,6 +79,25 @@ def _context():
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(_PRELOAD)
     return ctx
+
+
+def one_native_thread():
+    """A context in which native thread pools (BLAS, OpenMP) run one thread, the caller's limits
+    restored after it (:func:`threadpoolctl.threadpool_limits`). What every job of
+    :func:`map_jobs` runs in.
+
+    OpenBLAS's pool is process-wide and threadpoolctl lets one thread set it at a time: jobs in
+    the threads of one process (a ``ThreadPoolExecutor``, a dask worker with ``--nthreads`` above
+    1) share whatever that thread set, so hold the limit yourself around such a run
+    (``with one_native_thread(): map_jobs(...)``) for results equal to a serial run's bits.
+    """
+    return threadpool_limits(limits=1)
+
+
+def _run_job(fn, *job):
+    """``fn(*job)`` on one native thread (module level: it travels to pools and clusters)."""
+    with one_native_thread():
+        return fn(*job)
 
 
 def _name(fn, job, i, n):
@@ -120,7 +147,7 @@ def map_jobs(fn, jobs, *, executor=None, progress=True, desc="working", setup=No
 
 def _call_serial(fn, job, i, n, bar):
     try:
-        out = fn(*job)
+        out = _run_job(fn, *job)
     except Exception as exc:
         exc.add_note(_name(fn, job, i, n))
         raise
@@ -130,7 +157,7 @@ def _call_serial(fn, job, i, n, bar):
 
 def _call_pooled(ex, fn, jobs, bar):
     n = len(jobs)
-    futures = [ex.submit(fn, *job) for job in jobs]
+    futures = [ex.submit(_run_job, fn, *job) for job in jobs]
     for f in as_completed(futures):
         if f.exception() is not None:
             break

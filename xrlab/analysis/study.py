@@ -530,7 +530,8 @@ def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_
         Where to run the calibration and the per-recording jobs (:mod:`xrlab.analysis.jobs`:
         default a local process pool; ``"serial"`` in this process; an int, that many local
         processes; a ``dask.distributed`` client's ``get_executor()``, a cluster whose workers
-        read the dataset at the same path). The scores are identical whatever the executor.
+        read the dataset at the same path). The scores are identical whatever the executor (to the bit on one
+        machine: every job runs on one BLAS thread, :func:`xrlab.analysis.jobs.one_native_thread`).
     progress : bool
         A progress bar over recordings (:func:`xrlab.analysis.jobs.map_jobs`).
     work : path, optional

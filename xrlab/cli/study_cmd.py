@@ -4,7 +4,8 @@ The dataset folder is only read: the scores are cached (data only) and a derived
 kept in the cache folder (``--work DIR``, else ``$XRLAB_CACHE``, ``$XDG_CACHE_HOME/xrlab`` or
 ``~/.cache/xrlab``); ``--write-calibration`` writes ``calibration.json`` into the dataset on
 request. ``--jobs N|serial`` runs the calibration and the scoring in N local processes or in this
-one, ``--scheduler ADDRESS`` on a dask.distributed cluster (the same scores). Every recording/device that could not be scored is named on stderr (``not scored:``)
+one, ``--scheduler ADDRESS`` on a dask.distributed cluster (the same scores, to the bit on
+machines of one CPU model). Every recording/device that could not be scored is named on stderr (``not scored:``)
 and in the JSON (``not_scored``); the exit status is 0 when the rest was scored. Every
 ground-truth file from which the sound way dropped motion-capture dropouts is named on stderr
 (``cleaned:``, with the rows dropped by kind and the share of its time) and in the JSON
