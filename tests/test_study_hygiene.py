@@ -89,3 +89,12 @@ def test_study_cli_names_the_cleaned_file(pair, tmp_path, capsys):
     assert len(lines) == 1
     assert lines[0].startswith(f"cleaned: {REC} MQ3 gt/{name} (sound): dropped {ZERO_ROWS} of ")
     assert f"rows (zero {ZERO_ROWS}), " in lines[0] and "% of its time" in lines[0]
+
+
+def test_the_cleaned_files_survive_the_cache(pair, tmp_path):
+    _, dirty, name = pair
+    first = study.load_or_score(dirty, ways=("sound",), executor="serial", progress=False, work=tmp_path)
+    again = study.load_or_score(dirty, ways=("sound",), executor="serial", progress=False, work=tmp_path)
+    assert again.log.attrs["cache"]["status"] == "hit"
+    assert again.scores.attrs["cleaned"] == first.scores.attrs["cleaned"] != []
+    assert again.scores.attrs["cleaned"][0]["file"] == f"gt/{name}"
