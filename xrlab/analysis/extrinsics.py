@@ -4,13 +4,20 @@ A testbed dataset carries one ``calibration.json`` at its root::
 
     {"source": "...", "devices": {"MQ3": {"extrinsic": [[4x4]], "lever_arm_m": [x, y, z],
                                           "lever_arm_translation_only_m": [x, y, z],
+                                          "lever_arm_grid_m": [x, y, z],
                                           "time_offset_s": 0.0, ...}, ...}}
 
 - ``extrinsic`` is ``T_MD``, the device frame's pose in the device's marker rigid-body frame
   (the full 6-DoF calibration), so the device-centred ground truth is
   ``T_W,marker(t) @ extrinsic``;
 - ``lever_arm_translation_only_m`` is the authors' model (rotation fixed to identity,
-  reference-testbed.md 3.6), used by the authors' way of scoring;
+  reference-testbed.md 3.6) fitted by xrlab's least squares, used by ``way="authors_fixed"``;
+- ``lever_arm_grid_m`` is the same model found by the authors' own method, their 11^3 grid
+  (:func:`xrlab.core.calib.grid.grid_search_authors`), used by ``way="authors"``: on a
+  ``Calib_<Device>`` recording over the AVP's ranges of their notebook for the AVP, and for the
+  other devices (whose ranges they picked by hand, +-1-1.5 cm around a guess) over ranges of the
+  AVP's widths centred on the least-squares translation-only lever arm rounded to the
+  centimetre (``grid_ranges_m`` in the entry); for their dataset, their published offsets;
 - ``time_offset_s`` (``t_reference = t_device + offset``) is a constant clock correction if the
   calibration found one that holds for the whole dataset (usually 0: every recording is
   synchronised on its own).
@@ -38,6 +45,7 @@ from xrlab.analysis.jobs import map_jobs
 from xrlab.analysis.paper import AUTHORS_LEVER_ARMS_M
 from xrlab.core.associate import associate
 from xrlab.core.calib import calibrate
+from xrlab.core.calib.grid import AVP_RANGES_M, grid_search_authors, ranges_around
 from xrlab.core.calib.closed_form import hand_eye_rotation, relative_rotation_vectors
 from xrlab.core.rotations import pose_matrix
 from xrlab.errors import FormatError, SyncError, XrlabError
@@ -76,6 +84,8 @@ class DeviceExtrinsics:
     lever_arm_translation_only_m: np.ndarray
     time_offset_s: float = 0.0
     info: dict = field(default_factory=dict)
+    #: the authors' grid lever arm (m, marker frame), None when the entry has none
+    lever_arm_grid_m: np.ndarray | None = None
 
     @property
     def lever_arm_m(self):
@@ -92,6 +102,7 @@ class DeviceExtrinsics:
             "extrinsic": np.asarray(self.extrinsic).tolist(),
             "lever_arm_m": self.lever_arm_m.tolist(),
             "lever_arm_translation_only_m": np.asarray(self.lever_arm_translation_only_m).tolist(),
+            **({} if self.lever_arm_grid_m is None else {"lever_arm_grid_m": np.asarray(self.lever_arm_grid_m).tolist()}),
             "time_offset_s": float(self.time_offset_s),
             **self.info,
         }
@@ -144,9 +155,26 @@ def _parse_calibration(doc, p):
             raise FormatError(p, None, f"device {dev!r}: needs 'extrinsic' (a finite 4x4 list of lists), optional "
                                        f"'lever_arm_translation_only_m' (3 numbers) and 'time_offset_s' (seconds); {_FIX}")
         info = {k: v for k, v in entry.items()
-                if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s")}
-        out[dev] = DeviceExtrinsics(dev, X, t_only, float(offset), info)
+                if k not in ("extrinsic", "lever_arm_m", "lever_arm_translation_only_m", "time_offset_s", "lever_arm_grid_m")}
+        out[dev] = DeviceExtrinsics(dev, X, t_only, float(offset), info, _grid_lever_arm(entry, t_only, dev, p))
     return out, str(doc.get("source", ""))
+
+
+def _grid_lever_arm(entry, t_only, dev, p):
+    """An entry's ``lever_arm_grid_m`` (3 finite numbers) or None; the published offsets written
+    before the key existed are the authors' grid result already."""
+    grid = entry.get("lever_arm_grid_m")
+    if grid is None:
+        return np.asarray(t_only, float).copy() if entry.get("method") == _AUTHORS_METHOD else None
+    try:
+        g = np.asarray(grid, dtype=float)
+        ok = g.shape == (3,) and np.isfinite(g).all()
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise FormatError(p, None, f"device {dev!r}: 'lever_arm_grid_m' must be 3 finite numbers (metres), "
+                                   f"got {grid!r}; {_FIX}")
+    return g
 
 
 def calibration_doc(extrinsics, source):
@@ -168,17 +196,22 @@ def write_calibration(root, extrinsics, source):
 
 #: the ``source`` of the authors' published offsets
 _AUTHORS_SOURCE = "authors' published offsets (reference-testbed.md 3.6)"
+#: the ``method`` of their entries (their grid's results, published)
+_AUTHORS_METHOD = "authors' grid search (published)"
 
 
 def authors_extrinsics():
     """The authors' published lever arms (:data:`xrlab.analysis.paper.AUTHORS_LEVER_ARMS_M`,
-    rotation identity, no time offset) as ``{device: DeviceExtrinsics}``; ORB3's entry is the
-    identity, relative to ``gt/gt_ORB.csv``, which already carries the RealSense lever arm."""
-    ext = {d: DeviceExtrinsics(d, pose_matrix(t=t), np.asarray(t, float), 0.0, {"method": "authors' grid search (published)"})
+    rotation identity, no time offset) as ``{device: DeviceExtrinsics}``, as the translation-only
+    and the grid lever arm (they are their grid's results); ORB3's entry is the identity,
+    relative to ``gt/gt_ORB.csv``, which already carries the RealSense lever arm."""
+    ext = {d: DeviceExtrinsics(d, pose_matrix(t=t), np.asarray(t, float), 0.0, {"method": _AUTHORS_METHOD},
+                               lever_arm_grid_m=np.asarray(t, float))
            for d, t in AUTHORS_LEVER_ARMS_M.items() if d != "ORB3"}
     ext["ORB3"] = DeviceExtrinsics("ORB3", np.eye(4), np.zeros(3), 0.0,
                                    {"method": "identity relative to gt_ORB.csv",
-                                    "published_lever_arm_m": list(AUTHORS_LEVER_ARMS_M["ORB3"])})
+                                    "published_lever_arm_m": list(AUTHORS_LEVER_ARMS_M["ORB3"])},
+                                   lever_arm_grid_m=np.zeros(3))
     return ext
 
 
@@ -189,7 +222,8 @@ def write_authors_calibration(root):
 
 
 def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
-    """Full and translation-only calibration of one Calib_<Device> recording (module level: picklable)."""
+    """Full, translation-only and the authors' grid calibration of one Calib_<Device> recording
+    (module level: picklable)."""
     ref = io.read(gt_path, format="vicon")
     dev = io.read(dev_path, format=dev_format)
     if dev.frame == "unity":
@@ -215,7 +249,24 @@ def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
         "recording_time_offset_s": float(full.time_offset_s),
         "translation_only_residual_rmse_m": float(t_only.residual_rmse_m),
     }
-    return DeviceExtrinsics(device, np.asarray(full.extrinsic), np.asarray(t_only.extrinsic)[:3, 3], 0.0, info)
+    t_only_m = np.asarray(t_only.extrinsic)[:3, 3]
+    grid, grid_info = _authors_grid(ref, dev, device, t_only_m)
+    info.update(grid_info)
+    return DeviceExtrinsics(device, np.asarray(full.extrinsic), t_only_m, 0.0, info, lever_arm_grid_m=grid)
+
+
+def _authors_grid(ref, dev, device, guess_m):
+    """The authors' grid on one calibration run: their AVP ranges for the AVP, ranges of the same
+    widths around ``guess_m`` rounded to the centimetre for the others (theirs were hand-picked)."""
+    if device == "AVP":
+        ranges, how = np.asarray(AVP_RANGES_M, float), "the authors' AVP ranges (ExtrincsCalibration.ipynb)"
+    else:
+        ranges = ranges_around(guess_m)
+        how = ("the AVP's widths centred on the least-squares translation-only lever arm rounded to the cm "
+               "(the authors picked these ranges by hand)")
+    res = grid_search_authors(ref, dev, ranges=ranges)
+    return res.lever_arm_m, {"grid_ranges_m": ranges.tolist(), "grid_ranges": how, "grid_rmse_m": float(res.rmse_m),
+                             "grid_on_edge": bool(res.on_edge), "grid_notes": list(res.notes)}
 
 
 def calibrate_dataset(root, *, executor=None, progress=True):
@@ -258,7 +309,7 @@ def calibrate_dataset(root, *, executor=None, progress=True):
         info["skipped"] = [[_relative(p, root), msg] for p, msg in info["skipped"]]
         X = np.eye(4)
         X[:3, :3] = R
-        ext["ORB3"] = DeviceExtrinsics("ORB3", X, np.zeros(3), 0.0, info)
+        ext["ORB3"] = DeviceExtrinsics("ORB3", X, np.zeros(3), 0.0, info, lever_arm_grid_m=np.zeros(3))
     return ext
 
 

@@ -1,17 +1,29 @@
 """Whole-dataset scoring: every scenario folder and device of a testbed dataset into one tidy
 DataFrame, and the paper's tables from it.
 
-Two ways of scoring, each labelled in every output:
+Three ways of scoring (:data:`WAYS`), each labelled in every output (the ``way`` column):
 
 ``authors``
-    The testbed's exact settings (reference-testbed.md 3.2-3.4): ground truth = the device's
-    Vicon rigid body right-multiplied by the translation-only lever arm; nearest-time
-    association within 0.05 s; one SE(3) Umeyama fit per device trajectory, piecewise Sim(3)
-    across tracking loss for ORB3 (whose ``xr/ORB_traj.csv`` stamps the authors' processing has
-    already end-aligned to the ground truth);
-    APE = point distance per pose; RPE = evo's ``point_distance`` over 0.1 m of path with all
-    pairs; the statistic is the **mean** (the authors' "RMSE" columns are means); the overall
-    table is the unweighted mean of the 16 per-scenario means, AVP and ORB3 from group S2 only.
+    The authors' own code, bugs included (reference-testbed.md 3.1-3.4, 3.6, 3.7): ground truth
+    = the device's Vicon rigid body cleaned by their rules (:func:`xrlab.core.authors.drop_non_increasing`
+    on both logs, :func:`~xrlab.core.authors.drop_fast_steps` at 6 m/s on the marker poses) and
+    right-multiplied by the lever arm of **their grid** on the dataset's ``Calib_<Device>``
+    recordings (``lever_arm_grid_m``, or their published offsets); nearest-time association within
+    0.05 s; one SE(3) Umeyama fit per device trajectory; for ORB3 their piecewise Sim(3)
+    (:func:`xrlab.core.authors.align_regions_sim3`: regions cut at lost runs and 3 m/s jumps on the
+    raw trajectory, boundary poses copied, 5-9-pose regions fitted, a failed fit replaced by the
+    ground truth, the last pose dropped, merged and associated again), ORB3's ground truth not
+    cleaned (their ``load_trajectory`` reads it as it is); ORB3's ``xr/ORB_traj.csv`` stamps are
+    already end-aligned by their processing. APE = point distance per pose; RPE = evo's
+    ``point_distance`` over 0.1 m of path with all pairs; the statistic is the **mean** (the
+    authors' "RMSE" columns are means); the overall table is the unweighted mean of the 16
+    per-scenario means, AVP and ORB3 from group S2 only.
+``authors_fixed``
+    The same settings with the bugs fixed: xrlab's least-squares translation-only lever arm
+    (``lever_arm_translation_only_m``), no ground-truth cleaning, and for ORB3
+    :func:`xrlab.core.align.align_piecewise` on the associated pair (segments under 10 poses and
+    failed fits left out, never replaced by the truth; no boundary copies; the last pose and a
+    final lost run kept).
 ``sound``
     What the paper's text describes, done carefully: the full 6-DoF extrinsic, the ground truth
     interpolated (lerp + slerp) at the device's stamps after a data-driven clock-offset
@@ -43,7 +55,9 @@ from xrlab.core import checks
 from xrlab import io as _io
 from xrlab.analysis import paper as _paper
 from xrlab.analysis.jobs import map_jobs
+from xrlab.core import authors as _authors
 from xrlab.core.align import align, align_piecewise
+from xrlab.core.rotations import pose_matrix
 from xrlab.errors import ArgumentError, XrlabError
 from xrlab.analysis.extrinsics import calibration_doc, calibration_path, ensure_calibration
 from xrlab.analysis.stats import bootstrap_ci
@@ -54,6 +68,7 @@ from xrlab.core.offset import OffsetSearch, estimate_time_offset
 __all__ = [
     "ScoringSettings",
     "AUTHORS",
+    "AUTHORS_FIXED",
     "SOUND",
     "WAYS",
     "StudyResult",
@@ -80,14 +95,21 @@ STATISTICS = ("mean", "rmse", "median", "std", "max", "n")
 
 @dataclass(frozen=True)
 class ScoringSettings:
-    """How to score one device trajectory (see the module docstring for the two presets).
+    """How to score one device trajectory (see the module docstring for the three presets).
 
     Attributes
     ----------
     name : str
-        Label written in every output row (``"authors"``, ``"sound"``).
-    extrinsic : {"translation_only", "full"}
-        Which calibration of the dataset's ``calibration.json`` moves the marker pose to the device.
+        Label written in every output row (``"authors"``, ``"authors_fixed"``, ``"sound"``).
+    extrinsic : {"translation_only", "grid", "full"}
+        Which calibration of the dataset's ``calibration.json`` moves the marker pose to the
+        device: ``lever_arm_translation_only_m`` (xrlab's least squares, rotation identity),
+        ``lever_arm_grid_m`` (the authors' grid, rotation identity; where an entry has none, the
+        translation-only one with a note in the log) or the full 6-DoF ``extrinsic``.
+    gt_cleaning_mps : float or None
+        The authors' ground-truth cleaning of the headsets (not ORB3): their
+        ``check_monotionic_increaseing`` on both logs and ``check_gt_abnormal_traj`` at this
+        speed (m/s) on the marker poses (:mod:`xrlab.core.authors`); None: none.
     association : {"nearest", "interpolate"}
     max_diff_s : float
         Association tolerance, seconds.
@@ -98,16 +120,23 @@ class ScoringSettings:
         ``"point_distance"`` (authors) or ``"trans"`` (the relative-pose translation error).
     rpe_delta_m : float
         Sub-trajectory length, metres of path (0.1 m in the paper).
-    orb_alignment : {"piecewise_sim3", "se3"}
+    orb_alignment : {"authors_regions", "piecewise_sim3", "se3"}
+        ORB3: the authors' piecewise Sim(3) with its rules and bugs
+        (:func:`xrlab.core.authors.align_regions_sim3`), xrlab's bug-fixed one
+        (:func:`xrlab.core.align.align_piecewise`), or one SE(3) fit.
     orb_end_align : bool
         Shift ORB3's stamps by ``gt_last - orb_last`` (the authors' clock hack). Off in both
         presets: the ``xr/ORB_traj.csv`` of the dataset layout is the output of their
         ``process_raw_SLAM_data``, which already did it (on the whole log, lost frames included);
         applying it again to the tracked rows only would shift a run whose tracking ends early.
+    s2_overwrites_s1 : bool
+        The per-scenario table's group rule: S2's value replaces S1's where a device is in both
+        (the authors' dict overwrite; AVP and ORB3 from S2), else the mean over the groups.
     """
 
     name: str
     extrinsic: str = "translation_only"
+    gt_cleaning_mps: float | None = None
     association: str = "nearest"
     max_diff_s: float = 0.05
     estimate_offset: bool = False
@@ -115,12 +144,15 @@ class ScoringSettings:
     rpe_delta_m: float = 0.1
     orb_alignment: str = "piecewise_sim3"
     orb_end_align: bool = False
+    s2_overwrites_s1: bool = True
 
 
-AUTHORS = ScoringSettings("authors")
+AUTHORS = ScoringSettings("authors", extrinsic="grid", gt_cleaning_mps=_authors.EVALUATION_SPEED_MPS,
+                          orb_alignment="authors_regions")
+AUTHORS_FIXED = ScoringSettings("authors_fixed")
 SOUND = ScoringSettings("sound", extrinsic="full", association="interpolate", estimate_offset=True,
-                        rpe_relation="trans", orb_alignment="se3")
-WAYS = {"authors": AUTHORS, "sound": SOUND}
+                        rpe_relation="trans", orb_alignment="se3", s2_overwrites_s1=False)
+WAYS = {"authors": AUTHORS, "authors_fixed": AUTHORS_FIXED, "sound": SOUND}
 
 
 @dataclass
@@ -172,8 +204,22 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
     -------
     ape_result, rpe_result : MetricResult
     info : dict
-        ``n_ref n_est n_matched`` and, for piecewise alignment, ``segments`` (DataFrame).
+        ``n_ref n_est n_matched`` and, for piecewise alignment, ``segments`` (DataFrame),
+        ``n_segments``, ``n_failed_segments`` (the authors' regions: those replaced by their
+        ground truth) and a ``note`` when any was.
     """
+    if device == "ORB3" and settings.orb_alignment == "authors_regions":
+        # their pipeline associates per region, on the raw trajectories (no clock offset)
+        r, e, regions = _authors.align_regions_sim3(ref, est, max_diff=settings.max_diff_s)
+        replaced = int((regions["status"] == "replaced_by_truth").sum())
+        info = {"n_ref": len(ref), "n_est": len(est), "n_matched": len(r), "segments": regions,
+                "n_segments": int(len(regions)), "n_failed_segments": replaced}
+        if replaced:
+            info["note"] = (f"authors' rules: {replaced} of {len(regions)} regions replaced by their ground truth "
+                            "(a failed Sim(3) fit scores zero error)")
+        return (ape(r, e, relation="point_distance"),
+                rpe(r, e, delta=settings.rpe_delta_m, delta_unit="m", all_pairs=True, relation=settings.rpe_relation),
+                info)
     method = "interpolate" if settings.association == "interpolate" else "nearest"
     kw = {"max_gap": 0.1} if method == "interpolate" else {}
     r, e = associate(ref, est, max_diff=settings.max_diff_s, offset=offset_s, method=method, **kw)
@@ -233,15 +279,18 @@ def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
     extrinsics : dict[str, xrlab.analysis.extrinsics.DeviceExtrinsics]
         The dataset's calibration (marker -> device, metres; ``time_offset_s`` in seconds).
     settings : ScoringSettings
-        Selects the full or the translation-only extrinsic (and ORB3's end alignment).
+        Selects the extrinsic (full, translation-only or the grid's), the authors' ground-truth
+        cleaning and ORB3's end alignment.
     where : str or path
         Named in the error when ``dev`` has no calibration.
 
     Returns
     -------
     ref, est : Trajectory
-        ``ref`` = marker poses right-multiplied by the extrinsic; ``est`` shifted by the
-        calibration's ``time_offset_s`` (``t_reference = t_device + offset``) when it is not 0.
+        ``ref`` = marker poses (cleaned by the authors' rules when ``settings.gt_cleaning_mps``
+        is set) right-multiplied by the extrinsic; ``est`` shifted by the calibration's
+        ``time_offset_s`` (``t_reference = t_device + offset``) when it is not 0.
+        ``ref.meta["scoring_notes"]`` lists what the cleaning removed and any stand-in used.
     """
     gt, est = raw
     if dev == "ORB3":
@@ -256,11 +305,40 @@ def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
         raise XrlabError(f"{where}: no calibration for {dev} in the dataset's calibration.json "
                          "(add a Calib_<Device> recording or the device's published offset)")
     cal = extrinsics[dev]
-    X = cal.extrinsic if settings.extrinsic == "full" else cal.translation_only
+    notes = []
+    if settings.gt_cleaning_mps is not None:
+        gt, est, notes = _authors_cleaning(gt, est, settings.gt_cleaning_mps)
+    if settings.extrinsic == "full":
+        X = cal.extrinsic
+    elif settings.extrinsic == "grid" and cal.lever_arm_grid_m is not None:
+        X = pose_matrix(t=cal.lever_arm_grid_m)
+    else:
+        if settings.extrinsic == "grid":
+            notes.append(f"no grid lever arm (lever_arm_grid_m) for {dev} in the calibration: its least-squares "
+                         "translation-only lever arm used instead")
+        X = cal.translation_only
     ref = gt.transform(X, right=True)
+    if notes:
+        ref = ref.replace(meta={**ref.meta, "scoring_notes": notes})
     if cal.time_offset_s:
         est = est.shifted(cal.time_offset_s)
     return ref, est
+
+
+def _authors_cleaning(gt, est, speed_mps):
+    """The authors' cleaning as their calibration notebook's ``prepare_traj_pair`` orders it:
+    ground truth non-increasing stamps, then fast steps; device non-increasing stamps."""
+    gt, n_gt_order = _authors.drop_non_increasing(gt)
+    gt, n_flagged, n_fast = _authors.drop_fast_steps(gt, speed_mps)
+    est, n_est_order = _authors.drop_non_increasing(est)
+    notes = []
+    if n_gt_order or n_est_order:
+        notes.append(f"authors' cleaning: {n_gt_order} ground-truth and {n_est_order} device rows with "
+                     "non-increasing time deleted")
+    if n_fast:
+        notes.append(f"authors' cleaning: {n_fast} ground-truth poses deleted around {n_flagged} steps "
+                     f">= {speed_mps:g} m/s")
+    return gt, est, notes
 
 
 def _estimate_offset(ref, est):
@@ -330,7 +408,9 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
                 entry["problem"] = str(exc)
                 log.append(entry)
                 continue
-            entry.update({k: v for k, v in info.items() if k != "segments"}, offset_s=offset, scored=True)
+            notes = [entry["problem"], *ref.meta.get("scoring_notes", ()), info.get("note", "")]
+            entry["problem"] = "; ".join(n for n in notes if n)
+            entry.update({k: v for k, v in info.items() if k not in ("segments", "note")}, offset_s=offset, scored=True)
             log.append(entry)
             rows += [(dev, st.name) + r for r in _stats_rows(a, "APE") + _stats_rows(p, "RPE")]
             if st.name in keep_errors:
@@ -640,17 +720,18 @@ def _select(scores, way, statistic):
 
 
 def scenario_table(scores, *, way="authors", statistic="mean"):
-    """Per-scenario values (16 scenarios x device x metric), the authors' group rule for ``authors``.
+    """Per-scenario values (16 scenarios x device x metric), the authors' group rule for their ways.
 
-    ``authors``: S1 values written first, then S2 overwrites devices present in both (so AVP and
-    ORB3 come from S2, as in their notebook). ``sound``: the mean over both groups.
+    Where the way's ``s2_overwrites_s1`` (``authors``, ``authors_fixed``): S1 values written
+    first, then S2 overwrites devices present in both (so AVP and ORB3 come from S2, as in their
+    notebook). Otherwise (``sound``, or a way not in :data:`WAYS`): the mean over both groups.
 
     Returns a DataFrame ``device motion environment pace_bpm scenario_id scenario metric value_cm way statistic``;
     its ``attrs["not_scored"]`` lists the omissions of ``scores`` that concern this way.
     """
     df = _select(scores, way, statistic)
     keys = ["device", "motion", "environment", "pace_bpm", "scenario_id", "scenario", "metric"]
-    if way == "authors":
+    if way in WAYS and WAYS[way].s2_overwrites_s1:
         df = df.sort_values("group").drop_duplicates(keys, keep="last")  # S2 overwrites S1
         out = df[keys + ["value_cm"]]
     else:

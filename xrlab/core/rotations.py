@@ -262,7 +262,7 @@ def zyx_euler(R):
 _ROUNDING_RANK_TOL = 1e3
 
 
-def umeyama(x, y, *, with_scale=False):
+def umeyama(x, y, *, with_scale=False, rank_test="strict"):
     """Least-squares similarity ``y ~ c R x + t`` (Umeyama 1991), as evo computes it.
 
     Parameters
@@ -273,6 +273,10 @@ def umeyama(x, y, *, with_scale=False):
         Target points (the reference), metres.
     with_scale : bool
         Estimate the scale ``c``; otherwise ``c = 1``.
+    rank_test : {"strict", "evo"}
+        When the points are degenerate. ``"strict"``: fewer than 3 points, evo's test, or
+        collinear up to rounding (see Raises). ``"evo"``: evo's test only (what the authors'
+        piecewise alignment relied on, :mod:`xrlab.core.authors`).
 
     Returns
     -------
@@ -301,9 +305,12 @@ def umeyama(x, y, *, with_scale=False):
     y = np.asarray(y, dtype=np.float64)
     if x.shape != y.shape or x.ndim != 2 or x.shape[1] != 3:
         raise AlignmentError(f"umeyama needs two (N, 3) arrays of equal shape, got {x.shape} and {y.shape}")
+    if rank_test not in ("strict", "evo"):
+        raise AlignmentError(f"rank_test must be 'strict' or 'evo', got {rank_test!r}")
+    strict = rank_test == "strict"
     n = len(x)
-    if n < 3:
-        raise AlignmentError(f"alignment needs at least 3 matched positions, got {n}")
+    if n < (3 if strict else 1):
+        raise AlignmentError(f"alignment needs at least {3 if strict else 1} matched positions, got {n}")
     mx = x.mean(axis=0)
     my = y.mean(axis=0)
     xc = x - mx
@@ -315,7 +322,7 @@ def umeyama(x, y, *, with_scale=False):
     # evo's absolute test (singular values > eps), plus a relative one: exactly collinear points
     # leave rounding noise of ~eps * D[0] in D[1], which the absolute test lets through (the
     # rotation about the line would then be noise)
-    if np.count_nonzero(D > eps) < 2 or D[1] <= _ROUNDING_RANK_TOL * eps * D[0]:
+    if np.count_nonzero(D > eps) < 2 or (strict and D[1] <= _ROUNDING_RANK_TOL * eps * D[0]):
         what = "static (all positions equal)" if D[0] <= eps else "collinear (motion along one line)"
         raise AlignmentError(
             f"degenerate alignment: the {n} matched positions are {what}, so the rotation is not "

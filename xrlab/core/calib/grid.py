@@ -6,6 +6,12 @@
 ranges: associate (nearest, ``max_diff`` 0.05 s, offset 0), SE(3)-Umeyama-align the device
 onto the transformed ground truth, take the APE RMSE; the objective over several calibration
 pairs is ``sum(RMSE_k N_k) / sum(N_k)``; the best grid point wins.
+
+:func:`grid_search_authors` is the whole notebook: their cleaning (``prepare_traj_pair``:
+non-increasing stamps and ground-truth steps of 2.75 m/s or more deleted,
+:mod:`xrlab.core.authors`), one association and SE(3) alignment, then this grid; the ranges
+of a device other than the AVP, which they picked by hand, are centred on a guess
+(:func:`ranges_around`).
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from xrlab.core import authors as _authors
 from xrlab.core.align import align
 from xrlab.core.associate import associate
 from xrlab.core.calib.closed_form import lever_arm_cross_covariance
@@ -22,7 +29,7 @@ from xrlab.core.rotations import pose_matrix, proper_trace
 from xrlab.core.trajectory import Trajectory
 from xrlab.errors import CalibrationError, XrlabError
 
-__all__ = ["GridSearchResult", "grid_search_lever_arm", "AVP_RANGES_M"]
+__all__ = ["GridSearchResult", "grid_search_lever_arm", "grid_search_authors", "ranges_around", "AVP_RANGES_M"]
 
 #: the authors' ranges for the Apple Vision Pro (m, marker frame; 2/2/3 mm steps)
 AVP_RANGES_M = ((0.05, 0.07), (0.06, 0.08), (-0.15, -0.12))
@@ -191,3 +198,65 @@ def grid_search_lever_arm(ref, dev, *, ranges=AVP_RANGES_M, steps=11, max_diff=0
     notes = ["best point on the edge of the ranges: the optimum may lie outside; widen them"] if on_edge else []
     return GridSearchResult(grid[best].copy(), float(rmse[best]), axes, rmse.reshape(steps, steps, steps),
                             [len(p[0]) for p in pairs], on_edge, method, notes)
+
+
+def ranges_around(guess_m, *, widths_m=None, decimals=2):
+    """Grid ranges of the AVP's widths (2, 2 and 3 cm: :data:`AVP_RANGES_M`) centred on a guess
+    rounded to ``decimals`` places of a metre (the centimetre): how the authors' hand-picked
+    ranges for the other devices are stood in for.
+
+    Parameters
+    ----------
+    guess_m : array_like (3,)
+        A rough lever arm, metres, marker frame (e.g. xrlab's translation-only least squares).
+    widths_m : array_like (3,), optional
+        Full widths per axis, metres (default the AVP's).
+    decimals : int
+
+    Returns
+    -------
+    ndarray (3, 2)
+    """
+    g = np.round(np.asarray(guess_m, dtype=float).reshape(3), decimals)
+    w = np.diff(np.asarray(AVP_RANGES_M, dtype=float), axis=1)[:, 0] if widths_m is None else np.asarray(widths_m, float)
+    if g.shape != (3,) or not np.isfinite(g).all() or w.shape != (3,) or not (w >= 0).all():
+        raise CalibrationError(f"ranges_around needs a finite 3-vector guess and 3 widths >= 0, got {guess_m!r}, {widths_m!r}")
+    return np.stack([g - w / 2, g + w / 2], axis=1)
+
+
+def grid_search_authors(ref, dev, *, ranges=AVP_RANGES_M, steps=11, speed_threshold=_authors.CALIBRATION_SPEED_MPS,
+                        method="vectorised", progress=None):
+    """The authors' calibration notebook (``ExtrincsCalibration.ipynb``) on one calibration run.
+
+    ``prepare_traj_pair``: :func:`xrlab.core.authors.drop_non_increasing` on both,
+    :func:`xrlab.core.authors.drop_fast_steps` at ``speed_threshold`` on the ground truth,
+    association within 0.05 s at offset 0 and one SE(3) fit of the device onto the ground truth
+    (which does not change the objective, only where the device starts from); then the 11^3 grid
+    of :func:`grid_search_lever_arm` and its objective (each point associates again, as theirs
+    does: the same pairs).
+
+    Parameters
+    ----------
+    ref, dev : Trajectory
+        Marker poses and the right-handed device log of one ``Calib_<Device>`` run, as read.
+    ranges, steps, method, progress
+        As for :func:`grid_search_lever_arm` (``"vectorised"`` gives the loop's numbers, fast).
+    speed_threshold : float
+        m/s (theirs: 2.75).
+
+    Returns
+    -------
+    GridSearchResult
+        Its ``notes`` name the rows the cleaning deleted.
+    """
+    ref, n_ref_order = _authors.drop_non_increasing(ref)
+    ref, n_flagged, n_fast = _authors.drop_fast_steps(ref, speed_threshold)
+    dev, n_dev_order = _authors.drop_non_increasing(dev)
+    r, d = associate(ref, dev, max_diff=0.05, offset=0.0, method="nearest")
+    d, _ = align(r, d, method="se3", check_handedness=False)
+    res = grid_search_lever_arm(r, d, ranges=ranges, steps=steps, max_diff=0.05, offset=0.0, method=method,
+                                progress=progress)
+    notes = [f"authors' cleaning: {n_ref_order} ground-truth and {n_dev_order} device rows with non-increasing time "
+             f"deleted, {n_fast} ground-truth poses around {n_flagged} steps >= {speed_threshold:g} m/s"]
+    return GridSearchResult(res.lever_arm_m, res.rmse_m, res.axes, res.rmse_grid_m, res.n_pairs, res.on_edge,
+                            res.method, res.notes + notes)
