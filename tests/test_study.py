@@ -167,7 +167,7 @@ def test_orb_piecewise_keeps_reference_poses_by_index_when_an_estimate_pose_is_m
     reference must be cut by the aligned index, not by timestamp (which kept both copies)."""
     from scipy.spatial.transform import Rotation
 
-    from xrlab.analysis.study import AUTHORS, score_trajectory
+    from xrlab.analysis.study import AUTHORS_FIXED, score_trajectory
     from xrlab.core.trajectory import Trajectory
 
     def motion(t):
@@ -182,6 +182,6 @@ def test_orb_piecewise_keeps_reference_poses_by_index_when_an_estimate_pose_is_m
     k = np.searchsorted(te, 12.0) - 1
     p[k:k + 60], q[k:k + 60] = p[k], q[k]  # frozen from the last pose before the gap
     a, r, info = score_trajectory(Trajectory(tr, *motion(tr), name="gt"), Trajectory(te, p, q, name="orb"),
-                                  AUTHORS, device="ORB3")
+                                  AUTHORS_FIXED, device="ORB3")
     assert info["n_segments"] >= 2 and len(a.errors) > 1000
     assert np.all(np.isfinite(a.errors)) and a.stats["max"] < 0.01  # the 3 ms association offset only

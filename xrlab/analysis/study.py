@@ -71,6 +71,7 @@ __all__ = [
     "AUTHORS_FIXED",
     "SOUND",
     "WAYS",
+    "DEFAULT_WAYS",
     "StudyResult",
     "score_trajectory",
     "read_device",
@@ -84,6 +85,7 @@ __all__ = [
     "effect_counts",
     "quoted_comparison",
     "qualitative_checks",
+    "way_differences",
     "prepare_pair",
     "score_devices",
     "LoadedRecording",
@@ -153,6 +155,8 @@ AUTHORS_FIXED = ScoringSettings("authors_fixed")
 SOUND = ScoringSettings("sound", extrinsic="full", association="interpolate", estimate_offset=True,
                         rpe_relation="trans", orb_alignment="se3", s2_overwrites_s1=False)
 WAYS = {"authors": AUTHORS, "authors_fixed": AUTHORS_FIXED, "sound": SOUND}
+#: the ways :func:`score_dataset` and :func:`load_or_score` score by default (all three)
+DEFAULT_WAYS = ("authors", "authors_fixed", "sound")
 
 
 @dataclass
@@ -543,7 +547,7 @@ def _meta(rec):
             "scenario_id": _paper.scenario_id(motion, env) if motion and env else None}
 
 
-def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
+def score_dataset(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=("authors",),
                   executor=None, progress=True, work=None):
     """Score every recording of a testbed dataset (the dataset folder is only read).
 
@@ -646,7 +650,7 @@ def _assemble(recs, results):
 
 
 # --------------------------------------------------------------------------- cached scoring
-def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
+def load_or_score(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=("authors",),
                   executor=None, progress=True, refresh=False, work=None):
     """:func:`score_dataset`, cached so that several notebooks (and ``xrlab study``) share it.
 
@@ -739,6 +743,35 @@ def scenario_table(scores, *, way="authors", statistic="mean"):
     out = out.assign(way=way, statistic=statistic).reset_index(drop=True)
     out.attrs = {"not_scored": _omissions_of(scores, way)}
     return out
+
+
+def way_differences(scores, *, ways=("authors", "authors_fixed"), statistic="mean"):
+    """Every recording x device x metric value of two ways side by side (the scenario recordings).
+
+    Parameters
+    ----------
+    scores : pandas.DataFrame
+        A scores frame holding both ways.
+    ways : (str, str)
+        ``(a, b)``; ``change_pct`` is a relative to b.
+    statistic : str
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``recording group scenario device metric statistic value_cm_<a> value_cm_<b> change_pct``
+        (``100 (a / b - 1)``) and ``ways`` (``"a vs b"``), in recording, device, metric order.
+    """
+    if isinstance(ways, str) or len(ways) != 2:
+        raise ArgumentError("ways", f"must be two way names, e.g. ('authors', 'authors_fixed'); got {ways!r}")
+    a, b = ways
+    keys = ["recording", "group", "scenario", "device", "metric"]
+    sides = [_select(scores, w, statistic)[keys + ["value_cm"]].rename(columns={"value_cm": f"value_cm_{w}"})
+             for w in (a, b)]
+    out = sides[0].merge(sides[1], on=keys, how="outer").sort_values(["recording", "device", "metric"])
+    out = out.reset_index(drop=True)
+    out["change_pct"] = 100.0 * (out[f"value_cm_{a}"] / out[f"value_cm_{b}"] - 1.0)
+    return out.assign(statistic=statistic, ways=f"{a} vs {b}")
 
 
 def _omissions_of(scores, way):
@@ -838,9 +871,11 @@ def effect_counts(scores, factor, *, way="authors", statistic="mean", value="val
     -------
     pandas.DataFrame
         One row per metric (in the table's order): ``factor, comparison, metric, n_higher,
-        n_cells``; cells where either side is missing are not counted in ``n_cells``.
+        n_cells, way``; cells where either side is missing are not counted in ``n_cells``;
+        ``way`` is None when ``scores`` was already a per-scenario table.
     """
     df = _per_scenario(scores, way, statistic)
+    label = None if df is scores else way
     missing = [c for c in ("device", "motion", "environment", "pace_bpm", "metric", value) if c not in df.columns]
     if missing:
         raise XrlabError(f"effect_counts: missing column(s) {', '.join(missing)}; have {', '.join(map(str, df.columns))}")
@@ -864,12 +899,13 @@ def effect_counts(scores, factor, *, way="authors", statistic="mean", value="val
             raise XrlabError(f"effect_counts: {col} values {hi!r} and {lo!r} both needed, have {list(wide.columns)}")
         ok = wide[hi].notna() & wide[lo].notna()
         rows.append({"factor": factor, "comparison": comparison, "metric": metric,
-                     "n_higher": int((wide[hi] > wide[lo])[ok].sum()), "n_cells": int(ok.sum())})
+                     "n_higher": int((wide[hi] > wide[lo])[ok].sum()), "n_cells": int(ok.sum()), "way": label})
     return pd.DataFrame(rows)
 
 
 def qualitative_checks(scores, *, way="authors", statistic="mean"):
-    """The paper's qualitative findings, checked on a run: ``check, value, target, ok``.
+    """The paper's qualitative findings, checked on a run: ``check, value, target, ok, way`` (``way``
+    None when ``scores`` was already a per-scenario table).
 
     ``scores``: a scores frame or a per-scenario table (as :func:`effect_counts`; on the paper's
     own :func:`xrlab.analysis.paper.per_scenario_table` every check passes).
@@ -910,7 +946,7 @@ def qualitative_checks(scores, *, way="authors", statistic="mean"):
         pap_rank = [d for d in pov[pov.metric == metric].sort_values("value_cm").device if d in run_rank]
         rows.append(dict(check=f"ranking {metric}", value=" < ".join(run_rank), target=" < ".join(pap_rank),
                          ok=run_rank == pap_rank))
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows).assign(way=None if st is scores else way)
 
 
 def quoted_comparison(scores, *, way="authors"):

@@ -1,4 +1,5 @@
-"""``xrlab study DIR [--json]``: score a whole testbed dataset and print the overall table both ways.
+"""``xrlab study DIR [--json]``: score a whole testbed dataset and print the overall table each way
+(``authors``, ``authors_fixed``, ``sound``; the JSON's keys are the way names).
 
 The dataset folder is only read: the scores are cached (data only) and a derived calibration is
 kept in the cache folder (``--work DIR``, else ``$XRLAB_CACHE``, ``$XDG_CACHE_HOME/xrlab`` or
@@ -22,15 +23,16 @@ from xrlab.cli._args import comma_choices, existing_dir
 from xrlab.cli._executor import add_executor_options, open_executor
 
 #: the scoring ways `--ways` takes (the keys of xrlab.analysis.study.WAYS, kept here so that --help imports no pandas)
-WAY_CHOICES = ("authors", "sound")
+WAY_CHOICES = ("authors", "authors_fixed", "sound")
 
 
 def add_study_parser(sub):
-    p = sub.add_parser("study", help="score a whole testbed dataset; the paper's overall table, both ways")
+    p = sub.add_parser("study", help="score a whole testbed dataset; the paper's overall table, each way")
     p.add_argument("root", metavar="DIR", type=existing_dir, help="dataset root (S1_Rotation_Featurerich_50/data0/... folders)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     p.add_argument("--ways", default=list(WAY_CHOICES), type=comma_choices(WAY_CHOICES),
-                   help="comma-separated: authors, sound (default both)")
+                   help="comma-separated: authors (their code, bugs included), authors_fixed (their settings, "
+                        "bugs fixed), sound (default all three)")
     add_executor_options(p, jobs_help="calibrate and score in N local processes, or 'serial' in this one "
                                       "(default: one process per CPU)",
                          scheduler_help="calibrate and score on a dask.distributed cluster, e.g. tcp://HOST:8786")
@@ -71,10 +73,13 @@ def run_study(args):
     finally:
         _report_warnings(caught, CacheWarning)
     doc, tables = {}, {}
-    if "authors" in ways:
-        t = study.overall_table(res.scores, way="authors")
-        tables["authors (the paper's exact settings; mean of per-scenario means; AVP/ORB3 from S2)"] = t
-        doc["authors"] = _by_device(t, {("RPE", "mean"): "rpe_mean_m", ("APE", "mean"): "ape_mean_m"})
+    for way, title in (("authors", "authors (their code, bugs included; mean of per-scenario means; AVP/ORB3 from S2)"),
+                       ("authors_fixed", "authors_fixed (their settings, bugs fixed: least-squares lever arms, "
+                                         "xrlab's piecewise alignment for ORB3)")):
+        if way in ways:
+            t = study.overall_table(res.scores, way=way)
+            tables[title] = t
+            doc[way] = _by_device(t, {("RPE", "mean"): "rpe_mean_m", ("APE", "mean"): "ape_mean_m"})
     if "sound" in ways:
         mean = study.overall_table(res.scores, way="sound", statistic="mean", ci=True)
         rmse = study.overall_table(res.scores, way="sound", statistic="rmse")
