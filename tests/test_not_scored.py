@@ -34,12 +34,12 @@ def _reasons(entries, device):
 
 def _check_entries(entries, xreal):
     mq3, xr2u = _reasons(entries, "MQ3"), _reasons(entries, "XR2U")
-    assert set(mq3) == set(xr2u) == {"authors", "sound"}
+    assert set(mq3) == set(xr2u) == {"authors", "authors_fixed", "sound"}
     assert all("no device log for MQ3" in r and "gt/MetaQuest3_" in r for r in mq3.values())
     assert all(xreal.name in r for r in xr2u.values())
     misnamed = [e for e in entries if e["recording"] == "S1_Rotaton_Featurerich_75"]
     assert len(misnamed) == 1 and misnamed[0]["device"] is None and "Rotaton" in misnamed[0]["reason"]
-    assert len(entries) == 5
+    assert len(entries) == 7
 
 
 def test_study_cli_names_every_omission(damaged, capsys):
@@ -47,11 +47,11 @@ def test_study_cli_names_every_omission(damaged, capsys):
     assert main(["study", str(root), "--json", "--jobs", "serial"]) == 0  # the other devices were scored
     out = capsys.readouterr()
     doc = json.loads(out.out)
-    assert set(doc["authors"]) == set(doc["sound"]) == {"AVP", "ORB3"}
+    assert set(doc["authors"]) == set(doc["authors_fixed"]) == set(doc["sound"]) == {"AVP", "ORB3"}
     _check_entries(doc["not_scored"], xreal)
     lines = [line for line in out.err.splitlines() if line.startswith("not scored:")]
-    assert any(f"{REC} MQ3 (authors, sound): no device log for MQ3" in line for line in lines)
-    assert any(f"{REC} XR2U (authors, sound)" in line and xreal.name in line for line in lines)
+    assert any(f"{REC} MQ3 (authors, authors_fixed, sound): no device log for MQ3" in line for line in lines)
+    assert any(f"{REC} XR2U (authors, authors_fixed, sound)" in line and xreal.name in line for line in lines)
     assert any("S1_Rotaton_Featurerich_75" in line for line in lines)
     assert "Traceback" not in out.err
 
@@ -63,7 +63,7 @@ def test_frames_and_tables_carry_the_omissions(damaged):
         _check_entries(df.attrs["not_scored"], xreal)
     log = res.log.set_index(["device", "way"])
     assert not log.loc[("MQ3", "authors"), "scored"] and log.loc[("AVP", "authors"), "scored"]
-    for way in ("authors", "sound"):
+    for way in ("authors", "authors_fixed", "sound"):
         table = study.overall_table(res.scores, way=way)
         assert set(table["device"]) == {"AVP", "ORB3"}
         named = table.attrs["not_scored"]

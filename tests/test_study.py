@@ -37,7 +37,7 @@ def test_calibration_file_is_xrlab_own_and_close_to_the_truth(tiny_dataset, scor
 
 def test_scores_are_tidy_and_labelled(scored):
     s = scored.scores
-    assert set(s["way"]) == {"authors", "sound"}
+    assert set(s["way"]) == set(study.DEFAULT_WAYS) == {"authors", "authors_fixed", "sound"}
     assert set(s["device"]) == DEVICES
     assert set(s["metric"]) == {"APE", "RPE"}
     assert {"mean", "rmse", "median", "std", "max", "n"} <= set(s["statistic"])
@@ -117,10 +117,10 @@ def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
 def test_study_cli_json(tiny_dataset, scored, capsys):
     assert main(["study", str(tiny_dataset), "--json", "--jobs", "serial"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"authors", "sound", "not_scored"} and doc["not_scored"] == []
-    assert set(doc["authors"]) == DEVICES and set(doc["sound"]) == DEVICES
-    # the JSON carries the tables' values, in metres
-    for way, stat in (("authors", "mean"), ("sound", "mean"), ("sound", "rmse")):
+    assert set(doc) == {"authors", "authors_fixed", "sound", "not_scored"} and doc["not_scored"] == []
+    assert set(doc["authors"]) == set(doc["authors_fixed"]) == set(doc["sound"]) == DEVICES
+    # the JSON carries the tables' values, in metres, under the way names
+    for way, stat in (("authors", "mean"), ("authors_fixed", "mean"), ("sound", "mean"), ("sound", "rmse")):
         t = study.overall_table(scored.scores, way=way, statistic=stat).set_index(["device", "metric"])
         for dev, e in doc[way].items():
             for metric in ("RPE", "APE"):
