@@ -112,6 +112,10 @@ class ScoringSettings:
         The authors' ground-truth cleaning of the headsets (not ORB3): their
         ``check_monotionic_increaseing`` on both logs and ``check_gt_abnormal_traj`` at this
         speed (m/s) on the marker poses (:mod:`xrlab.core.authors`); None: none.
+    reassociate : bool
+        Headsets (single SE(3) fit): associate the aligned pair again before the metrics, as their
+        ``utils.calculate_APE`` / ``calculate_RE`` do with their inputs. Their headset evaluation
+        is not published; this is the chain of their published helpers (reference-testbed.md 3.7).
     association : {"nearest", "interpolate"}
     max_diff_s : float
         Association tolerance, seconds.
@@ -139,6 +143,7 @@ class ScoringSettings:
     name: str
     extrinsic: str = "translation_only"
     gt_cleaning_mps: float | None = None
+    reassociate: bool = False
     association: str = "nearest"
     max_diff_s: float = 0.05
     estimate_offset: bool = False
@@ -150,7 +155,7 @@ class ScoringSettings:
 
 
 AUTHORS = ScoringSettings("authors", extrinsic="grid", gt_cleaning_mps=_authors.EVALUATION_SPEED_MPS,
-                          orb_alignment="authors_regions")
+                          reassociate=True, orb_alignment="authors_regions")
 AUTHORS_FIXED = ScoringSettings("authors_fixed")
 SOUND = ScoringSettings("sound", extrinsic="full", association="interpolate", estimate_offset=True,
                         rpe_relation="trans", orb_alignment="se3", s2_overwrites_s1=False)
@@ -240,6 +245,12 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
         info["n_failed_segments"] = int((segments["status"] == "failed").sum())
     else:
         e, _ = align(r, e, method="se3", check_handedness=False)
+        if settings.reassociate:
+            # their utils.calculate_APE / calculate_RE associate their inputs again (0.05 s), driven by
+            # the estimate: where the ground truth drove the first association (a device log with more
+            # poses), a pose matched twice is re-paired with its nearer reference pose
+            r, e = associate(r, e, max_diff=settings.max_diff_s, method="nearest")
+            info["n_matched"] = len(r)
     a = ape(r, e, relation="point_distance")
     p = rpe(r, e, delta=settings.rpe_delta_m, delta_unit="m", all_pairs=True, relation=settings.rpe_relation)
     return a, p, info

@@ -115,9 +115,13 @@ def drop_fast_steps(traj, speed_threshold=EVALUATION_SPEED_MPS):
 
     Their rule: with ``k`` the flagged steps (``i -> i+1``), delete the sorted union of ``k - 1``,
     ``k`` and ``k + 1`` without its smallest and its largest element (``np.unique(...)[1:-1]``),
-    and test again. One glitch step ``i`` deletes pose ``i`` only (not the pose it jumped to);
-    two far apart delete ``i, i+1, j-1, j``; a glitch that lasts ``m`` poses (a marker dropout)
-    is eaten one pose from each end per pass, good poses before it included.
+    and test again. One fast step ``i`` deletes pose ``i`` only (not the pose it jumped to), so a
+    permanent jump of ``d`` metres (a re-registered body) eats the poses before it, pass after
+    pass, until the step across the gap is slower than the threshold (``d / threshold`` seconds
+    of them); a one-pose glitch (fast steps ``k-1`` and ``k``) deletes poses ``k-1`` and ``k``,
+    the good one before it included; far-apart steps ``i < j`` delete ``i, i+1, ..., j-1, j``
+    (the union loses only its two ends); a glitch that lasts ``m`` poses (a marker dropout) is
+    eaten from both ends, pass after pass.
 
     Parameters
     ----------
