@@ -331,13 +331,15 @@ def test_rule_nearly_collinear_region_is_fitted_with_evos_rank_test():
     n = 90
     t = np.arange(n) / 30.0
     ref = np.column_stack([np.sin(t), np.cos(0.7 * t), 0.2 * np.sin(1.3 * t)])
-    ref[30:50] = ref[30] + 0.04 * np.arange(20)[:, None] * np.array([0.6, 0.8, 0.0])  # a straight stretch
+    ref[25:55] = ref[25] + 0.04 * np.arange(30)[:, None] * np.array([0.6, 0.8, 0.0])  # a straight stretch
     ref[40] += 2e-7 * np.array([0.8, -0.6, 0.0])
-    ref[50:] += ref[49] - ref[50] + [0.04, 0.0, 0.0]  # continuous again after it
+    ref[55:] += ref[54] - ref[55] + [0.04, 0.0, 0.0]  # continuous again after it
     est = 0.9 * ref @ np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]).T
-    est[30:50] += [0.0, 0.0, 2.0]  # jumps at steps 29 and 49 cut the straight stretch out
+    est[30:50] += [0.0, 0.0, 2.0]  # jumps at steps 29 and 49: the region [29, 49) lies on the line
     r, e, regions = authors.align_regions_sim3(_traj(t, ref), _traj(t, est))
     straight = regions[regions["start_idx"] == 29].iloc[0]
     assert straight["stop_idx"] == 49 and straight["status"] == "aligned"
+    x = est[29:49].copy()
+    x[0], x[-1] = x[1], x[-2]  # the region as fitted, after the boundary copies
     with pytest.raises(AlignmentError, match="collinear"):
-        umeyama(est[30:48], ref[30:48], with_scale=True)
+        umeyama(x, ref[29:49], with_scale=True)
