@@ -17,7 +17,10 @@ from xrlab.core.align import align_piecewise, check_mirror
 from xrlab.core.calib import CalibrationOptions, calibrate
 from xrlab.errors import ArgumentError, XrlabError
 from xrlab.core.metrics import rpe_pairs
-from xrlab.analysis.study import score_dataset
+from xrlab.analysis.study import score_dataset, way_differences
+from xrlab.core import authors
+from xrlab.core.calib.grid import grid_search_authors, ranges_around
+from xrlab.core.rotations import umeyama
 from xrlab.core.associate import associate_with_report
 from xrlab.core.offset import OffsetSearch, estimate_time_offset
 
@@ -103,6 +106,19 @@ ROWS = [
     ("score_dataset missing", lambda T: score_dataset("/nonexistent"), "/nonexistent"),
     ("score_dataset ways", lambda T: score_dataset("/nonexistent", ways=["bogus"]), "ways"),
     ("score_dataset ways str", lambda T: score_dataset("/nonexistent", ways="authors"), "ways"),
+    ("way_differences ways str", lambda T: way_differences(None, ways="authors"), "ways"),
+    # the authors' rules (xrlab.core.authors), their grid
+    ("drop_non_increasing str", lambda T: authors.drop_non_increasing("a"), "traj"),
+    ("drop_fast_steps speed nan", lambda T: authors.drop_fast_steps(T, np.nan), "speed_threshold"),
+    ("drop_fast_steps speed 0", lambda T: authors.drop_fast_steps(T, 0), "speed_threshold"),
+    ("find_align_regions str", lambda T: authors.find_align_regions("a"), "est"),
+    ("find_align_regions jump_speed str", lambda T: authors.find_align_regions(T, jump_speed="3"), "jump_speed"),
+    ("find_align_regions rescale 0", lambda T: authors.find_align_regions(T, rescale_threshold=0), "rescale_threshold"),
+    ("align_regions_sim3 ref str", lambda T: authors.align_regions_sim3("a", T), "ref"),
+    ("align_regions_sim3 max_diff nan", lambda T: authors.align_regions_sim3(T, T, max_diff=np.nan), "max_diff"),
+    ("umeyama rank_test", lambda T: umeyama(T.positions, T.positions, rank_test="loose"), "rank_test"),
+    ("ranges_around nan", lambda T: ranges_around([np.nan, 0, 0]), "ranges_around"),
+    ("grid_search_authors str", lambda T: grid_search_authors("a", T), "traj"),
 ]
 
 

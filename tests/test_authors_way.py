@@ -343,3 +343,35 @@ def test_rule_nearly_collinear_region_is_fitted_with_evos_rank_test():
     x[0], x[-1] = x[1], x[-2]  # the region as fitted, after the boundary copies
     with pytest.raises(AlignmentError, match="collinear"):
         umeyama(x, ref[29:49], with_scale=True)
+
+
+def test_calibration_file_grid_lever_arm(tmp_path):
+    """``lever_arm_grid_m`` round-trips, a bad one is refused naming the file and device, and the
+    published offsets written before the key existed count as the grid's (they are its results)."""
+    import json
+
+    from xrlab.errors import FormatError
+
+    ext = extrinsics.authors_extrinsics()
+    path = extrinsics.write_calibration(tmp_path, ext, "test")
+    back, _ = extrinsics.read_calibration(path)
+    for dev, e in ext.items():
+        np.testing.assert_array_equal(back[dev].lever_arm_grid_m, e.lever_arm_grid_m)
+    doc = json.loads(path.read_text())
+    for entry in doc["devices"].values():
+        del entry["lever_arm_grid_m"]  # as write_authors_calibration wrote it before
+    path.write_text(json.dumps(doc))
+    old, _ = extrinsics.read_calibration(path)
+    np.testing.assert_array_equal(old["MQ3"].lever_arm_grid_m, ext["MQ3"].lever_arm_translation_only_m)
+    doc["devices"]["MQ3"]["lever_arm_grid_m"] = [0.1, "x", 0.2]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(FormatError, match=r"calibration.json.*'MQ3'.*lever_arm_grid_m"):
+        extrinsics.read_calibration(path)
+    # an entry without a grid lever arm (a hand-written file): the least-squares one, said in the log
+    doc["devices"]["MQ3"].pop("lever_arm_grid_m")
+    doc["devices"]["MQ3"]["method"] = "hand-written"
+    path.write_text(json.dumps(doc))
+    hand, _ = extrinsics.read_calibration(path)
+    marker = _traj(np.arange(10) * 0.01, np.zeros((10, 3)))
+    ref, _ = study.prepare_pair((marker, marker), "MQ3", hand, study.AUTHORS)
+    assert "no grid lever arm" in ref.meta["scoring_notes"][0]

@@ -53,8 +53,10 @@ def test_readme_settings_are_the_authors_way():
     m = re.search(r"evo `point_distance` RPE over ([\d.]+) m with all pairs, association within ([\d.]+) s, one "
                   r"SE\(3\) fit per trajectory, piecewise Sim\(3\) for ORB3", text)
     assert m, "README's description of the authors' settings changed: update this test"
-    a = study.AUTHORS
-    assert (a.rpe_relation, a.association, a.orb_alignment) == ("point_distance", "nearest", "piecewise_sim3")
+    a = study.AUTHORS  # their piecewise Sim(3) with its rules, lever arms from their grid
+    assert (a.rpe_relation, a.association, a.orb_alignment, a.extrinsic) == (
+        "point_distance", "nearest", "authors_regions", "grid")
+    assert "lever arms from their grid" in text
     assert_printed(a.rpe_delta_m, m.group(1), "RPE delta (m)")
     assert_printed(a.max_diff_s, m.group(2), "association tolerance (s)")
     s = study.SOUND  # "full 6-DoF extrinsic, interpolated truth, relative-pose RPE, SE(3) for all"

@@ -26,11 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from xrlab.core import checks
 from xrlab.core.align import AlignmentResult
 from xrlab.core.associate import associate
 from xrlab.core.rotations import umeyama
 from xrlab.core.trajectory import FILE_ORDER_KEY, REPEATED_TIMESTAMPS_KEY, Trajectory
-from xrlab.errors import AlignmentError, XrlabError
+from xrlab.errors import AlignmentError, ArgumentError, XrlabError
 
 __all__ = [
     "CALIBRATION_SPEED_MPS",
@@ -95,7 +96,7 @@ def drop_non_increasing(traj):
     n_deleted : int
         Rows deleted (their ``total_non_monotonic_rows``).
     """
-    t = traj.timestamps
+    t = checks.trajectory(traj, "traj").timestamps
     keep = np.arange(len(t))
     bad = np.flatnonzero(~(t[:-1] < t[1:]))
     n_deleted = 0
@@ -144,6 +145,8 @@ def drop_fast_steps(traj, speed_threshold=EVALUATION_SPEED_MPS):
         A step whose time does not increase (evo's ``speeds`` refuse it; clean with
         :func:`drop_non_increasing` first, as they do).
     """
+    checks.trajectory(traj, "traj")
+    speed_threshold = checks.number(speed_threshold, "speed_threshold (m/s)", low=0, low_open=True)
     t, p = traj.timestamps, traj.positions
     keep = np.arange(len(t))
     what = f"trajectory {traj.name!r}"
@@ -234,7 +237,12 @@ def find_align_regions(est, *, jump_speed=JUMP_SPEED_MPS, rescale_threshold=RESC
     -------
     AlignRegions
     """
+    checks.trajectory(est, "est")
+    jump_speed = checks.number(jump_speed, "jump_speed (m/s)", low=0, low_open=True)
+    rescale_threshold = checks.integer(rescale_threshold, "rescale_threshold (poses)", low=1)
     n = len(est)
+    if n == 0:
+        raise ArgumentError("est", "is empty: no regions to find")
     speeds = _evo_speeds(est.timestamps, est.positions, f"trajectory {est.name!r}") if n > 1 else np.zeros(0)
     lost, final = _lost_runs(speeds)
     shift = np.flatnonzero(speeds > jump_speed)
@@ -320,6 +328,8 @@ def align_regions_sim3(ref, est, *, max_diff=0.05, jump_speed=JUMP_SPEED_MPS):
     """
     import pandas as pd  # local import: the core runs on numpy/scipy; only this table needs pandas
 
+    checks.trajectory(ref, "ref")
+    max_diff = checks.number(max_diff, "max_diff (seconds)", low=0)
     found = find_align_regions(est, jump_speed=jump_speed)
     rows = []
     if not found.align_regions:
