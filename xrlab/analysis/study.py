@@ -9,7 +9,9 @@ Three ways of scoring (:data:`WAYS`), each labelled in every output (the ``way``
     on both logs, :func:`~xrlab.core.authors.drop_fast_steps` at 6 m/s on the marker poses) and
     right-multiplied by the lever arm of **their grid** on the dataset's ``Calib_<Device>``
     recordings (``lever_arm_grid_m``, or their published offsets); nearest-time association within
-    0.05 s; one SE(3) Umeyama fit per device trajectory; for ORB3 their piecewise Sim(3)
+    0.05 s; one SE(3) Umeyama fit per device trajectory, the aligned pair associated again before
+    the metrics (their ``utils.calculate_APE``/``calculate_RE`` do; the headsets' evaluation itself
+    is not published); for ORB3 their piecewise Sim(3)
     (:func:`xrlab.core.authors.align_regions_sim3`: regions cut at lost runs and 3 m/s jumps on the
     raw trajectory, boundary poses copied, 5-9-pose regions fitted, a failed fit replaced by the
     ground truth, the last pose dropped, merged and associated again), ORB3's ground truth not
@@ -20,7 +22,7 @@ Three ways of scoring (:data:`WAYS`), each labelled in every output (the ``way``
     per-scenario means, AVP and ORB3 from group S2 only.
 ``authors_fixed``
     The same settings with the bugs fixed: xrlab's least-squares translation-only lever arm
-    (``lever_arm_translation_only_m``), no ground-truth cleaning, and for ORB3
+    (``lever_arm_translation_only_m``), no ground-truth cleaning, the aligned pair associated once, and for ORB3
     :func:`xrlab.core.align.align_piecewise` on the associated pair (segments under 10 poses and
     failed fits left out, never replaced by the truth; no boundary copies; the last pose and a
     final lost run kept).
