@@ -375,3 +375,18 @@ def test_calibration_file_grid_lever_arm(tmp_path):
     marker = _traj(np.arange(10) * 0.01, np.zeros((10, 3)))
     ref, _ = study.prepare_pair((marker, marker), "MQ3", hand, study.AUTHORS)
     assert "no grid lever arm" in ref.meta["scoring_notes"][0]
+
+
+def test_a_grid_that_fails_leaves_the_other_calibrations_and_says_why(monkeypatch):
+    from xrlab.errors import CalibrationError
+
+    rec = next(r for r in io.discover(ensure_test_dataset()) if r.kind == "calibration" and r.device == "MQ3")
+
+    def refuse(*args, **kwargs):
+        raise CalibrationError("no grid today")
+
+    monkeypatch.setattr(extrinsics, "grid_search_authors", refuse)
+    e = extrinsics._calibrate_one(str(rec.path), "MQ3", str(rec.gt_files["MQ3"]), str(rec.device_files["MQ3"]),
+                                  rec.device_format("MQ3"))
+    assert e.lever_arm_grid_m is None and e.info["grid_error"] == "no grid today"
+    assert np.isfinite(e.lever_arm_translation_only_m).all()

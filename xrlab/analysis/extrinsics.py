@@ -264,7 +264,10 @@ def _authors_grid(ref, dev, device, guess_m):
         ranges = ranges_around(guess_m)
         how = ("the AVP's widths centred on the least-squares translation-only lever arm rounded to the cm "
                "(the authors picked these ranges by hand)")
-    res = grid_search_authors(ref, dev, ranges=ranges)
+    try:
+        res = grid_search_authors(ref, dev, ranges=ranges)
+    except XrlabError as exc:  # the other calibrations stand; the authors' way then says it used least squares
+        return None, {"grid_ranges_m": ranges.tolist(), "grid_ranges": how, "grid_error": str(exc)}
     return res.lever_arm_m, {"grid_ranges_m": ranges.tolist(), "grid_ranges": how, "grid_rmse_m": float(res.rmse_m),
                              "grid_on_edge": bool(res.on_edge), "grid_notes": list(res.notes)}
 

@@ -22,10 +22,10 @@ Three ways of scoring (:data:`WAYS`), each labelled in every output (the ``way``
     per-scenario means, AVP and ORB3 from group S2 only.
 ``authors_fixed``
     The same settings with the bugs fixed: xrlab's least-squares translation-only lever arm
-    (``lever_arm_translation_only_m``), no ground-truth cleaning, the aligned pair associated once, and for ORB3
-    :func:`xrlab.core.align.align_piecewise` on the associated pair (segments under 10 poses and
-    failed fits left out, never replaced by the truth; no boundary copies; the last pose and a
-    final lost run kept).
+    (``lever_arm_translation_only_m``), no ground-truth cleaning, the aligned pair associated once,
+    and for ORB3 :func:`xrlab.core.align.align_piecewise` on the associated pair (segments under
+    10 poses and failed fits left out, never replaced by the truth; no boundary copies; the last
+    pose and a final lost run kept).
 ``sound``
     What the paper's text describes, done carefully: the full 6-DoF extrinsic, the ground truth
     interpolated (lerp + slerp) at the device's stamps after a data-driven clock-offset
