@@ -37,7 +37,7 @@ def test_calibration_file_is_xrlab_own_and_close_to_the_truth(tiny_dataset, scor
 
 def test_scores_are_tidy_and_labelled(scored):
     s = scored.scores
-    assert set(s["way"]) == {"authors", "sound"}
+    assert set(s["way"]) == set(study.DEFAULT_WAYS) == {"authors", "authors_fixed", "sound"}
     assert set(s["device"]) == DEVICES
     assert set(s["metric"]) == {"APE", "RPE"}
     assert {"mean", "rmse", "median", "std", "max", "n"} <= set(s["statistic"])
@@ -117,10 +117,11 @@ def test_case_study_rpe_agrees_better_than_ape(tiny_dataset):
 def test_study_cli_json(tiny_dataset, scored, capsys):
     assert main(["study", str(tiny_dataset), "--json", "--jobs", "serial"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"authors", "sound", "not_scored", "cleaned"} and doc["not_scored"] == doc["cleaned"] == []
-    assert set(doc["authors"]) == DEVICES and set(doc["sound"]) == DEVICES
-    # the JSON carries the tables' values, in metres
-    for way, stat in (("authors", "mean"), ("sound", "mean"), ("sound", "rmse")):
+    assert set(doc) == {"authors", "authors_fixed", "sound", "not_scored", "cleaned"}
+    assert doc["not_scored"] == doc["cleaned"] == []
+    assert set(doc["authors"]) == set(doc["authors_fixed"]) == set(doc["sound"]) == DEVICES
+    # the JSON carries the tables' values, in metres, under the way names
+    for way, stat in (("authors", "mean"), ("authors_fixed", "mean"), ("sound", "mean"), ("sound", "rmse")):
         t = study.overall_table(scored.scores, way=way, statistic=stat).set_index(["device", "metric"])
         for dev, e in doc[way].items():
             for metric in ("RPE", "APE"):
@@ -167,7 +168,7 @@ def test_orb_piecewise_keeps_reference_poses_by_index_when_an_estimate_pose_is_m
     reference must be cut by the aligned index, not by timestamp (which kept both copies)."""
     from scipy.spatial.transform import Rotation
 
-    from xrlab.analysis.study import AUTHORS, score_trajectory
+    from xrlab.analysis.study import AUTHORS_FIXED, score_trajectory
     from xrlab.core.trajectory import Trajectory
 
     def motion(t):
@@ -182,6 +183,6 @@ def test_orb_piecewise_keeps_reference_poses_by_index_when_an_estimate_pose_is_m
     k = np.searchsorted(te, 12.0) - 1
     p[k:k + 60], q[k:k + 60] = p[k], q[k]  # frozen from the last pose before the gap
     a, r, info = score_trajectory(Trajectory(tr, *motion(tr), name="gt"), Trajectory(te, p, q, name="orb"),
-                                  AUTHORS, device="ORB3")
+                                  AUTHORS_FIXED, device="ORB3")
     assert info["n_segments"] >= 2 and len(a.errors) > 1000
     assert np.all(np.isfinite(a.errors)) and a.stats["max"] < 0.01  # the 3 ms association offset only

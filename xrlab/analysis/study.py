@@ -1,17 +1,31 @@
 """Whole-dataset scoring: every scenario folder and device of a testbed dataset into one tidy
 DataFrame, and the paper's tables from it.
 
-Two ways of scoring, each labelled in every output:
+Three ways of scoring (:data:`WAYS`), each labelled in every output (the ``way`` column):
 
 ``authors``
-    The testbed's exact settings (reference-testbed.md 3.2-3.4): ground truth = the device's
-    Vicon rigid body right-multiplied by the translation-only lever arm; nearest-time
-    association within 0.05 s; one SE(3) Umeyama fit per device trajectory, piecewise Sim(3)
-    across tracking loss for ORB3 (whose ``xr/ORB_traj.csv`` stamps the authors' processing has
-    already end-aligned to the ground truth);
-    APE = point distance per pose; RPE = evo's ``point_distance`` over 0.1 m of path with all
-    pairs; the statistic is the **mean** (the authors' "RMSE" columns are means); the overall
-    table is the unweighted mean of the 16 per-scenario means, AVP and ORB3 from group S2 only.
+    The authors' own code, bugs included (reference-testbed.md 3.1-3.4, 3.6, 3.7): ground truth
+    = the device's Vicon rigid body cleaned by their rules (:func:`xrlab.core.authors.drop_non_increasing`
+    on both logs, :func:`~xrlab.core.authors.drop_fast_steps` at 6 m/s on the marker poses) and
+    right-multiplied by the lever arm of **their grid** on the dataset's ``Calib_<Device>``
+    recordings (``lever_arm_grid_m``, or their published offsets); nearest-time association within
+    0.05 s; one SE(3) Umeyama fit per device trajectory, the aligned pair associated again before
+    the metrics (their ``utils.calculate_APE``/``calculate_RE`` do; the headsets' evaluation itself
+    is not published); for ORB3 their piecewise Sim(3)
+    (:func:`xrlab.core.authors.align_regions_sim3`: regions cut at lost runs and 3 m/s jumps on the
+    raw trajectory, boundary poses copied, 5-9-pose regions fitted, a failed fit replaced by the
+    ground truth, the last pose dropped, merged and associated again), ORB3's ground truth not
+    cleaned (their ``load_trajectory`` reads it as it is); ORB3's ``xr/ORB_traj.csv`` stamps are
+    already end-aligned by their processing. APE = point distance per pose; RPE = evo's
+    ``point_distance`` over 0.1 m of path with all pairs; the statistic is the **mean** (the
+    authors' "RMSE" columns are means); the overall table is the unweighted mean of the 16
+    per-scenario means, AVP and ORB3 from group S2 only.
+``authors_fixed``
+    The same settings with the bugs fixed: xrlab's least-squares translation-only lever arm
+    (``lever_arm_translation_only_m``), no ground-truth cleaning, the aligned pair associated once,
+    and for ORB3 :func:`xrlab.core.align.align_piecewise` on the associated pair (segments under
+    10 poses and failed fits left out, never replaced by the truth; no boundary copies; the last
+    pose and a final lost run kept).
 ``sound``
     What the paper's text describes, done carefully: the full 6-DoF extrinsic, the ground truth
     interpolated (lerp + slerp) at the device's stamps after a data-driven clock-offset
@@ -45,7 +59,9 @@ from xrlab.core import checks
 from xrlab import io as _io
 from xrlab.analysis import paper as _paper
 from xrlab.analysis.jobs import map_jobs
+from xrlab.core import authors as _authors
 from xrlab.core.align import align, align_piecewise
+from xrlab.core.rotations import pose_matrix
 from xrlab.errors import ArgumentError, XrlabError
 from xrlab.analysis.extrinsics import calibration_doc, calibration_path, ensure_calibration
 from xrlab.analysis.stats import bootstrap_ci
@@ -57,8 +73,10 @@ from xrlab.core.offset import OffsetSearch, estimate_time_offset
 __all__ = [
     "ScoringSettings",
     "AUTHORS",
+    "AUTHORS_FIXED",
     "SOUND",
     "WAYS",
+    "DEFAULT_WAYS",
     "StudyResult",
     "score_trajectory",
     "read_device",
@@ -72,6 +90,7 @@ __all__ = [
     "effect_counts",
     "quoted_comparison",
     "qualitative_checks",
+    "way_differences",
     "prepare_pair",
     "score_devices",
     "LoadedRecording",
@@ -83,14 +102,25 @@ STATISTICS = ("mean", "rmse", "median", "std", "max", "n")
 
 @dataclass(frozen=True)
 class ScoringSettings:
-    """How to score one device trajectory (see the module docstring for the two presets).
+    """How to score one device trajectory (see the module docstring for the three presets).
 
     Attributes
     ----------
     name : str
-        Label written in every output row (``"authors"``, ``"sound"``).
-    extrinsic : {"translation_only", "full"}
-        Which calibration of the dataset's ``calibration.json`` moves the marker pose to the device.
+        Label written in every output row (``"authors"``, ``"authors_fixed"``, ``"sound"``).
+    extrinsic : {"translation_only", "grid", "full"}
+        Which calibration of the dataset's ``calibration.json`` moves the marker pose to the
+        device: ``lever_arm_translation_only_m`` (xrlab's least squares, rotation identity),
+        ``lever_arm_grid_m`` (the authors' grid, rotation identity; where an entry has none, the
+        translation-only one with a note in the log) or the full 6-DoF ``extrinsic``.
+    gt_cleaning_mps : float or None
+        The authors' ground-truth cleaning of the headsets (not ORB3): their
+        ``check_monotionic_increaseing`` on both logs and ``check_gt_abnormal_traj`` at this
+        speed (m/s) on the marker poses (:mod:`xrlab.core.authors`); None: none.
+    reassociate : bool
+        Headsets (single SE(3) fit): associate the aligned pair again before the metrics, as their
+        ``utils.calculate_APE`` / ``calculate_RE`` do with their inputs. Their headset evaluation
+        is not published; this is the chain of their published helpers (reference-testbed.md 3.7).
     association : {"nearest", "interpolate"}
     max_diff_s : float
         Association tolerance, seconds.
@@ -101,7 +131,10 @@ class ScoringSettings:
         ``"point_distance"`` (authors) or ``"trans"`` (the relative-pose translation error).
     rpe_delta_m : float
         Sub-trajectory length, metres of path (0.1 m in the paper).
-    orb_alignment : {"piecewise_sim3", "se3"}
+    orb_alignment : {"authors_regions", "piecewise_sim3", "se3"}
+        ORB3: the authors' piecewise Sim(3) with its rules and bugs
+        (:func:`xrlab.core.authors.align_regions_sim3`), xrlab's bug-fixed one
+        (:func:`xrlab.core.align.align_piecewise`), or one SE(3) fit.
     orb_end_align : bool
         Shift ORB3's stamps by ``gt_last - orb_last`` (the authors' clock hack). Off in both
         presets: the ``xr/ORB_traj.csv`` of the dataset layout is the output of their
@@ -112,10 +145,15 @@ class ScoringSettings:
         ground truth before anything else (:func:`xrlab.core.hygiene.find_dropouts`, default
         limits); counted in the log (``ref_dropped_*``) and in ``attrs["cleaned"]``. On in
         ``SOUND`` only.
+    s2_overwrites_s1 : bool
+        The per-scenario table's group rule: S2's value replaces S1's where a device is in both
+        (the authors' dict overwrite; AVP and ORB3 from S2), else the mean over the groups.
     """
 
     name: str
     extrinsic: str = "translation_only"
+    gt_cleaning_mps: float | None = None
+    reassociate: bool = False
     association: str = "nearest"
     max_diff_s: float = 0.05
     estimate_offset: bool = False
@@ -124,12 +162,18 @@ class ScoringSettings:
     orb_alignment: str = "piecewise_sim3"
     orb_end_align: bool = False
     clean_reference: bool = False
+    s2_overwrites_s1: bool = True
 
 
-AUTHORS = ScoringSettings("authors")
+AUTHORS = ScoringSettings("authors", extrinsic="grid", gt_cleaning_mps=_authors.EVALUATION_SPEED_MPS,
+                          reassociate=True, orb_alignment="authors_regions")
+AUTHORS_FIXED = ScoringSettings("authors_fixed")
 SOUND = ScoringSettings("sound", extrinsic="full", association="interpolate", estimate_offset=True,
-                        rpe_relation="trans", orb_alignment="se3", clean_reference=True)
-WAYS = {"authors": AUTHORS, "sound": SOUND}
+                        rpe_relation="trans", orb_alignment="se3", clean_reference=True,
+                        s2_overwrites_s1=False)
+WAYS = {"authors": AUTHORS, "authors_fixed": AUTHORS_FIXED, "sound": SOUND}
+#: the ways :func:`score_dataset` and :func:`load_or_score` score by default (all three)
+DEFAULT_WAYS = ("authors", "authors_fixed", "sound")
 
 
 @dataclass
@@ -185,8 +229,22 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
     -------
     ape_result, rpe_result : MetricResult
     info : dict
-        ``n_ref n_est n_matched`` and, for piecewise alignment, ``segments`` (DataFrame).
+        ``n_ref n_est n_matched`` and, for piecewise alignment, ``segments`` (DataFrame),
+        ``n_segments``, ``n_failed_segments`` (the authors' regions: those replaced by their
+        ground truth) and a ``note`` when any was.
     """
+    if device == "ORB3" and settings.orb_alignment == "authors_regions":
+        # their pipeline associates per region, on the raw trajectories (no clock offset)
+        r, e, regions = _authors.align_regions_sim3(ref, est, max_diff=settings.max_diff_s)
+        replaced = int((regions["status"] == "replaced_by_truth").sum())
+        info = {"n_ref": len(ref), "n_est": len(est), "n_matched": len(r), "segments": regions,
+                "n_segments": int(len(regions)), "n_failed_segments": replaced}
+        if replaced:
+            info["note"] = (f"authors' rules: {replaced} of {len(regions)} regions replaced by their ground truth "
+                            "(a failed Sim(3) fit scores zero error)")
+        return (ape(r, e, relation="point_distance"),
+                rpe(r, e, delta=settings.rpe_delta_m, delta_unit="m", all_pairs=True, relation=settings.rpe_relation),
+                info)
     method = "interpolate" if settings.association == "interpolate" else "nearest"
     kw = {"max_gap": 0.1} if method == "interpolate" else {}
     r, e = associate(ref, est, max_diff=settings.max_diff_s, offset=offset_s, method=method, **kw)
@@ -203,6 +261,12 @@ def score_trajectory(ref, est, settings, *, device=None, offset_s=0.0):
         info["n_failed_segments"] = int((segments["status"] == "failed").sum())
     else:
         e, _ = align(r, e, method="se3", check_handedness=False)
+        if settings.reassociate:
+            # their utils.calculate_APE / calculate_RE associate their inputs again (0.05 s), driven by
+            # the estimate: where the ground truth drove the first association (a device log with more
+            # poses), a pose matched twice is re-paired with its nearer reference pose
+            r, e = associate(r, e, max_diff=settings.max_diff_s, method="nearest")
+            info["n_matched"] = len(r)
     a = ape(r, e, relation="point_distance")
     p = rpe(r, e, delta=settings.rpe_delta_m, delta_unit="m", all_pairs=True, relation=settings.rpe_relation)
     return a, p, info
@@ -246,15 +310,18 @@ def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
     extrinsics : dict[str, xrlab.analysis.extrinsics.DeviceExtrinsics]
         The dataset's calibration (marker -> device, metres; ``time_offset_s`` in seconds).
     settings : ScoringSettings
-        Selects the full or the translation-only extrinsic (and ORB3's end alignment).
+        Selects the extrinsic (full, translation-only or the grid's), the authors' ground-truth
+        cleaning and ORB3's end alignment.
     where : str or path
         Named in the error when ``dev`` has no calibration.
 
     Returns
     -------
     ref, est : Trajectory
-        ``ref`` = marker poses right-multiplied by the extrinsic; ``est`` shifted by the
-        calibration's ``time_offset_s`` (``t_reference = t_device + offset``) when it is not 0.
+        ``ref`` = marker poses (cleaned by the authors' rules when ``settings.gt_cleaning_mps``
+        is set) right-multiplied by the extrinsic; ``est`` shifted by the calibration's
+        ``time_offset_s`` (``t_reference = t_device + offset``) when it is not 0.
+        ``ref.meta["scoring_notes"]`` lists what the cleaning removed and any stand-in used.
     """
     gt, est = raw
     if dev == "ORB3":
@@ -270,11 +337,40 @@ def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
                          f"{', '.join(sorted(extrinsics)) or 'no devices'}; add a Calib_<Device> recording or the "
                          "device's published offset)")
     cal = extrinsics[dev]
-    X = cal.extrinsic if settings.extrinsic == "full" else cal.translation_only
+    notes = []
+    if settings.gt_cleaning_mps is not None:
+        gt, est, notes = _authors_cleaning(gt, est, settings.gt_cleaning_mps)
+    if settings.extrinsic == "full":
+        X = cal.extrinsic
+    elif settings.extrinsic == "grid" and cal.lever_arm_grid_m is not None:
+        X = pose_matrix(t=cal.lever_arm_grid_m)
+    else:
+        if settings.extrinsic == "grid":
+            notes.append(f"no grid lever arm (lever_arm_grid_m) for {dev} in the calibration: its least-squares "
+                         "translation-only lever arm used instead")
+        X = cal.translation_only
     ref = gt.transform(X, right=True)
+    if notes:
+        ref = ref.replace(meta={**ref.meta, "scoring_notes": notes})
     if cal.time_offset_s:
         est = est.shifted(cal.time_offset_s)
     return ref, est
+
+
+def _authors_cleaning(gt, est, speed_mps):
+    """The authors' cleaning as their calibration notebook's ``prepare_traj_pair`` orders it:
+    ground truth non-increasing stamps, then fast steps; device non-increasing stamps."""
+    gt, n_gt_order = _authors.drop_non_increasing(gt)
+    gt, n_flagged, n_fast = _authors.drop_fast_steps(gt, speed_mps)
+    est, n_est_order = _authors.drop_non_increasing(est)
+    notes = []
+    if n_gt_order or n_est_order:
+        notes.append(f"authors' cleaning: {n_gt_order} ground-truth and {n_est_order} device rows with "
+                     "non-increasing time deleted")
+    if n_fast:
+        notes.append(f"authors' cleaning: {n_fast} ground-truth poses deleted around {n_flagged} steps "
+                     f">= {speed_mps:g} m/s")
+    return gt, est, notes
 
 
 def _estimate_offset(ref, est):
@@ -351,7 +447,9 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
                 entry["problem"] = str(exc)
                 log.append(entry)
                 continue
-            entry.update({k: v for k, v in info.items() if k != "segments"}, offset_s=offset, scored=True)
+            notes = [entry["problem"], *ref.meta.get("scoring_notes", ()), info.get("note", "")]
+            entry["problem"] = "; ".join(n for n in notes if n)
+            entry.update({k: v for k, v in info.items() if k not in ("segments", "note")}, offset_s=offset, scored=True)
             log.append(entry)
             rows += [(dev, st.name) + r for r in _stats_rows(a, "APE") + _stats_rows(p, "RPE")]
             if st.name in keep_errors:
@@ -511,7 +609,7 @@ def _meta(rec):
             "scenario_id": _paper.scenario_id(motion, env) if motion and env else None}
 
 
-def score_dataset(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
+def score_dataset(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=("authors",),
                   executor=None, progress=True, work=None):
     """Score every recording of a testbed dataset (the dataset folder is only read).
 
@@ -631,7 +729,7 @@ def _cache_args(ways, kinds, keep_errors):
     return json.loads(json.dumps(doc, default=str))
 
 
-def load_or_score(root, *, ways=("authors", "sound"), kinds=("scenario",), keep_errors=("authors",),
+def load_or_score(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=("authors",),
                   executor=None, progress=True, refresh=False, work=None):
     """:func:`score_dataset`, cached so that several notebooks (and ``xrlab study``) share it.
 
@@ -706,17 +804,18 @@ def _select(scores, way, statistic):
 
 
 def scenario_table(scores, *, way="authors", statistic="mean"):
-    """Per-scenario values (16 scenarios x device x metric), the authors' group rule for ``authors``.
+    """Per-scenario values (16 scenarios x device x metric), the authors' group rule for their ways.
 
-    ``authors``: S1 values written first, then S2 overwrites devices present in both (so AVP and
-    ORB3 come from S2, as in their notebook). ``sound``: the mean over both groups.
+    Where the way's ``s2_overwrites_s1`` (``authors``, ``authors_fixed``): S1 values written
+    first, then S2 overwrites devices present in both (so AVP and ORB3 come from S2, as in their
+    notebook). Otherwise (``sound``, or a way not in :data:`WAYS`): the mean over both groups.
 
     Returns a DataFrame ``device motion environment pace_bpm scenario_id scenario metric value_cm way statistic``;
     its ``attrs["not_scored"]`` lists the omissions of ``scores`` that concern this way.
     """
     df = _select(scores, way, statistic)
     keys = ["device", "motion", "environment", "pace_bpm", "scenario_id", "scenario", "metric"]
-    if way == "authors":
+    if way in WAYS and WAYS[way].s2_overwrites_s1:
         df = df.sort_values("group").drop_duplicates(keys, keep="last")  # S2 overwrites S1
         out = df[keys + ["value_cm"]]
     else:
@@ -730,6 +829,33 @@ def _table_attrs(scores, way):
     """A table's ``attrs``: the ``not_scored`` and ``cleaned`` entries of ``scores`` for ``way``."""
     return {"not_scored": _omissions_of(scores, way),
             "cleaned": [dict(e) for e in scores.attrs.get("cleaned", []) if e.get("way") == way]}
+def way_differences(scores, *, ways=("authors", "authors_fixed"), statistic="mean"):
+    """Every recording x device x metric value of two ways side by side (the scenario recordings).
+
+    Parameters
+    ----------
+    scores : pandas.DataFrame
+        A scores frame holding both ways.
+    ways : (str, str)
+        ``(a, b)``; ``change_pct`` is a relative to b.
+    statistic : str
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``recording group scenario device metric statistic value_cm_<a> value_cm_<b> change_pct``
+        (``100 (a / b - 1)``) and ``ways`` (``"a vs b"``), in recording, device, metric order.
+    """
+    if isinstance(ways, str) or len(ways) != 2:
+        raise ArgumentError("ways", f"must be two way names, e.g. ('authors', 'authors_fixed'); got {ways!r}")
+    a, b = ways
+    keys = ["recording", "group", "scenario", "device", "metric"]
+    sides = [_select(scores, w, statistic)[keys + ["value_cm"]].rename(columns={"value_cm": f"value_cm_{w}"})
+             for w in (a, b)]
+    out = sides[0].merge(sides[1], on=keys, how="outer").sort_values(["recording", "device", "metric"])
+    out = out.reset_index(drop=True)
+    out["change_pct"] = 100.0 * (out[f"value_cm_{a}"] / out[f"value_cm_{b}"] - 1.0)
+    return out.assign(statistic=statistic, ways=f"{a} vs {b}")
 
 
 def _omissions_of(scores, way):
@@ -836,9 +962,11 @@ def effect_counts(scores, factor, *, way="authors", statistic="mean", value="val
     -------
     pandas.DataFrame
         One row per metric (in the table's order): ``factor, comparison, metric, n_higher,
-        n_cells``; cells where either side is missing are not counted in ``n_cells``.
+        n_cells, way``; cells where either side is missing are not counted in ``n_cells``;
+        ``way`` is None when ``scores`` was already a per-scenario table.
     """
     df = _per_scenario(scores, way, statistic)
+    label = None if df is scores else way
     missing = [c for c in ("device", "motion", "environment", "pace_bpm", "metric", value) if c not in df.columns]
     if missing:
         raise XrlabError(f"effect_counts: missing column(s) {', '.join(missing)}; have {', '.join(map(str, df.columns))}")
@@ -862,12 +990,13 @@ def effect_counts(scores, factor, *, way="authors", statistic="mean", value="val
             raise XrlabError(f"effect_counts: {col} values {hi!r} and {lo!r} both needed, have {list(wide.columns)}")
         ok = wide[hi].notna() & wide[lo].notna()
         rows.append({"factor": factor, "comparison": comparison, "metric": metric,
-                     "n_higher": int((wide[hi] > wide[lo])[ok].sum()), "n_cells": int(ok.sum())})
+                     "n_higher": int((wide[hi] > wide[lo])[ok].sum()), "n_cells": int(ok.sum()), "way": label})
     return pd.DataFrame(rows)
 
 
 def qualitative_checks(scores, *, way="authors", statistic="mean"):
-    """The paper's qualitative findings, checked on a run: ``check, value, target, ok``.
+    """The paper's qualitative findings, checked on a run: ``check, value, target, ok, way`` (``way``
+    None when ``scores`` was already a per-scenario table).
 
     ``scores``: a scores frame or a per-scenario table (as :func:`effect_counts`; on the paper's
     own :func:`xrlab.analysis.paper.per_scenario_table` every check passes).
@@ -908,7 +1037,7 @@ def qualitative_checks(scores, *, way="authors", statistic="mean"):
         pap_rank = [d for d in pov[pov.metric == metric].sort_values("value_cm").device if d in run_rank]
         rows.append(dict(check=f"ranking {metric}", value=" < ".join(run_rank), target=" < ".join(pap_rank),
                          ok=run_rank == pap_rank))
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows).assign(way=None if st is scores else way)
 
 
 def quoted_comparison(scores, *, way="authors"):

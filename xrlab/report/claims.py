@@ -615,6 +615,9 @@ def add_overall(ledger, run_overall, *, where="04_overall"):
     judged by its interval (:func:`verdict_interval`) and the rankings drawn from the means at
     both ends of the intervals (:func:`verdict_span`); the % of AVP and the quoted ratios have no
     interval here (the bootstrap is per device, not of the ratio) and are judged by their value.
+    Notebook 04 passes the table without intervals: the paper's means are over its 16 fixed
+    conditions, and :func:`~xrlab.analysis.stats.bootstrap_ci` over scenarios measures how the
+    conditions differ from each other, not the uncertainty of a mean over those same conditions.
     """
     pap = paper.overall_cm().set_index(["device", "metric"])
     run = run_overall.set_index(["device", "metric"])
