@@ -25,7 +25,8 @@ from xrlab.core.rotations import (
     quat_slerp,
 )
 
-__all__ = ["Trajectory", "QUAT_NORM_TOLERANCE", "REPEATED_TIMESTAMPS_KEY", "FILE_ORDER_KEY"]
+__all__ = ["Trajectory", "QUAT_NORM_TOLERANCE", "REPEATED_TIMESTAMPS_KEY", "FILE_ORDER_KEY", "DROPPED_COLUMNS_KEY",
+           "WORLD_SUFFIX", "BODY_SUFFIX", "COVARIANCE_COLUMN"]
 
 #: quaternions whose norm differs from 1 by at most this are renormalised; beyond it, refused
 QUAT_NORM_TOLERANCE = 1e-2
@@ -40,6 +41,20 @@ REPEATED_TIMESTAMPS_KEY = "allow_repeated_timestamps"
 #: timestamps may go back. Only the nearest-time association and the metrics take such a
 #: trajectory; interpolation refuses it. Nothing else in xrlab builds one.
 FILE_ORDER_KEY = "file_order"
+
+#: ``meta`` key listing the per-pose :attr:`Trajectory.columns` an operation could not carry along
+#: (a frame change, an interpolation): nothing is dropped without being named
+DROPPED_COLUMNS_KEY = "dropped_columns"
+#: a per-pose column whose name ends so holds vectors in the trajectory's world frame
+#: (``gravity_world``): kept by a change of the body frame, dropped by a change of the world frame
+WORLD_SUFFIX = "_world"
+#: ... in the body (device) frame (``angular_velocity_body``): kept by a change of the world
+#: frame, dropped by a change of the body frame
+BODY_SUFFIX = "_body"
+#: the per-pose ``(N, 6, 6)`` pose covariance, order ``x y z rx ry rz`` (m², rad²); see
+#: :mod:`xrlab.core.consistency` for the frames. Dropped by any transform (xrlab scores it in the
+#: estimate's own frame, as OpenVINS' ov_eval does)
+COVARIANCE_COLUMN = "covariance"
 
 
 def readonly_copy(a):
@@ -117,6 +132,18 @@ class Trajectory:
         association when it pairs one pose twice, which relaxes the timestamps to
         non-decreasing, and ``meta["file_order"] = True`` (:data:`FILE_ORDER_KEY`), which
         lifts the order check for evo-semantics scoring of an unsorted file.
+    columns : dict of str -> array_like, optional
+        Per-pose values a format carries beside the pose (Aria MPS ``quality_score`` and
+        velocities, a ROS covariance...): each an array whose first dimension is N, float64
+        (NaN allowed: "no value"), held read-only like the poses. They travel with the poses
+        through every selection (``traj[mask]``, :meth:`take`, :meth:`crop`, :meth:`shifted`,
+        :meth:`replace` of equal length). Operations that compute new poses keep what stays
+        true and drop the rest, naming it in ``meta["dropped_columns"]``
+        (:data:`DROPPED_COLUMNS_KEY`): :meth:`transform` of the world drops the ``*_world``
+        columns (:data:`WORLD_SUFFIX`), of the body the ``*_body`` ones (:data:`BODY_SUFFIX`),
+        both drop ``covariance`` (:data:`COVARIANCE_COLUMN`); :meth:`in_frame` drops all three
+        kinds; :meth:`interpolate` drops every column (an interpolated pose has no recorded
+        value). Columns of another name (a score, a state code) are frame-free and kept.
 
     Examples
     --------
@@ -133,19 +160,20 @@ class Trajectory:
     name: str = ""
     frame: str = "unknown"
     meta: dict = field(default_factory=dict)
+    columns: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self._validate(adopted=(), valid=())
 
     @classmethod
-    def _adopt(cls, timestamps, positions, orientations, *, name, frame, meta, adopted, valid):
-        """Build without copying the arrays named in ``adopted`` ("t", "p", "q"): arrays this
-        module has just made (a selection or a computation from a valid trajectory) or a
-        trajectory's own read-only arrays, which nothing else can write. ``valid`` (a subset)
-        names those whose values need no check (poses of a valid trajectory)."""
+    def _adopt(cls, timestamps, positions, orientations, *, name, frame, meta, adopted, valid, columns=None):
+        """Build without copying the arrays named in ``adopted`` ("t", "p", "q", and "c" for the
+        columns): arrays this module has just made (a selection or a computation from a valid
+        trajectory) or a trajectory's own read-only arrays, which nothing else can write.
+        ``valid`` (a subset) names those whose values need no check (poses of a valid trajectory)."""
         self = object.__new__(cls)
         for key, value in (("timestamps", timestamps), ("positions", positions), ("orientations", orientations),
-                           ("name", name), ("frame", frame), ("meta", meta)):
+                           ("name", name), ("frame", frame), ("meta", meta), ("columns", columns or {})):
             object.__setattr__(self, key, value)
         self._validate(adopted=adopted, valid=valid)
         return self
@@ -188,6 +216,53 @@ class Trajectory:
                 a = readonly_copy(a)
             object.__setattr__(self, field_name, a)
         object.__setattr__(self, "meta", dict(meta))
+        object.__setattr__(self, "columns", self._checked_columns(n, adopted))
+
+    def _checked_columns(self, n, adopted):
+        """The per-pose columns as read-only float64 arrays of first dimension ``n``."""
+        cols = self.columns
+        if cols is None:
+            return {}
+        if not isinstance(cols, dict):
+            raise ArgumentError(f"Trajectory {self.name!r}: columns", f"must be a dict of name -> per-pose array, "
+                                                                     f"got {type(cols).__name__}")
+        out = {}
+        for key, value in cols.items():
+            if not isinstance(key, str) or not key:
+                raise ArgumentError(f"Trajectory {self.name!r}: columns", f"names must be non-empty strings, got {key!r}")
+            if "c" in adopted and isinstance(value, np.ndarray) and value.dtype == np.float64 \
+                    and value.flags.c_contiguous and not value.flags.writeable:
+                a = value
+            else:
+                try:
+                    a = readonly_copy(value)
+                except (TypeError, ValueError) as exc:
+                    raise ArgumentError(f"Trajectory {self.name!r}: column {key!r}", f"must be numeric ({exc})") from None
+            if a.ndim == 0 or a.shape[0] != n:
+                raise XrlabError(f"trajectory {self.name!r}: column {key!r} has shape {a.shape}; its first dimension "
+                                 f"must be the number of poses, {n}")
+            out[key] = a
+        return out
+
+    def _columns_at(self, index):
+        """The columns selected with ``index`` (as the poses are), owning their data."""
+        out = {}
+        for key, a in self.columns.items():
+            c = a.take(index, axis=0) if isinstance(index, np.ndarray) and index.dtype.kind in "iu" else a[index]
+            out[key] = c if c.flags.owndata and c.flags.c_contiguous else c.copy()
+        return out
+
+    def _meta_dropping(self, names, meta=None):
+        """``meta`` (default this trajectory's) with ``names`` added to ``meta["dropped_columns"]``."""
+        meta = dict(self.meta if meta is None else meta)
+        if names:
+            meta[DROPPED_COLUMNS_KEY] = sorted(set(meta.get(DROPPED_COLUMNS_KEY, ())) | set(names))
+        return meta
+
+    def _split_columns(self, drop):
+        """``(kept, dropped names)`` of the columns, dropping those for which ``drop(name)`` is true."""
+        kept = {k: v for k, v in self.columns.items() if not drop(k)}
+        return kept, [k for k in self.columns if k not in kept]
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -213,12 +288,18 @@ class Trajectory:
         read-only); replaced ones are copied and checked as in the constructor.
         """
         kw = dict(timestamps=self.timestamps, positions=self.positions, orientations=self.orientations,
-                  name=self.name, frame=self.frame, meta=self.meta)
+                  name=self.name, frame=self.frame, meta=self.meta, columns=self.columns)
         if not set(changes) <= set(kw):
             return Trajectory(**changes)  # the constructor's TypeError names the unknown field
         kw.update(changes)
         own = tuple(key for key, field_name in (("t", "timestamps"), ("p", "positions"), ("q", "orientations"))
                     if kw[field_name] is getattr(self, field_name))
+        if "columns" not in changes and self.columns and np.shape(kw["timestamps"])[:1] != (len(self),):
+            # a different number of poses: the columns no longer belong to them
+            kw["meta"] = self._meta_dropping(self.columns, kw["meta"])
+            kw["columns"] = {}
+        if kw["columns"] is self.columns:
+            own = own + ("c",)
         return Trajectory._adopt(kw.pop("timestamps"), kw.pop("positions"), kw.pop("orientations"), **kw,
                                  adopted=own, valid=own)
 
@@ -264,8 +345,8 @@ class Trajectory:
             # a contiguous run of most poses: share this trajectory's read-only rows instead of copying
             rows = slice(int(idx[0]), int(idx[0]) + k)
             return Trajectory._adopt(self.timestamps[rows], self.positions[rows], self.orientations[rows],
-                                     name=self.name, frame=self.frame, meta=meta, adopted=("t", "p", "q"),
-                                     valid=("t", "p", "q"))
+                                     name=self.name, frame=self.frame, meta=meta, adopted=("t", "p", "q", "c"),
+                                     valid=("t", "p", "q"), columns={c: a[rows] for c, a in self.columns.items()})
         return self._select(idx.astype(np.intp, copy=False), meta)
 
     def _select(self, index, meta):
@@ -279,8 +360,12 @@ class Trajectory:
                                          f"mask of {len(self)}; got {index!r} ({exc})") from None
         # a slice is a view: copy it, so that a short selection never keeps the whole array alive
         t, p, q = (a if a.flags.owndata and a.flags.c_contiguous else a.copy() for a in (t, p, q))
+        cols = self._columns_at(index) if self.columns else None
+        if cols:
+            for c in cols.values():
+                c.setflags(write=False)
         return Trajectory._adopt(t, p, q, name=self.name, frame=self.frame, meta=meta,
-                                 adopted=("t", "p", "q"), valid=("t", "p", "q"))
+                                 adopted=("t", "p", "q", "c"), valid=("t", "p", "q"), columns=cols)
 
     def __repr__(self):
         span = f"{self.timestamps[0]:.3f}..{self.timestamps[-1]:.3f} s" if len(self) else "empty"
@@ -361,8 +446,12 @@ class Trajectory:
             raise ArgumentError("T", f"must be a finite 4x4 homogeneous transform, got shape {T.shape}")
         scale = checks.number(scale, "scale", low=0, low_open=True)
         R, t = T[:3, :3], T[:3, 3]
+        world_change = not right
+        kept, dropped = self._split_columns(lambda k: k == COVARIANCE_COLUMN
+                                            or k.endswith(WORLD_SUFFIX if world_change else BODY_SUFFIX))
+        meta = self._meta_dropping(dropped)
         if not len(self):
-            return self.replace()
+            return self.replace(meta=meta, columns=kept)
         # orientations are composed as quaternions (R R_i <-> q_T q_i): the same rotations as the
         # matrix product to rounding, ~10x faster than converting N matrices back to quaternions
         qT = quat_from_matrix(R)
@@ -379,8 +468,8 @@ class Trajectory:
             q = self.orientations[s:s + _BLOCK]
             qn[s:s + _BLOCK] = quat_multiply(q, qT) if right else quat_multiply(qT, q)
         np.negative(qn, out=qn, where=qn[:, 3:4] < 0)  # w >= 0, as quat_from_matrix returns
-        return Trajectory._adopt(self.timestamps, p, qn, name=self.name, frame=self.frame, meta=self.meta,
-                                 adopted=("t", "p", "q"), valid=("t",))
+        return Trajectory._adopt(self.timestamps, p, qn, name=self.name, frame=self.frame, meta=meta,
+                                 adopted=("t", "p", "q", "c"), valid=("t",), columns=kept)
 
     def shifted(self, dt):
         """A copy with ``dt`` seconds added to every timestamp."""
@@ -389,7 +478,9 @@ class Trajectory:
     def in_frame(self, frame):
         """The same motion expressed in another convention (see :mod:`xrlab.core.frames`)."""
         p, R = _frames.convert_pq(self.positions, self.rotation_matrices(), self.frame, frame)
-        return self.replace(positions=p, orientations=quat_from_matrix(R) if len(self) else self.orientations, frame=frame)
+        kept, dropped = self._split_columns(lambda k: k == COVARIANCE_COLUMN or k.endswith((WORLD_SUFFIX, BODY_SUFFIX)))
+        return self.replace(positions=p, orientations=quat_from_matrix(R) if len(self) else self.orientations, frame=frame,
+                            meta=self._meta_dropping(dropped), columns=kept)
 
     def crop(self, t_start=None, t_end=None):
         """Poses with ``t_start <= t <= t_end`` (inclusive; None means unbounded)."""
@@ -432,10 +523,10 @@ class Trajectory:
         # the poses at valid ``times`` (1-D), given k = self._insertion(times); ``meta`` (default:
         # this trajectory's) goes straight to the result, saving a replace() afterwards
         t = self.timestamps
-        meta = self.meta if meta is None else meta
+        meta = self._meta_dropping(self.columns, meta)  # an interpolated pose has no recorded column value
         if len(t) == 1:
             return self.replace(timestamps=times, positions=np.repeat(self.positions, len(times), 0),
-                                orientations=np.repeat(self.orientations, len(times), 0), meta=meta)
+                                orientations=np.repeat(self.orientations, len(times), 0), meta=meta, columns={})
         j = np.clip(k, 1, len(t) - 1)
         i = j - 1
         frac = np.clip((times - t[i]) / (t[j] - t[i]), 0.0, 1.0)
@@ -446,7 +537,7 @@ class Trajectory:
         exact = t[k] == times
         p[exact] = self.positions[k[exact]]
         q[exact] = self.orientations[k[exact]]
-        return self.replace(timestamps=times, positions=p, orientations=q, meta=meta)
+        return self.replace(timestamps=times, positions=p, orientations=q, meta=meta, columns={})
 
     def interpolate(self, times, *, max_gap=None):
         """Poses at ``times`` (s): positions by linear interpolation, orientations by slerp.

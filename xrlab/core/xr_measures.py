@@ -11,6 +11,9 @@ latency that varies over the recording.
 - :func:`tracking_loss`: share of time lost and time to recover, from
   :func:`xrlab.core.align.segment_tracking` (frozen poses, tracker states, relocalisation jumps) plus
   gaps in the device's timestamps.
+- :func:`frame_segments`: that segmentation split again wherever the trajectory changes
+  coordinate frame (an Aria MPS ``graph_uid`` / ``session_uid`` change), the table
+  :func:`~xrlab.core.align.align_piecewise` takes.
 - :func:`windowed_latency`: :func:`xrlab.core.offset.estimate_time_offset` on windows of the
   recording: the whole-recording estimate is the constant clock offset, the per-window
   residual the part of the latency that varies.
@@ -45,6 +48,8 @@ __all__ = [
     "drift_rate",
     "TrackingLoss",
     "tracking_loss",
+    "FRAME_INDEX_COLUMN",
+    "frame_segments",
     "LatencyWindows",
     "windowed_latency",
 ]
@@ -360,6 +365,80 @@ def tracking_loss(est, *, max_gap_s=None, segments=None, **segment_kw):
     lost_time = float(np.sum(ev[:, 1] - ev[:, 0])) if len(ev) else 0.0
     return TrackingLoss(lost_time / dur if dur > 0 else math.nan, float(lost_pose.mean()), rec, ev,
                         tuple(kinds[i] for i in order), int((seg["kind"] == "jump").sum()), dur)
+
+
+#: the per-pose column naming each pose's coordinate frame (an index; :mod:`xrlab.io.aria`)
+FRAME_INDEX_COLUMN = "frame_index"
+
+
+def frame_segments(est, **segment_kw):
+    """:func:`~xrlab.core.align.segment_tracking` of ``est``, with a new segment wherever the
+    coordinate frame changes.
+
+    A trajectory whose per-pose column ``frame_index`` (:data:`FRAME_INDEX_COLUMN`; the Aria MPS
+    reader sets it from ``graph_uid`` / ``session_uid``) changes between two poses is in two
+    frames: no single alignment maps both onto a reference, as across a relocalisation jump.
+    Each such change starts a new segment of kind ``"jump"`` (reason ``"coordinate frame changed
+    (frame a -> b)"``; when ``est.meta["frame_uids"]`` names the frames, the uids), so
+    :func:`~xrlab.core.align.align_piecewise` (``segments=``) and :func:`tracking_loss`
+    (``segments=``) treat it as a relocalisation. Without the column the table is
+    :func:`~xrlab.core.align.segment_tracking`'s.
+
+    Parameters
+    ----------
+    est : Trajectory
+    **segment_kw
+        Passed to :func:`~xrlab.core.align.segment_tracking` (``lost_speed``, ``jump_speed``,
+        ``tracking``...).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The :func:`~xrlab.core.align.segment_tracking` layout, renumbered.
+    """
+    import pandas as pd  # local import: the core runs on numpy/scipy; only this table needs pandas
+
+    seg = segment_tracking(est, **segment_kw)
+    fi = est.columns.get(FRAME_INDEX_COLUMN)
+    if fi is None or len(est) < 2:
+        return seg
+    change = np.flatnonzero(fi[1:] != fi[:-1]) + 1
+    if not len(change):
+        return seg
+    uids = est.meta.get("frame_uids") or []
+
+    def label(k):
+        return uids[int(k)] if 0 <= int(k) < len(uids) else f"frame {int(k)}"
+
+    t = est.timestamps
+    rows = []
+    for row in seg.itertuples(index=False):
+        s, e = int(row.start_idx), int(row.end_idx)
+        cuts = [int(c) for c in change if s < c <= e]
+        starts = [s] + cuts
+        ends = [c - 1 for c in cuts] + [e]
+        for k, (a, b) in enumerate(zip(starts, ends)):
+            if k == 0:
+                kind, reason = row.kind, row.reason
+            else:
+                kind = "lost" if row.kind == "lost" else "jump"
+                reason = f"coordinate frame changed ({label(fi[a - 1])} -> {label(fi[a])})"
+            rows.append((a, b, t[a], t[b], b - a + 1, kind, reason))
+    # a change exactly at a segment start re-labels that segment (it already starts there)
+    for k, (a, b, ta, tb, n, kind, reason) in enumerate(rows):
+        if a in set(change.tolist()) and kind != "lost" and "coordinate frame" not in reason:
+            rows[k] = (a, b, ta, tb, n, "jump", f"coordinate frame changed ({label(fi[a - 1])} -> {label(fi[a])}); "
+                                              f"{reason}")
+    return pd.DataFrame({
+        "segment": np.arange(len(rows)),
+        "start_idx": np.array([r[0] for r in rows], dtype=np.int64),
+        "end_idx": np.array([r[1] for r in rows], dtype=np.int64),
+        "t_start": np.array([r[2] for r in rows], dtype=np.float64),
+        "t_end": np.array([r[3] for r in rows], dtype=np.float64),
+        "n_poses": np.array([r[4] for r in rows], dtype=np.int64),
+        "kind": [r[5] for r in rows],
+        "reason": [r[6] for r in rows],
+    })
 
 
 # --------------------------------------------------------------------------- latency

@@ -8,6 +8,10 @@ fix), never a bare ``ValueError``/``IndexError``. The shared policies (BOM, CRLF
 and unsorted stamps, truncated last line, junk after the data, decimal commas) are documented in
 :mod:`xrlab.io._text` and :mod:`xrlab.io._common`.
 
+Per-pose values beside the pose (Aria MPS ``quality_score`` and velocities, the covariance of
+ROS ``PoseWithCovarianceStamped``/``Odometry`` messages and of ov_eval files) are kept in
+``traj.columns`` (:class:`~xrlab.core.trajectory.Trajectory`).
+
 Frames: ``vicon`` files -> ``"vicon"``; ``arkit`` -> ``"arkit"``; ``unity``/``unity-ticks`` ->
 ``"unity"``; ``realsense-imu`` -> ``"realsense"``; everything else ``"unknown"`` unless ``frame=``
 is passed. No reader converts between conventions (see :mod:`xrlab.core.frames`).
@@ -25,11 +29,13 @@ import inspect
 
 from xrlab.core import checks
 from xrlab.errors import XrlabError
+from xrlab.io.aria import read_aria_mps
 from xrlab.io.dataset import Recording, discover, recordings_table  # noqa: F401
 from xrlab.io.detect import FORMATS, TRAJECTORY_FORMATS, detect_format
 from xrlab.io.euroc import read_euroc_gt, read_euroc_imu, read_euroc_leica, write_euroc_gt, write_euroc_imu
 from xrlab.io.imu import FrameList, ImuSeries
 from xrlab.io.named_csv import read_named_csv
+from xrlab.io.ov_eval import read_ov_eval, write_ov_eval
 from xrlab.io.orb import ORB_LOG_COLUMNS, OrbLog, read_orb_log, write_orb_log
 from xrlab.io.realsense import (
     camera_file_names,
@@ -58,11 +64,11 @@ __all__ = [
     # per-format readers
     "read_tum", "read_vicon_csv", "read_kitti", "read_euroc_gt", "read_euroc_imu", "read_euroc_leica",
     "read_arkit_csv", "read_unity_csv", "read_unity_ticks", "read_named_csv", "read_realsense_imu",
-    "read_bag", "read_bag_tf", "bag_topics",
+    "read_bag", "read_bag_tf", "bag_topics", "read_aria_mps", "read_ov_eval",
     # writers
     "write_tum", "write_vicon_csv", "write_kitti", "write_arkit_csv", "write_unity_csv", "write_unity_ticks",
     "write_euroc_gt", "write_euroc_imu", "write_realsense_imu", "write_camera_list", "camera_file_names",
-    "write_orb_log", "write_bag",
+    "write_orb_log", "write_bag", "write_ov_eval",
     # dataset layout
     "discover", "recordings_table", "Recording",
 ]
@@ -77,6 +83,7 @@ _TRAJ_READERS = {
     "tum": read_tum, "vicon": read_vicon_csv, "kitti": read_kitti, "euroc": read_euroc_gt,
     "euroc-leica": read_euroc_leica, "arkit": read_arkit_csv, "unity": read_unity_csv,
     "unity-ticks": read_unity_ticks, "csv": read_named_csv, "bag": read_bag, "orb-log": (_orb_traj, read_orb_log),
+    "aria": read_aria_mps, "ov-eval": read_ov_eval,
 }
 _IMU_READERS = {"euroc-imu": read_euroc_imu, "realsense-imu": read_realsense_imu}
 

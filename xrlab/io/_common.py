@@ -151,16 +151,21 @@ def reader_meta(path, fmt, rep, extra=None):
 
 
 def make_trajectory(path, fmt, t, p, q, line_no, rep, *, name=None, frame="unknown", on_bad_lines="raise",
-                    meta=None, expect="", check_quat=True, time_order="sort"):
-    """Apply the quaternion and time policies and build the Trajectory; finish the report."""
+                    meta=None, expect="", check_quat=True, time_order="sort", columns=None):
+    """Apply the quaternion and time policies and build the Trajectory; finish the report.
+
+    ``columns`` (name -> array with one row per parsed row, like ``t``) become the Trajectory's
+    per-pose :attr:`~xrlab.core.trajectory.Trajectory.columns`, the same rows kept and in the same
+    order as the poses."""
     t = np.asarray(t, dtype=np.float64)
     line_no = np.asarray(line_no)
     keep = check_quaternions(path, q, line_no, rep, on_bad_lines) if check_quat else np.ones(len(t), bool)
     t, p, q, line_no = t[keep], np.asarray(p)[keep], np.asarray(q)[keep], line_no[keep]
     idx = keep_rows(path, t, line_no, rep, expect, time_order)
     m = reader_meta(path, fmt, rep, {**(meta or {}), **_order_key(t[idx])})
+    cols = {k: np.asarray(v)[keep][idx] for k, v in (columns or {}).items()}
     try:
-        tr = Trajectory(t[idx], p[idx], q[idx], name=default_name(path, name), frame=frame, meta=m)
+        tr = Trajectory(t[idx], p[idx], q[idx], name=default_name(path, name), frame=frame, meta=m, columns=cols)
     except XrlabError as e:  # should not happen after the checks above; name the file anyway
         raise FormatError(path, None, str(e)) from None
     return tr, rep

@@ -7,11 +7,14 @@ Rules, in order (the returned reason says which fired):
 2. a header line: ``timestamp pos_x ... qua_4`` space separated -> ``arkit``, comma/semicolon
    -> ``unity``; ``TimeStamp``+``TrackMode`` -> ``orb-log``; ``#timestamp`` with ``q_RS_w`` ->
    ``euroc``, with ``w_RS_S_x`` -> ``euroc-imu``, 4 columns with ``p_RS_R_x`` -> ``euroc-leica``;
-   a ``#`` header naming 8 whitespace-separated TUM columns -> ``tum``; any other header whose
+   a ``#`` header naming 8 whitespace-separated TUM columns -> ``tum``; a header with
+   ``tracking_timestamp_us`` and ``tx_world_device`` or ``tx_odometry_device`` -> ``aria`` (Project
+   Aria MPS trajectory, :mod:`xrlab.io.aria`); any other header whose
    names match t x y z qx qy qz qw (:mod:`xrlab.io.named_csv`) -> ``csv``;
 3. no header: 8 numbers -> ``tum`` (``vicon`` when the file sits in the ``gt/`` folder of a
    testbed recording, i.e. beside ``xr/`` or ``sensor/`` or inside a ``data<N>`` trial);
-   12 -> ``kitti``; 16 comma fields starting with two 18-digit integers -> ``unity-ticks``;
+   12 -> ``kitti``; 20 space-separated -> ``ov-eval`` (OpenVINS' ov_eval text format with
+   covariance, :mod:`xrlab.io.ov_eval`); 16 comma fields starting with two 18-digit integers -> ``unity-ticks``;
    7 comma numbers -> ``euroc-imu`` when the first is integer ns (> 1e17), else
    ``realsense-imu``; 4 with ns -> ``euroc-leica``; ``<t> <path>.png`` -> ``camera-list``.
 """
@@ -22,20 +25,21 @@ import re
 from pathlib import Path
 
 _HOW_TO_NAME = ("name the format: read(path, format=...) in Python, --ref-format/--est-format on the "
-                "command line (tum, kitti, euroc, vicon, arkit, unity, unity-ticks, csv, bag)")
+                "command line (tum, kitti, euroc, vicon, arkit, unity, unity-ticks, csv, bag, aria, ov-eval)")
 
 from xrlab.errors import FormatError, XrlabError
 from xrlab.io._text import is_blank, is_number, load_lines, parse_number, sniff_sep, split_fields
+from xrlab.io.aria import is_aria_header
 from xrlab.io.named_csv import match_columns
 
 __all__ = ["detect_format", "FORMATS", "TRAJECTORY_FORMATS"]
 
 #: every format name :func:`detect_format` can return
 FORMATS = ("tum", "vicon", "kitti", "euroc", "euroc-imu", "euroc-leica", "arkit", "unity", "unity-ticks", "csv",
-           "bag", "realsense-imu", "camera-list", "orb-log")
+           "bag", "realsense-imu", "camera-list", "orb-log", "aria", "ov-eval")
 #: the formats :func:`xrlab.io.read` turns into a Trajectory
 TRAJECTORY_FORMATS = ("tum", "vicon", "kitti", "euroc", "euroc-leica", "arkit", "unity", "unity-ticks", "csv",
-                      "bag", "orb-log")
+                      "bag", "orb-log", "aria", "ov-eval")
 
 _APP_HEADER = ["timestamp", "pos_x", "pos_y", "pos_z", "qua_1", "qua_2", "qua_3", "qua_4"]
 _MAGIC = {b"#ROSBAG V2.0": "ROS 1 bag", b"\x89MCAP": "MCAP (ROS 2) bag",
@@ -114,6 +118,9 @@ def _by_header(p, header, sep, sep_name, data):
     if "timestamp" in low and "trackmode" in low:
         return "orb-log", "header with TimeStamp and TrackMode -> orb-log (ORB-SLAM3 log)"
     joined = " ".join(low)
+    if sep == "," and is_aria_header(low):
+        loop = "closed loop (T_world_device)" if "tx_world_device" in low else "open loop (T_odometry_device)"
+        return "aria", f"header with tracking_timestamp_us and MPS pose columns -> aria (Project Aria MPS, {loop})"
     if low[0].startswith("timestamp") and hashed and sep == ",":
         if "q_rs_w" in joined:
             return "euroc", "'#timestamp' header with q_RS_w columns -> euroc (ground truth, w-first quaternion)"
@@ -155,6 +162,9 @@ def _by_data(p, data, sep, sep_name):
         return "tum", f"8 {sep_name}-separated numbers per line, no header -> tum{how}"
     if n == 12 and sep is None:
         return "kitti", "12 space-separated numbers per line -> kitti (3x4 poses, no timestamps)"
+    if n == 20 and sep is None:
+        return "ov-eval", ("20 space-separated numbers per line -> ov-eval (OpenVINS ov_eval: t x y z qx qy qz qw "
+                           "and the orientation and position covariances)")
     if n == 16 and sep == "," and all(re.fullmatch(r"\d{17,19}", x) for x in first[:2]):
         return "unity-ticks", "16 comma-separated fields starting with two .NET tick counts -> unity-ticks"
     if n == 7 and sep == ",":
