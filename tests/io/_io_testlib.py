@@ -23,8 +23,10 @@ def random_imu(n=50, seed=0, t0=1706706430.0):
     return ImuSeries(t, rng.normal(scale=0.1, size=(n, 3)), rng.normal(size=(n, 3)) + [0, -9.81, 0])
 
 
-def write_bag(path, traj, *, topic="/pose", msgtype="geometry_msgs/msg/PoseStamped", ros2=False, extra_topics=()):
-    """Write ``traj`` as a ROS 1 (.bag) or ROS 2 (folder) bag with header stamps = traj times."""
+def write_bag(path, traj, *, topic="/pose", msgtype="geometry_msgs/msg/PoseStamped", ros2=False, extra_topics=(),
+              covariance=None):
+    """Write ``traj`` as a ROS 1 (.bag) or ROS 2 (folder) bag with header stamps = traj times
+    (``covariance`` (N, 6, 6): the pose covariance of Odometry / PoseWithCovarianceStamped messages)."""
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE if ros2 else Stores.ROS1_NOETIC)
@@ -53,9 +55,13 @@ def write_bag(path, traj, *, topic="/pose", msgtype="geometry_msgs/msg/PoseStamp
             return T[msgtype](header=header(t), child_frame_id="body",
                               transform=T["geometry_msgs/msg/Transform"](translation=Vec3(x=p[0], y=p[1], z=p[2]),
                                                                          rotation=qq))
+        cov = np.zeros(36) if covariance is None else np.asarray(covariance[i], dtype=np.float64).reshape(36)
+        if msgtype == "geometry_msgs/msg/PoseWithCovarianceStamped":
+            pc = T["geometry_msgs/msg/PoseWithCovariance"](pose=Pose(position=pt, orientation=qq), covariance=cov)
+            return T[msgtype](header=header(t), pose=pc)
         if msgtype == "nav_msgs/msg/Odometry":
             pc = T["geometry_msgs/msg/PoseWithCovariance"](pose=Pose(position=pt, orientation=qq),
-                                                           covariance=np.zeros(36))
+                                                           covariance=cov)
             tw = T["geometry_msgs/msg/TwistWithCovariance"](
                 twist=T["geometry_msgs/msg/Twist"](linear=Vec3(x=0.0, y=0.0, z=0.0), angular=Vec3(x=0.0, y=0.0, z=0.0)),
                 covariance=np.zeros(36))

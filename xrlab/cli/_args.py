@@ -25,7 +25,7 @@ from xrlab.io._text import INT_RE, NUMBER_RE
 __all__ = [
     "finite_float", "nonneg_float", "positive_float", "positive_int", "nonneg_int", "port",
     "host_port", "comma_choices", "existing_path", "existing_file", "existing_dir", "output_dir", "dir_or_new",
-    "segment_lengths",
+    "segment_lengths", "recall_threshold",
 ]
 
 # the files' number grammar (strtod decimals in ASCII digits: no underscores, no inf/nan words,
@@ -100,6 +100,24 @@ def segment_lengths(text):
     if len(set(vals)) != len(vals):
         raise argparse.ArgumentTypeError(f"{text!r}: a length is given twice")
     return tuple(vals), labels
+
+
+def recall_threshold(text):
+    """``--recall T,R``: ``(translation m, rotation deg)``, both positive and finite, the rotation at
+    most 180 deg (e.g. ``0.05,5``: 5 cm and 5 degrees, LaMAR's kind of threshold)."""
+    parts = [s.strip() for s in str(text).split(",")]
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: give TRANSLATION_M,ROTATION_DEG, e.g. 0.05,5")
+    try:
+        t_m, r_deg = (_decimal(s) for s in parts)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"{text!r}: both parts must be decimal numbers (metres, degrees), "
+                                         "e.g. 0.05,5") from None
+    if not (math.isfinite(t_m) and t_m > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: the translation threshold must be > 0 metres")
+    if not (math.isfinite(r_deg) and 0 < r_deg <= 180):
+        raise argparse.ArgumentTypeError(f"{text!r}: the rotation threshold must be in (0, 180] degrees")
+    return t_m, r_deg
 
 
 def comma_choices(choices):

@@ -19,8 +19,15 @@ such files. ``--on-bad-lines skip`` drops and counts malformed lines and a junk 
 length (default: refuse them, except a trailer of a few lines).
 
 ``--json`` prints exactly one JSON object ``{"n", "rmse", "mean", "median", "std", "min", "max",
-"sse"}`` on stdout; everything else (detected formats, association and alignment summaries) goes
-to stderr.
+"sse"}`` on stdout (``xrlab ape`` adds ``"completion"``, and ``"recall"`` with ``--recall``);
+everything else (detected formats, association and alignment summaries) goes to stderr.
+
+``xrlab ape`` also says how much of the reference was tracked (:func:`xrlab.core.coverage.completion`:
+the share of the reference's duration with an estimate pose within ``--max-diff``, gaps counted;
+null for KITTI files, which have no time). ``--recall T,R`` (repeatable, e.g. ``--recall 0.05,5``)
+adds LaMAR's recall (:func:`xrlab.core.coverage.recall`): the share of the reference's poses whose
+estimate (after ``--align``) is within T metres and R degrees, a missing estimate counting as a
+failure, as ``"recall": [{"t_m", "r_deg", "recall"}, ...]``.
 """
 
 from __future__ import annotations
@@ -34,10 +41,11 @@ from xrlab.errors import AlignmentError, ArgumentError, XrlabError
 from xrlab.core.align import REFUSED_VERDICTS, align, check_mirror, mirror_message
 from xrlab.core.associate import associate_by_index, associate_with_report
 from xrlab.core.frames import FRAMES, UNKNOWN
+from xrlab.core.coverage import completion, recall
 from xrlab.core.metrics import ape, rpe
 from xrlab.io.detect import TRAJECTORY_FORMATS
 from xrlab.core.trajectory import FILE_ORDER_KEY
-from xrlab.cli._args import existing_path, finite_float, nonneg_float, positive_float
+from xrlab.cli._args import existing_path, finite_float, nonneg_float, positive_float, recall_threshold
 from xrlab.cli.calibrate_cmd import right_handed_pair
 from xrlab.cli._outputs import add_output_options, save_outputs
 
@@ -98,6 +106,9 @@ def add_metrics_parsers(subparsers):
     pa = subparsers.add_parser("ape", help="absolute pose error of EST against REF",
                                description="Absolute pose error (evo_ape semantics).")
     _common(pa)
+    pa.add_argument("--recall", type=recall_threshold, action="append", default=None, metavar="T,R",
+                    help="also the share of REF's poses that EST gets within T metres and R degrees (after "
+                         "--align; a missing pose fails, LaMAR's recall); repeatable, e.g. --recall 0.05,5")
     add_output_options(pa)
     pa.set_defaults(func=run_ape)
     pr = subparsers.add_parser("rpe", help="relative pose error of EST against REF",
@@ -143,7 +154,15 @@ def _prepare(args):
     ref = _read(args.ref, args.ref_format, "reference", args)  # readers always name it (file stem, bag topic)
     est = _read(args.est, args.est_format, "estimate", args)
     ref, est = _conventions(ref, est, args)
+    for label, tr in (("reference", ref), ("estimate", est)):
+        changes = tr.meta.get("frame_changes")
+        if changes:
+            _say(f"warning: the {label} changes coordinate frame {len(changes)} time(s) (first at pose "
+                 f"{changes[0][0]}: {changes[0][1]} -> {changes[0][2]}); one alignment across frames mixes unrelated "
+                 "poses: score each frame apart (xrlab.core.xr_measures.frame_segments, align_piecewise)")
+    args.unassociated = (ref, est)  # for completion and recall, which see every pose
     kitti = "kitti" in (ref.meta.get("format"), est.meta.get("format"))
+    args.kitti = kitti
     if kitti:
         r, e = associate_by_index(ref, est)
         _say(f"association: by frame (KITTI files have no timestamps): {r.meta['association'].summary()}")
@@ -174,19 +193,55 @@ def _conventions(ref, est, args):
     return ref, est
 
 
-def _emit(result, args):
+def _emit(result, args, extra=None):
     if args.json:
-        print(json.dumps({k: result.stats[k] for k in ("n", "rmse", "mean", "median", "std", "min", "max", "sse")}))
+        out = {k: result.stats[k] for k in ("n", "rmse", "mean", "median", "std", "min", "max", "sse")}
+        out.update({k: v for k, v in (extra or {}).items() if not k.startswith("_")})
+        print(json.dumps(out))
     else:
         print(result.table())
+        for line in _coverage_lines(extra or {}):
+            print(line)
     return 0
+
+
+def _coverage_lines(extra):
+    lines = []
+    if extra.get("completion") is not None:
+        c = extra["_completion"]
+        lines.append(f"completion  {c.completion:.6g} of {c.duration_s:.6g} s (lost {c.lost_s:.6g} s in "
+                     f"{len(c.lost)} interval{'s' if len(c.lost) != 1 else ''})")
+    for row in extra.get("recall", []):
+        lines.append(f"recall      {row['recall']:.6g} within {row['t_m']:g} m and {row['r_deg']:g} deg")
+    return lines
+
+
+def _coverage(args):
+    """``completion`` (and ``recall`` with --recall) of the whole, unassociated pair."""
+    ref, est = args.unassociated
+    if args.kitti:
+        if args.recall:
+            raise XrlabError("--recall needs timestamps; KITTI files have none (score a TUM or EuRoC file)")
+        _say("completion: n/a (KITTI files have no time)")
+        return {"completion": None}
+    c = completion(ref, est, max_diff=args.max_diff, offset=args.offset)
+    _say(f"completion: {c.completion:.6g} of the reference's {c.duration_s:.6g} s tracked; {len(c.lost)} lost "
+         f"interval(s), {c.lost_s:.6g} s (gaps > {c.gap_s:.3g} s, tolerance {c.max_diff_s:g} s)")
+    out = {"completion": c.completion, "_completion": c}
+    if args.recall:
+        fit = getattr(args, "alignment", None)
+        est_w = fit.apply(est) if fit is not None else est
+        rec = recall(ref, est_w, thresholds=args.recall, max_diff=args.max_diff, offset=args.offset)
+        _say(f"recall: over {rec.n} reference poses, {rec.n_missing} without an estimate")
+        out["recall"] = rec.stats["thresholds"]
+    return out
 
 
 def run_ape(args):
     r, e = _prepare(args)
     res = ape(r, e, relation=args.relation)
     save_outputs(args, res, ref=r, est=e)
-    return _emit(res, args)
+    return _emit(res, args, _coverage(args))
 
 
 def run_rpe(args):

@@ -10,6 +10,14 @@ frame, chained through intermediate frames). :func:`write_bag` writes a trajecto
 ``header.stamp`` (sec + nanosec·1e-9, like evo), not the bag's receive time, unless
 ``stamp="bag"``. In the report a "line" is a message of the chosen topic; a zero header
 stamp is refused as ``no_stamp``.
+
+``PoseWithCovarianceStamped`` and ``Odometry`` carry a 6x6 pose covariance (row-major, order
+``x y z`` then rotation about ``X Y Z``, m² and rad²): :func:`read_bag` keeps it as
+``traj.columns["covariance"]`` ``(N, 6, 6)`` (:data:`~xrlab.core.trajectory.COVARIANCE_COLUMN`), as
+OpenVINS' ov_eval recorder does. ROS documents the position block in the header frame and the
+rotation about "fixed axes"; OpenVINS publishes its body-frame (local) orientation covariance
+there, and ov_eval scores it so. ``meta["covariance_orientation_frame"]`` is therefore
+``"unspecified"``: say which with :func:`xrlab.core.consistency.nees`'s ``orientation_error``.
 """
 
 from __future__ import annotations
@@ -36,6 +44,8 @@ POSE_TYPES = {
     "nav_msgs/msg/Odometry": (("pose", "pose", "position"), ("pose", "pose", "orientation")),
     "geometry_msgs/msg/PointStamped": (("point",), None),  # no orientation: identity
 }
+#: message types whose ``pose.covariance`` (36 floats, row-major 6x6) is kept
+COVARIANCE_TYPES = ("geometry_msgs/msg/PoseWithCovarianceStamped", "nav_msgs/msg/Odometry")
 #: the transform-tree message type (``/tf``, ``/tf_static``)
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 _IDENTITY_Q = type("_Q", (), {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0})()
@@ -127,7 +137,8 @@ def read_bag(path, *, topic=None, name=None, frame="unknown", stamp="header", on
         if mtype not in POSE_TYPES:
             raise FormatError(p, None, f"topic {topic!r} is {mtype}; supported: {', '.join(sorted(POSE_TYPES))}")
         pos_attr, rot_attr = POSE_TYPES[mtype]
-        rows, stamps_ok = [], []
+        with_cov = mtype in COVARIANCE_TYPES
+        rows, stamps_ok, covs = [], [], []
         try:
             for c, t_bag, raw in r.messages(connections=conns):
                 m = r.deserialize(raw, c.msgtype)
@@ -140,6 +151,8 @@ def read_bag(path, *, topic=None, name=None, frame="unknown", stamp="header", on
                     stamps_ok.append(True)
                 pp, qq = _get(m, pos_attr), (_get(m, rot_attr) if rot_attr else _IDENTITY_Q)
                 rows.append((t, pp.x, pp.y, pp.z, qq.x, qq.y, qq.z, qq.w))
+                if with_cov:
+                    covs.append(np.asarray(m.pose.covariance, dtype=np.float64).reshape(6, 6))
         except XrlabError:
             raise
         except Exception as e:
@@ -156,13 +169,20 @@ def read_bag(path, *, topic=None, name=None, frame="unknown", stamp="header", on
     ok = np.asarray(stamps_ok, bool).reshape(-1)
     rep.refuse("no_stamp", msg_no[~ok])
     fin = np.isfinite(a).all(axis=1)
+    cov = np.array(covs, dtype=np.float64).reshape(-1, 6, 6) if with_cov else None
+    if with_cov:
+        fin &= np.isfinite(cov).all(axis=(1, 2))  # a NaN covariance is no covariance: the row is dropped, counted
+        rep.notes.append("pose.covariance kept as columns['covariance'] (6x6, x y z rx ry rz)")
     rep.refuse("nan", msg_no[ok & ~fin])
     keep = ok & fin
     a, msg_no = a[keep], msg_no[keep]
+    meta = {"topic": topic, "msgtype": mtype, **({} if rot_attr else {"position_only": True})}
+    if with_cov:
+        meta["covariance_orientation_frame"] = "unspecified"
     return make_trajectory(p, fmt, a[:, 0], a[:, 1:4], a[:, 4:8], msg_no, rep,
                            name=topic if name is None else name, frame=frame, on_bad_lines=on_bad_lines,
-                           meta={"topic": topic, "msgtype": mtype, **({} if rot_attr else {"position_only": True})},
-                           expect=f"pose messages on {topic}")
+                           meta=meta, expect=f"pose messages on {topic}",
+                           columns={"covariance": cov[keep]} if with_cov else None)
 
 
 # ----------------------------------------------------------------------------------- /tf
