@@ -13,6 +13,8 @@ from xrlab.cli import main
 
 QUEST = "quest_head_trajectory/data/experiments/linked_tum_paper_manual/traj1_cut"
 KEYS = ["n", "rmse", "mean", "median", "std", "min", "max", "sse"]
+#: ``xrlab ape --json`` adds the share of the reference that was tracked (xrlab.core.coverage)
+APE_KEYS = KEYS + ["completion"]
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +46,7 @@ def evo_stats(gt, est, kind, align=None, **kw):
 
 
 def assert_same(js, evo, n):
-    assert list(js) == KEYS and js["n"] == n
+    assert list(js) in (KEYS, APE_KEYS) and js["n"] == n
     for k, v in evo.items():
         assert js[k] == pytest.approx(v, rel=1e-9, abs=1e-15), k
 

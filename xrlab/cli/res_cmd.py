@@ -12,6 +12,17 @@ errors), as evo_res's statistics table but long instead of wide. ``--json`` prin
 as one JSON list. ``run`` is the result's ``est_name`` (its base name, as evo_res) or, with
 ``--use-filenames`` or when two runs share a name, the file name. Runs of different metrics
 (titles) are listed but not plotted together: the plot needs one unit.
+
+Over trials (``--trials``, as rpg_trajectory_evaluation's ``--mul_trials`` and ov_eval's
+``error_comparison``): the runs are grouped into configurations (``--trials name``: the file name
+without its trailing trial number, ``vio_MH01_2.zip`` -> ``vio_MH01``; ``--trials folder``: the
+folder holding the zip) and each configuration gets the trials' ``n_trials, mean, sd, median,
+min, max`` of one per-run ``--statistic`` (default ``rmse``; :mod:`xrlab.analysis.trials`).
+``--latex FILE.tex`` writes them as a LaTeX table (``mean ± sd``, ``median (min, max)``; implies
+``--trials name`` when ``--trials`` is not given).
+
+    xrlab res runs/*.zip --trials --latex table.tex
+    xrlab res runs/*/*.zip --trials folder --statistic mean --json
 """
 
 from __future__ import annotations
@@ -20,8 +31,10 @@ import json
 import os
 import sys
 
+from xrlab.analysis.trials import GROUPINGS, configuration_of, latex_table, trials_table
 from xrlab.errors import XrlabError
 from xrlab.cli._outputs import plot_bounds, plot_to_png, suffix_path
+from xrlab.io._write import open_for_write
 from xrlab.io.evo_results import load_results
 
 __all__ = ["add_res_parser", "run_res", "tidy_rows"]
@@ -40,6 +53,13 @@ def add_res_parser(subparsers):
     p.add_argument("--plot", choices=("box", "violin"), default="box", help="kind of --save-plot (default: box)")
     p.add_argument("--plot-bounds", metavar="MIN,MAX", type=plot_bounds, default=None,
                    help="fixed error axis of --save-plot, in the runs' unit, so figures compare")
+    p.add_argument("--trials", nargs="?", const="name", default=None, choices=GROUPINGS,
+                   help="statistics over trials per configuration: configurations by file name without the trial "
+                        "number (name, the default when given bare) or by folder")
+    p.add_argument("--statistic", default="rmse", choices=[s for s in STATS if s != "n"],
+                   help="the per-run statistic summarised over trials (default: rmse)")
+    p.add_argument("--latex", metavar="FILE.tex", type=suffix_path(".tex"), default=None,
+                   help="write the over-trials table as LaTeX (implies --trials)")
     p.set_defaults(func=run_res)
 
 
@@ -81,10 +101,40 @@ def _say(msg):
     print(msg, file=sys.stderr)
 
 
+def _over_trials(results, args):
+    """The over-trials rows (``--trials``), said on stdout (or as JSON) and written as LaTeX."""
+    grouping = args.trials or "name"
+    runs = []
+    for res, f in zip(results, args.files):
+        config, _ = configuration_of(f, grouping)
+        if args.statistic not in res.stats:
+            raise XrlabError(f"{f}: the result has no statistic {args.statistic!r} (it has "
+                             f"{', '.join(sorted(res.stats))})")
+        runs.append((config, float(res.stats[args.statistic]), _unit(res.label)))
+    rows = trials_table(runs, statistic=args.statistic)
+    if args.latex:
+        path = open_for_write(args.latex)
+        path.write_text(latex_table(rows, caption=f"{args.statistic} over trials per configuration"),
+                        encoding="utf-8")
+        _say(f"latex: {path}")
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        import pandas as pd  # local import: pandas only for the printed table
+
+        cols = ["configuration", "n_trials", "mean", "sd", "median", "min", "max", "unit"]
+        print(pd.DataFrame(rows)[cols].to_string(index=False, float_format=lambda v: f"{v:.6g}"))
+    return 0
+
+
 def run_res(args):
     if args.plot_bounds is not None and not args.save_plot:
         raise XrlabError("--plot-bounds sets the axis of --save-plot; give --save-plot FILE.png too")
     results = [load_results(f, trajectories=False) for f in args.files]
+    if args.trials or args.latex:
+        if args.save_plot:
+            raise XrlabError("--save-plot draws the runs' errors; give it without --trials / --latex")
+        return _over_trials(results, args)
     labels = _labels(results, args.files, args.use_filenames)
     titles = {str(r.info.get("title", "")) for r in results}
     if len(titles) > 1:
