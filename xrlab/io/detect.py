@@ -118,6 +118,8 @@ def _by_header(p, header, sep, sep_name, data):
     if "timestamp" in low and "trackmode" in low:
         return "orb-log", "header with TimeStamp and TrackMode -> orb-log (ORB-SLAM3 log)"
     joined = " ".join(low)
+    if sep is None and len(low) == 20 and "pr11" in low and "pt33" in low:
+        return "ov-eval", "header naming t x y z qx qy qz qw Pr11..Pr33 Pt11..Pt33 -> ov-eval (OpenVINS, with covariance)"
     if sep == "," and is_aria_header(low):
         loop = "closed loop (T_world_device)" if "tx_world_device" in low else "open loop (T_odometry_device)"
         return "aria", f"header with tracking_timestamp_us and MPS pose columns -> aria (Project Aria MPS, {loop})"
