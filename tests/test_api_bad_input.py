@@ -20,6 +20,9 @@ from xrlab.core.metrics import rpe_pairs
 from xrlab.analysis.study import score_dataset
 from xrlab.core.associate import associate_with_report
 from xrlab.core.offset import OffsetSearch, estimate_time_offset
+from xrlab.core.consistency import nees
+from xrlab.core.coverage import completion, recall
+from xrlab.core.sdm import segment_drift_per_metre
 
 Q1 = [0.0, 0.0, 0.0, 1.0]
 
@@ -40,6 +43,18 @@ ROWS = [
     ("Trajectory.transform scale nan", lambda T: T.transform(np.eye(4), scale=np.nan), "scale"),
     ("Trajectory.transform scale str", lambda T: T.transform(np.eye(4), scale="2"), "scale"),
     ("Trajectory.in_frame", lambda T: T.in_frame("lefty"), "unknown frame convention"),
+    ("Trajectory columns length", lambda T: T.replace(columns={"q": np.zeros(3)}), "first dimension"),
+    ("Trajectory columns type", lambda T: T.replace(columns=[1.0]), "columns"),
+    # completion, recall, SDM, NEES
+    ("completion str", lambda T: completion("a", T), "ref"),
+    ("completion max_diff nan", lambda T: completion(T, T, max_diff=np.nan), "max_diff"),
+    ("completion gap_factor", lambda T: completion(T, T, gap_factor=0.5), "gap_factor"),
+    ("recall thresholds", lambda T: recall(T, T, thresholds=[(np.nan, 5)]), "thresholds"),
+    ("recall offset str", lambda T: recall(T, T, offset="1"), "offset"),
+    ("sdm tolerance", lambda T: segment_drift_per_metre(T, T, tolerance_m=-0.01), "tolerance_m"),
+    ("sdm unfinished", lambda T: segment_drift_per_metre(T, T, unfinished="no"), "unfinished"),
+    ("nees no covariance", lambda T: nees(T, T), "no covariance"),
+    ("nees confidence", lambda T: nees(T, T, confidence=1.5), "confidence"),
     # read
     ("read None", lambda T: xrlab.read(None), "path"),
     ("read int", lambda T: xrlab.read(3), "path"),

@@ -55,6 +55,13 @@ ROWS = [
     ("rpe {good} {good} --rel-delta-tol -0.1", "argument --rel-delta-tol: must be >= 0"),
     ("rpe {good} {good} --delta-unit furlong", "argument --delta-unit: invalid choice"),
     ("rpe {good} {good} --delta 200 --delta-unit deg", "an angle delta must be within [0, 180"),
+    ("ape {good} {good} --recall 0.05", "argument --recall: '0.05': give TRANSLATION_M,ROTATION_DEG"),
+    ("ape {good} {good} --recall 0.05,nan", "argument --recall: '0.05,nan': both parts must be decimal"),
+    ("ape {good} {good} --recall 0_5,5", "argument --recall: '0_5,5': both parts must be decimal"),
+    ("ape {good} {good} --recall=-1,5", "argument --recall: '-1,5': the translation threshold must be > 0"),
+    ("ape {good} {good} --recall 0,5", "the translation threshold must be > 0"),
+    ("ape {good} {good} --recall 0.05,200", "the rotation threshold must be in (0, 180]"),
+    ("ape {good} {aria_bad}", "lacks the pose columns"),
     # --- ape / rpe: files
     ("ape {good} {missing}", "argument EST: {missing}: not found"),
     ("ape {missing} {good}", "argument REF: {missing}: not found"),
@@ -170,12 +177,20 @@ ROWS = [
     ("drift {good} {folder}", "folder"),
     ("drift {good} {good} --save-results {tmp}/r.json", "must end in .zip"),
     ("drift {good} {good} --plot-bounds 0,1", "give --save-plot"),
+    ("drift {good} {good} --method sdm --tolerance 0", "argument --tolerance: must be > 0"),
+    ("drift {good} {good} --method sdm --tolerance nan", "argument --tolerance: must be a finite"),
+    ("drift {good} {good} --tolerance 0.01", "--tolerance applies to --method sdm only"),
+    ("drift {good} {good} --method sdm --lengths 1,2", "--lengths does not apply to --method sdm"),
+    ("drift {good} {good} --method sdm --step-frames 3", "--step-frames does not apply to --method sdm"),
     # --- res (xrlab.cli.res_cmd)
     ("res {good}", "not a zip"),
     ("res {missing}", "no such file"),
     ("res {folder}", "zip"),
     ("res {empty}", "zip"),
     ("res {binary}", "zip"),
+    ("res {good} --trials bogus", "argument --trials: invalid choice"),
+    ("res {good} --latex {tmp}/table.txt", "argument --latex: " + repr("{tmp}/table.txt") + ": the file name must end in .tex"),
+    ("res {good} --statistic n", "argument --statistic: invalid choice"),
     # --- traj (xrlab.cli.traj_cmd)
     ("traj {good} --convert tum", "needs --out"),
     ("traj {good} --out {tmp}/o", "give --convert"),
@@ -255,6 +270,7 @@ def files(tmp_path_factory):
     put("nonutf8.txt", (first + "\n").encode() + b"2.0 \xe9\xff 0 0 0 0 0 1\n" + rest.encode())  # latin-1 bytes
     put("truncated.txt", "1.0 0 0 0")  # cut inside its first line
     put("header_only.txt", "timestamp tx ty tz qx qy qz qw\n")
+    put("aria_bad.csv", "tracking_timestamp_us,tx_world_device,ty_world_device\n1,2,3\n")  # an MPS header, no pose
     (d / "folder").mkdir()
     f["folder"] = str(d / "folder")
     f["missing"] = str(d / "does_not_exist.txt")
