@@ -33,7 +33,7 @@ EXPECTED = [
     "00_quickstart", "01_testbed_and_dataset", "02_time_synchronization", "03_extrinsic_calibration",
     "04_overall_accuracy", "05_device_specifications", "06_motion_and_speed", "07_environment",
     "08_correlation_analysis", "09_avp_as_ground_truth", "10_perceptual_thresholds", "11_real_headsets",
-    "12_beyond_the_paper",
+    "12_beyond_the_paper", "13_glasses_and_slam_measures",
 ]
 ALLOWED_THIRD_PARTY = {"xrlab", "numpy", "pandas", "matplotlib", "seaborn"}
 SHARED_TAGS = {"parameters", "load"}

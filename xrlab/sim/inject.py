@@ -7,7 +7,9 @@
   heading error growing at a given rate (deg/min) about the up axis;
 - :func:`inject_latency`: a device trajectory that reports the reference pose of ``lag(t)``
   seconds ago on a clock ``clock_offset_s`` behind (``t_ref = t_dev + clock_offset_s``), with
-  :func:`lag_ramp` for a lag ramping linearly over the recording.
+  :func:`lag_ramp` for a lag ramping linearly over the recording;
+- :func:`inject_stated_covariance`: an estimate whose errors are drawn from the covariance it
+  states (``columns["covariance"]``), for :func:`xrlab.core.consistency.nees`.
 
 All return new :class:`~xrlab.core.trajectory.Trajectory` objects; seconds, metres, degrees.
 """
@@ -20,7 +22,8 @@ from xrlab.core.rotations import quat_from_matrix
 from xrlab.core.trajectory import Trajectory
 from xrlab.sim.motion import make_motion
 
-__all__ = ["head_motion_with_still", "inject_jitter", "inject_drift", "inject_latency", "lag_ramp"]
+__all__ = ["head_motion_with_still", "inject_jitter", "inject_drift", "inject_latency", "lag_ramp",
+           "inject_stated_covariance"]
 
 
 def _rotvec_matrices(rv):
@@ -128,3 +131,29 @@ def inject_latency(ref, lag, *, clock_offset_s=0.0, rate_hz=None, name="dev"):
     ok = ref.interpolation_mask(src)
     moved = ref.interpolate(src[ok])
     return Trajectory(td[ok], moved.positions, moved.orientations, name=name, frame=ref.frame)
+
+
+def inject_stated_covariance(traj, *, position_sd_m=(0.01, 0.01, 0.01), orientation_sd_rad=(0.01, 0.01, 0.01),
+                             orientation_error="body", seed=0, name="est"):
+    """``traj`` with errors drawn from a stated, diagonal per-pose covariance, which the result
+    carries as ``columns["covariance"]`` ``(N, 6, 6)`` (order x y z rx ry rz, m² and rad²).
+
+    The position error is in the world frame (``p_true = p_est + e_p``); the orientation error
+    in the body frame, ``R_true = R_est Exp(e_R)`` (``orientation_error="body"``, OpenVINS'
+    convention) or the world frame, ``R_true = Exp(e_R) R_est`` (``"world"``); see
+    :mod:`xrlab.core.consistency`. ``*_sd`` are the standard deviations per axis.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    n = len(traj)
+    sp, sr = np.asarray(position_sd_m, float), np.asarray(orientation_sd_rad, float)
+    e_p = rng.normal(size=(n, 3)) * sp
+    e_r = rng.normal(size=(n, 3)) * sr
+    R_true = Rotation.from_quat(traj.orientations)
+    R_est = R_true * Rotation.from_rotvec(-e_r) if orientation_error == "body" else Rotation.from_rotvec(-e_r) * R_true
+    cov = np.zeros((n, 6, 6))
+    cov[:, :3, :3] = np.diag(sp ** 2)
+    cov[:, 3:, 3:] = np.diag(sr ** 2)
+    return Trajectory(traj.timestamps, traj.positions - e_p, R_est.as_quat(), name=name, frame=traj.frame,
+                      columns={"covariance": cov})
