@@ -18,6 +18,9 @@ Modules, from the bottom up (a module imports only those above it in this list):
 - :mod:`~xrlab.core.offset` -- data-driven clock offsets (angular-speed cross-correlation);
 - :mod:`~xrlab.core.metrics` -- APE and RPE (evo to 1e-9) and their statistics;
 - :mod:`~xrlab.core.drift` -- KITTI segment drift and rpg sub-trajectory drift;
+- :mod:`~xrlab.core.sdm` -- Monado's segment drift per metre / per second (re-anchored segments);
+- :mod:`~xrlab.core.coverage` -- completion and LaMAR recall (a missing pose counts);
+- :mod:`~xrlab.core.consistency` -- NEES of a stated covariance with chi-square bands;
 - :mod:`~xrlab.core.xr_measures` -- jitter, tracking loss, latency, drift rate;
 - :mod:`~xrlab.core.calib` -- hand-eye calibration (closed form, robust solve, the authors' grid).
 """
