@@ -70,3 +70,23 @@ def test_refusals():
         segment_drift_per_metre(tr, tr, tolerance_m=0)
     with pytest.raises(MetricError, match="unfinished"):
         segment_drift_per_metre(tr, tr, unfinished="maybe")
+
+
+def test_cli_sdm_json_results_and_plot(tmp_path, capsys):
+    import json
+
+    from xrlab import io
+    from xrlab.cli import main
+    from xrlab.io.evo_results import load_results
+
+    t = np.arange(0, 20.0, 0.01)
+    ref = Trajectory(t, np.column_stack([t, np.sin(t), 0 * t]), np.tile([0, 0, 0, 1.0], (len(t), 1)))
+    gt, est = io.write_tum(tmp_path / "gt.txt", ref), io.write_tum(tmp_path / "est.txt", _drifting(ref, 0.005))
+    zp, png = tmp_path / "sdm.zip", tmp_path / "sdm.png"
+    assert main(["drift", str(gt), str(est), "--method", "sdm", "--json", "--save-results", str(zp),
+                 "--save-plot", str(png)]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["sdm_m_per_m"] == pytest.approx(0.005, rel=0.02) and js["tolerance_m"] == 0.01
+    back = load_results(zp, trajectories=False)
+    assert back.n == js["n"] and back.stats["mean"] == pytest.approx(js["sdm_m_per_m"])
+    assert png.stat().st_size > 0
