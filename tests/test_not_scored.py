@@ -101,11 +101,11 @@ def test_two_logs_of_one_device_are_named_not_guessed_between(small_dataset, tmp
     out = capsys.readouterr()
     doc = json.loads(out.out)
     reasons = _reasons(doc["not_scored"], "MQ3")
-    assert set(reasons) == {"authors", "sound"} and len(doc["not_scored"]) == 2
+    assert set(reasons) == {"authors", "authors_fixed", "sound"} and len(doc["not_scored"]) == 3
     for r in reasons.values():
         assert f"2 device logs for MQ3 in xr/ ({first.name}, {second.name})" in r and "move the other(s)" in r
     assert "MQ3" not in doc["authors"] and {"AVP", "XR2U", "ORB3"} <= set(doc["authors"])
-    assert any(line.startswith(f"not scored: {REC} MQ3 (authors, sound): ") and second.name in line
+    assert any(line.startswith(f"not scored: {REC} MQ3 (authors, authors_fixed, sound): ") and second.name in line
                for line in out.err.splitlines())
     second.unlink()
     calib_xr = root / "Calib_MetaQuest3" / "data0" / "xr"

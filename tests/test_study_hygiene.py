@@ -50,7 +50,9 @@ def test_a_dropout_moves_the_sound_ape_less_than_5_percent_and_is_named(pair, tm
     before = study.score_dataset(clean, work=tmp_path / "a", **kw)
     after = study.score_dataset(dirty, work=tmp_path / "b", **kw)
     assert _ape(after, "sound") == pytest.approx(_ape(before, "sound"), rel=0.05)
-    assert _ape(after, "authors") > 1.5 * _ape(before, "authors")  # the dropout matters where it is kept
+    # the dropout matters where it is kept (the authors' own way drops it too: their 6 m/s speed rule)
+    assert _ape(after, "authors_fixed") > 1.5 * _ape(before, "authors_fixed")
+    assert _ape(after, "authors") == pytest.approx(_ape(before, "authors"), rel=0.05)
     assert before.scores.attrs["cleaned"] == []
     for df in (after.scores, after.errors, after.log):
         (entry,) = df.attrs["cleaned"]
