@@ -291,10 +291,10 @@ def test_std_errors_of_undetermined_parameters_are_nan_not_zero():
     n, k = 40, 12 + 1                              # full model with time offset: 3 + 9 + 1 parameters
     J = rng.normal(size=(6 * n, k))
     r = rng.normal(size=6 * n)
-    full, none = _std_errors(J, r, n, rotation=True, refine=True)
+    full, none, _ = _std_errors(J, r, n, rotation=True, refine=True)
     assert none == [] and np.all(np.isfinite(full["lever_arm_m"]))
     J[:, 4] = 0.0                                  # lever_arm_m[y] has no effect on the residuals
-    se, undetermined = _std_errors(J, r, n, rotation=True, refine=True)
+    se, undetermined, _ = _std_errors(J, r, n, rotation=True, refine=True)
     assert undetermined == ["lever_arm_m[y]"]
     assert np.isnan(se["lever_arm_m"][1])
     assert np.all(np.isfinite(se["lever_arm_m"][[0, 2]])) and np.all(se["lever_arm_m"][[0, 2]] > 0)
@@ -302,7 +302,7 @@ def test_std_errors_of_undetermined_parameters_are_nan_not_zero():
     # translation-only model, fixed offset: the names follow the parameter layout
     J9 = rng.normal(size=(3 * n, 9))
     J9[:, 6] = 0.0
-    se9, und9 = _std_errors(J9, rng.normal(size=3 * n), n, rotation=False, refine=False)
+    se9, und9, _ = _std_errors(J9, rng.normal(size=3 * n), n, rotation=False, refine=False)
     assert und9 == ["world_translation_m[x]"]
     assert se9["rotation_deg"] is None and se9["time_offset_s"] is None
     assert np.isnan(se9["world_translation_m"][0]) and np.all(np.isfinite(se9["world_translation_m"][1:]))

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from xrlab.core.calib import calibrate
+from xrlab.core.calib import CalibrationOptions, calibrate
 from xrlab.cli import main
 from xrlab.io import read
 from xrlab.testing.readme import assert_printed, numbers, readme_text, row_with
@@ -59,12 +59,12 @@ def quest(files):
 
 
 def _claim():
-    """The README row's numbers: lever arm x y z (mm), rotation (deg), offset, +-, RMSE (mm), pairs."""
+    """The README row's numbers: lever arm x y z (mm) and their +-, rotation (deg), offset, +-, RMSE (mm), pairs."""
     row = row_with(SECTION, "hand-eye run")
     assert "xrlab calibrate calib_tool.csv calib_unity.csv --dev-frame unity --time-offset estimate --json" in \
         row["command / where"], "the README's command changed: update this test's argv"
     text = row["result"]
-    m = re.fullmatch(r"lever arm \((.+)\) mm, X rotation (.+)°, clock offset (.+) ms ± (.+) ms, "
+    m = re.fullmatch(r"lever arm \((.+)\) mm ± \((.+)\) mm, X rotation (.+)°, clock offset (.+) ms ± (.+) ms, "
                      r"residual RMSE (.+) mm over (.+) pairs", text)
     assert m, f"README row changed shape: {text!r}"
     return [numbers(g) for g in m.groups()]
@@ -72,10 +72,12 @@ def _claim():
 
 @pytest.mark.timeout(120)
 def test_readme_hand_eye_row(cli_result):
-    (lx, ly, lz), (rot,), (off,), (off_se,), (rmse,), (pairs,) = _claim()
+    (lx, ly, lz), se_tokens, (rot,), (off,), (off_se,), (rmse,), (pairs,) = _claim()
     la_mm = np.array(cli_result["lever_arm_m"]) * 1e3
     for v, tok, ax in zip(la_mm, (lx, ly, lz), "xyz"):
         assert_printed(v, tok, f"lever arm {ax} (mm)")
+    for v, tok, ax in zip(np.array(cli_result["std_errors"]["lever_arm_m"]) * 1e3, se_tokens, "xyz"):
+        assert_printed(v, tok, f"lever arm {ax} standard error (mm)")
     assert_printed(cli_result["rotation_deg"], rot, "rotation (deg)")
     assert_printed(cli_result["time_offset_s"] * 1e3, off, "clock offset (ms)")
     assert off.startswith("+")  # t_reference = t_device + offset: the robot's clock is ahead
@@ -90,16 +92,27 @@ def test_readme_hand_eye_row(cli_result):
     assert np.degrees(np.linalg.norm(rv)) == pytest.approx(cli_result["rotation_deg"], abs=1e-9)
 
 
-def test_readme_residual_autocorrelation(cli_result):
+def test_readme_residual_autocorrelation(quest, cli_result):
     text = " ".join(readme_text().split())
-    m = re.search(r"residuals have lag-1 autocorrelation ([\d.]+), so they are optimistic by about ×(\d+)", text)
-    assert m, "README's sentence on the residuals' autocorrelation changed: update this test"
+    m = re.search(r"lag-1 autocorrelation at the pose rate is ([\d.]+)\).*? here (\d+), (\d+) and ([\d.]+) times the "
+                  r"independent-residual ones, which an AR\(1\) rule of thumb would put at ×(\d+).*? by up to ([\d.]+) mm "
+                  r"from the ordinary least squares' \((.+?)\) mm.*?plain RMSE \(([\d.]+) mm there\)", text)
+    assert m, "README's paragraph on the residuals' autocorrelation changed: update this test"
     stats = cli_result["residual_stats"]
     assert_printed(stats["lag1_autocorr"], m.group(1), "lag-1 autocorrelation")
-    assert_printed(stats["std_error_inflation_ar1"], m.group(2), "AR(1) standard-error inflation")
-    # the AR(1) inflation is sqrt((1 + rho) / (1 - rho))
-    rho = stats["lag1_autocorr"]
+    assert_printed(stats["std_error_inflation_ar1"], m.group(5), "AR(1) standard-error inflation")
+    rho = stats["lag1_autocorr"]  # the AR(1) inflation is sqrt((1 + rho) / (1 - rho))
     assert stats["std_error_inflation_ar1"] == pytest.approx(np.sqrt((1 + rho) / (1 - rho)), rel=1e-9)
+    ref, dev = quest
+    white = calibrate(ref, dev, time_offset="estimate", options=CalibrationOptions(noise="white"))
+    ratio = np.array(cli_result["std_errors"]["lever_arm_m"]) / np.array(white.std_errors["lever_arm_m"])
+    for v, tok, ax in zip(ratio, m.group(2, 3, 4), "xyz"):
+        assert_printed(v, tok, f"standard-error ratio {ax}")
+    moved = np.abs(np.array(cli_result["lever_arm_m"]) - white.lever_arm_m).max() * 1e3
+    assert_printed(moved, m.group(6), "lever-arm change (mm)")
+    for v, tok in zip(white.lever_arm_m * 1e3, numbers(m.group(7))):
+        assert_printed(v, tok, "ordinary least squares' lever arm (mm)")
+    assert_printed(white.residual_rmse_m * 1e3, m.group(8), "ordinary least squares' RMSE (mm)")
 
 
 @pytest.mark.timeout(120)
@@ -115,18 +128,19 @@ def test_python_api_gives_the_cli_result(quest, cli_result):
 
 def test_fit_quality_and_uncertainty(cli_result):
     stats = cli_result["residual_stats"]
-    # measured: 0.138 deg rotation misfit, 9.9 mm worst pair, 2100 of 16,869 pairs down-weighted by Huber
-    assert stats["rot_rmse_deg"] == pytest.approx(0.1377, abs=0.002)
-    assert stats["max"] == pytest.approx(9.88e-3, abs=0.1e-3)
-    # standard errors: 0.03 / 0.03 / 0.23 mm, sub-millimetre even after the x12 AR(1) inflation
+    # measured: 0.114 deg rotation misfit, 9.0 mm worst pair
+    assert stats["rot_rmse_deg"] == pytest.approx(0.1144, abs=0.002)
+    assert stats["max"] == pytest.approx(9.03e-3, abs=0.1e-3)
+    # the generalised least squares' standard errors: 0.24 / 0.26 / 0.79 mm (they allow for the
+    # autocorrelation), with about 59 degrees of freedom; still sub-millimetre
     se = np.array(cli_result["std_errors"]["lever_arm_m"])
-    np.testing.assert_allclose(se * 1e3, [0.0316, 0.0293, 0.2286], atol=0.002)
-    assert np.all(se * stats["std_error_inflation_ar1"] < 3e-3)
-    # the closed-form start was within 1.3 mm and 0.15 deg, and the refinement lowered the misfit
+    np.testing.assert_allclose(se * 1e3, [0.242, 0.257, 0.789], atol=0.01)
+    assert np.all(se < 1e-3) and 30 < cli_result["dof"] < 120
+    assert cli_result["noise"]["model"] == "arma(2,2)"
+    # the closed-form start was within 1.9 mm and 0.01 deg of the solution
     init = cli_result["initial"]
-    assert np.abs(np.array(init["lever_arm_m"]) - cli_result["lever_arm_m"]).max() == pytest.approx(1.27e-3, abs=0.05e-3)
+    assert np.abs(np.array(init["lever_arm_m"]) - cli_result["lever_arm_m"]).max() == pytest.approx(1.87e-3, abs=0.05e-3)
     assert init["rotation_deg"] == pytest.approx(91.053, abs=0.01)
-    assert cli_result["residual_rmse_m"] < init["residual_rmse_m"] - 5e-5
 
 
 @pytest.mark.timeout(120)
@@ -135,8 +149,9 @@ def test_quest2_translation_only_agrees_on_lever_arm(quest, cli_result):
     tonly = calibrate(ref, dev, rotation=False, time_offset="estimate")
     print(f"\ntranslation-only lever arm {tonly.lever_arm_m * 1e3} mm, RMSE {tonly.residual_rmse_m * 1e3:.3f} mm, "
           f"offset {tonly.time_offset_s * 1e3:.3f} ms")
-    # positions do not depend on the device's axes: both models give the same lever arm
-    # (measured: 0.013 mm apart at most, offsets 0.11 ms apart)
+    # positions do not depend on the device's axes: both models give nearly the same lever arm
+    # (measured: 0.10 mm apart at most, offsets 0.10 ms apart; the full model's rotation residuals
+    # carry the clock offset and the world rotation, so the two generalised fits are not identical)
     diff = np.abs(np.array(cli_result["lever_arm_m"]) - tonly.lever_arm_m).max()
-    assert diff < 0.05e-3
+    assert diff < 0.3e-3
     assert abs(cli_result["time_offset_s"] - tonly.time_offset_s) < 0.3e-3

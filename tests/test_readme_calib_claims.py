@@ -3,9 +3,11 @@ deterministically and held to their printed digits.
 
 The setting is ``benchmarks/bench_calib.py``'s (60 s run, 72 Hz device, the MQ3 lever arm with a
 14 deg extrinsic rotation, clock offset 0.2373 s, seed 11: keep the two in step); the times
-stay in the benchmark (``--check`` there), the accuracies are held here. Measured: lever-arm
-error 0.0291 mm and rotation error 0.00152 deg (full model, offset given), 0.0289 mm / 0.00154
-deg with the offset estimated (error -0.004 ms), translation-only 0.0293 mm; APE on the grid's
+stay in the benchmark (``--check`` there), the accuracies are held here. Measured (the default
+generalised least squares): lever-arm error 0.0302 mm and rotation error 0.00276 deg (full model,
+offset given), 0.0303 mm / 0.00270 deg with the offset estimated (error -0.018 ms); the ordinary
+least squares (``noise="white"``, the right model for this white-noise run) 0.0291 mm / 0.00152
+deg; translation-only 0.0293 mm; APE on the grid's
 objective 1.13482 mm at the least-squares solution, 1.31500 mm at the grid's best node (1.200 mm
 from the truth). The README's digits leave 0.004 mm / 0.00003 deg / 0.0003 mm of room: any
 change of the solver that moves them shows.
@@ -67,4 +69,4 @@ def test_full_model_row(run):
         assert_printed(np.abs(cal.lever_arm_m - run.lever_arm_m).max() * 1e3, m.group(1), f"lever-arm error (mm), {kw}")
         assert_printed(_rotation_error_deg(cal), m.group(2), f"rotation error (deg), {kw}")
         if kw["time_offset"] == "estimate":
-            assert abs(cal.time_offset_s - OFFSET_S) < 0.02e-3  # measured -0.004 ms
+            assert abs(cal.time_offset_s - OFFSET_S) < 0.05e-3  # measured -0.018 ms

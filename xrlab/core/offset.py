@@ -358,10 +358,20 @@ class OffsetSearch:
         A coarse peak below this Pearson r raises :class:`~xrlab.errors.SyncError`.
     ambiguity_ratio : float
         Raises when a second, separate correlation peak reaches this fraction of the best one
-        (periodic motion, repeated patterns); narrow the search with ``max_offset``.
+        (periodic motion, repeated patterns) within the searched range; a prior (see
+        :func:`estimate_time_offset`) or ``max_offset`` narrows that range.
+    prior_window_s : float
+        Half-width (s) of the range searched around a prior offset: the prior's own offset, or 0
+        for two recordings already on one clock (``prior="auto"``). The default 1 s holds a
+        sync protocol's residual (milliseconds) and a pose latency (tens of ms) with room to
+        spare, and is shorter than the period of the paper's motions (a bar is 3.2-7.2 s; the
+        angular speed of a head rotation repeats every half bar, 1.6 s at 75 BPM), so a
+        metronome-paced motion cannot put a second peak inside it.
     min_rotation_rate : float
         rad/s. Raises when the standard deviation of ``|omega|`` of either series is below this
-        (too little rotation to correlate).
+        (too little rotation to correlate). The default 0.01 rad/s (0.6 deg/s) still admits a
+        side-to-side walk with the gaze held forward (0.04 rad/s in the simulated testbed, whose
+        offsets come out within 1 ms of the truth); a weak or ambiguous peak is refused anyway.
     rate_window : float
         Differencing window of the angular speeds, seconds (see :func:`angular_speed_signal`).
     max_gap : float, optional
@@ -390,7 +400,8 @@ class OffsetSearch:
     min_overlap: float = 0.3
     min_correlation: float = 0.3
     ambiguity_ratio: float = 0.9
-    min_rotation_rate: float = 0.05
+    prior_window_s: float = 1.0
+    min_rotation_rate: float = 0.01
     rate_window: float = 0.1
     max_gap: float | None = None
     refine_window: float | None = None
@@ -402,7 +413,7 @@ class OffsetSearch:
         grid_dt = self.grid_dt
         if not (isinstance(grid_dt, numbers.Real) and grid_dt > 0 and math.isfinite(grid_dt)):
             raise SyncError(f"grid_dt must be positive seconds, got {grid_dt!r}")
-        for name in ("max_gap", "refine_window", "block_s", "rate_window"):
+        for name in ("max_gap", "refine_window", "block_s", "rate_window", "prior_window_s"):
             checks.number(getattr(self, name), f"{name} (seconds)", low=0.0, none=True, error=SyncError)
         for name in ("min_overlap", "min_correlation", "ambiguity_ratio", "min_rotation_rate"):
             checks.number(getattr(self, name), name, error=SyncError)
@@ -410,7 +421,7 @@ class OffsetSearch:
 
 
 # --------------------------------------------------------------------------- main entry
-def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, refine=True,
+def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, prior="auto", refine=True,
                          search: OffsetSearch | None = None) -> TimeOffset:
     """Clock offset between a reference and a device trajectory from their rotation rates.
 
@@ -425,8 +436,18 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, r
         The device (headset) on its own clock. Any frame or handedness.
     max_offset : float or (float, float), optional
         Search only offsets with ``|offset_s| <= max_offset`` seconds (or ``lo <= offset_s <=
-        hi`` for a pair), for clocks known to agree roughly. None searches every lag that leaves
-        ``search.min_overlap`` of overlap.
+        hi`` for a pair), for clocks known to agree roughly. Given, it replaces the prior's range.
+    prior : "auto", None, float or TimeOffset
+        What is known of the offset before the motion is looked at. A :class:`TimeOffset` (e.g.
+        the UDP sync protocol's, :mod:`xrlab.netsync.protocol`) or a number of seconds: search
+        ``prior +- search.prior_window_s``. ``"auto"`` (default): when the two recordings
+        overlap in time by at least ``search.min_overlap`` of the shorter one they are taken to
+        be on one clock already (a synchronised testbed: the files carry the sync protocol's
+        offset), so the prior is 0; recordings that do not overlap (another epoch, boot time)
+        are searched over every lag. ``None``: every lag that leaves ``search.min_overlap`` of
+        overlap. With a prior, a stronger correlation peak outside its range is not taken
+        silently: it raises :class:`~xrlab.errors.SyncError` naming both (pass ``prior=None``
+        to search everywhere).
     refine : bool
         Refine the parabolic peak by the rotation-only fit (recommended; at most 40,000 samples
         are used however long the run).
@@ -445,7 +466,7 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, r
     ------
     SyncError
         Too little rotation, too short or too little overlap, a weak correlation peak, or an
-        ambiguous one.
+        ambiguous one that the prior does not resolve.
 
     Notes
     -----
@@ -474,12 +495,41 @@ def estimate_time_offset(ref: Trajectory, dev: Trajectory, *, max_offset=None, r
     for tr, label in ((ref, "reference"), (dev, "device")):
         if len(tr) < 10:
             raise SyncError(f"{label} trajectory {tr.name!r} has {len(tr)} poses; at least 10 are needed")
+    window, prior_note = _search_range(ref, dev, max_offset, prior, s)  # prior_note None: window is a hard range
     xr, mr, xd, md = _rate_signals(ref, dev, s)
-    peak = _coarse_peak(ref, dev, xr, mr, xd, md, max_offset, s)
+    peak = _coarse_peak(ref, dev, xr, mr, xd, md, window, s, prior_note)
     rng = np.random.default_rng(s.seed)
     if not refine:
         return _bootstrap_xcorr(peak, xr, mr, xd, md, rng, s)
     return _refine_by_rotation_fit(peak, ref, dev, xr, mr, rng, s)
+
+
+def _search_range(ref, dev, max_offset, prior, s):
+    """The offset range ``(lo, hi)`` seconds a ``max_offset`` imposes (a hard limit), or the one a
+    prior suggests (used only to choose among comparable peaks), and the prior's description."""
+    if max_offset is not None:
+        lo, hi = (-abs(max_offset), abs(max_offset)) if np.isscalar(max_offset) else map(float, max_offset)
+        return (float(lo), float(hi)), None
+    if prior is None:
+        return None, None
+    w = s.prior_window_s
+    if isinstance(prior, TimeOffset):
+        centre = float(prior.offset_s)
+        if math.isfinite(prior.uncertainty_s):
+            w = max(w, 4.0 * float(prior.uncertainty_s))
+        return (centre - w, centre + w), f"the prior {centre:.4f} s ({prior.method}) +- {w:g} s"
+    if isinstance(prior, str):
+        if prior != "auto":
+            raise SyncError(f"prior must be 'auto', None, seconds or a TimeOffset, got {prior!r}")
+        t0, t1 = max(ref.timestamps[0], dev.timestamps[0]), min(ref.timestamps[-1], dev.timestamps[-1])
+        shorter = min(ref.duration, dev.duration)
+        if t1 - t0 < s.min_overlap * shorter:
+            return None, None  # not on one clock: search every lag
+        return (-w, w), (f"0 +- {w:g} s (the recordings overlap in time, so they are taken to be on one clock "
+                         "already; prior=None searches every lag)")
+    checks.number(prior, "prior (seconds)", error=SyncError)
+    centre = float(prior)
+    return (centre - w, centre + w), f"the prior {centre:.4f} s +- {w:g} s"
 
 
 def _check_max_offset(max_offset):
@@ -538,9 +588,10 @@ def _second_peak(rr, k, peak, grid_dt):
     return int(cand[np.argmax(rr[cand])]) if len(cand) else None
 
 
-def _coarse_peak(ref, dev, xr, mr, xd, md, max_offset, s):
-    """Normalised cross-correlation over every allowed lag, its peak, the ambiguity test and the
-    parabolic sub-sample vertex."""
+def _coarse_peak(ref, dev, xr, mr, xd, md, window, s, prior_note=None):
+    """Normalised cross-correlation over every lag and its peak: inside ``window`` when it is a
+    hard range (``prior_note`` None), else over every lag with the prior's ``window`` choosing
+    among comparable peaks; the ambiguity test and the parabolic sub-sample vertex."""
     grid_dt = s.grid_dt
     start_diff = float(ref.timestamps[0] - dev.timestamps[0])
     n_min = max(10, int(s.min_overlap * min(mr.sum(), md.sum())))
@@ -549,37 +600,53 @@ def _coarse_peak(ref, dev, xr, mr, xd, md, max_offset, s):
     # offset = L grid_dt + start_diff (cells are taken at their centres on both sides)
     offsets = lags * grid_dt + start_diff
     allowed = np.isfinite(r)
-    if max_offset is not None:
-        lo, hi = (-abs(max_offset), abs(max_offset)) if np.isscalar(max_offset) else map(float, max_offset)
-        allowed &= (offsets >= lo - grid_dt) & (offsets <= hi + grid_dt)
+    in_window = np.ones(len(r), bool)
+    if window is not None:
+        in_window = (offsets >= window[0] - grid_dt) & (offsets <= window[1] + grid_dt)
+        if prior_note is None:  # max_offset: a hard limit
+            allowed &= in_window
     if not allowed.any():
         raise SyncError(
             f"no lag with enough overlap (>= {n_min} cells of {grid_dt} s) in the searched range; the two "
             f"trajectories last {ref.duration:.1f} s and {dev.duration:.1f} s (start difference {start_diff:.3f} s)"
-            + (f", max_offset={max_offset!r}" if max_offset is not None else "")
+            + (f", searched {window[0]:.3f}..{window[1]:.3f} s" if window is not None else "")
         )
     rr = np.where(allowed, r, -np.inf)
     k = int(np.argmax(rr))
     peak = float(r[k])
     k2 = _second_peak(rr, k, peak, grid_dt)
-    if k2 is not None:
-        second, second_off = float(rr[k2]), float(offsets[k2])
-    else:
-        second, second_off = float("nan"), float("nan")
-    details = dict(start_difference_s=start_diff, coarse_offset_s=float(offsets[k]), grid_dt=grid_dt,
-                   lag_samples=int(lags[k]), second_peak=second, second_peak_offset_s=second_off,
-                   overlap_s=float(n[k] * grid_dt), min_overlap_cells=n_min)
+    second, second_off = (float(rr[k2]), float(offsets[k2])) if k2 is not None else (float("nan"), float("nan"))
+    details = dict(start_difference_s=start_diff, grid_dt=grid_dt, overlap_s=float(n[k] * grid_dt),
+                   min_overlap_cells=n_min, prior=prior_note,
+                   searched_range_s=None if window is None or prior_note else [float(window[0]), float(window[1])])
+    if prior_note is not None and np.isfinite(second) and second >= s.ambiguity_ratio * peak:
+        # comparable peaks (periodic motion): the prior chooses the best one inside its range, if
+        # that one is itself a comparable peak and has no comparable rival inside the range
+        rw = np.where(allowed & in_window, r, -np.inf)
+        kw = int(np.argmax(rw))
+        kw2 = _second_peak(rw, kw, float(r[kw]), grid_dt) if np.isfinite(rw[kw]) else None
+        rival = float(rw[kw2]) if kw2 is not None else float("nan")
+        if np.isfinite(rw[kw]) and r[kw] >= s.ambiguity_ratio * peak and not rival >= s.ambiguity_ratio * r[kw]:
+            details["prior_choice"] = (f"peaks r={peak:.3f} at {offsets[k]:.3f} s and r={second:.3f} at "
+                                       f"{second_off:.3f} s are comparable; the prior, {prior_note}, chose "
+                                       f"r={r[kw]:.3f} at {offsets[kw]:.3f} s")
+            details.update(best_outside_peak=peak, best_outside_peak_offset_s=float(offsets[k]))
+            k, peak = kw, float(r[kw])
+            second, second_off = (rival, float(offsets[kw2])) if kw2 is not None else (float("nan"), float("nan"))
+    details.update(coarse_offset_s=float(offsets[k]), lag_samples=int(lags[k]), second_peak=second,
+                   second_peak_offset_s=second_off, overlap_s=float(n[k] * grid_dt))
     if peak < s.min_correlation:
         raise SyncError(
             f"weak correlation of the angular speeds: peak r={peak:.3f} < min_correlation={s.min_correlation} "
             f"(at offset {offsets[k]:.3f} s); the two trajectories may not show the same motion, or one is "
             "too noisy; check the files, or crop both to the part where they move together"
         )
-    if np.isfinite(second) and second >= s.ambiguity_ratio * peak:
+    if "prior_choice" not in details and np.isfinite(second) and second >= s.ambiguity_ratio * peak:
         raise SyncError(
             f"ambiguous time offset: correlation peaks r={peak:.3f} at {offsets[k]:.3f} s and r={second:.3f} at "
             f"{second_off:.3f} s (ratio {second / peak:.2f} >= ambiguity_ratio={s.ambiguity_ratio}); the motion "
-            "repeats itself; pass max_offset to search only near the true offset, or use a less periodic motion"
+            "repeats itself; pass a prior (e.g. the sync protocol's offset) or max_offset to search only near "
+            "the true offset, or use a less periodic motion"
         )
     # parabolic interpolation of the peak
     delta = 0.0

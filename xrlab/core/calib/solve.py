@@ -12,8 +12,11 @@ Model (all poses body-to-world, metres, radians)::
 - ``Y = T_W'W``: the device world in the mocap world;
 - ``offset`` (s): ``t_reference = t_device + offset``.
 
-:func:`calibrate` starts from closed forms (:mod:`xrlab.core.calib.closed_form`) and refines all
-unknowns together with :func:`scipy.optimize.least_squares` (analytic Jacobian, robust loss).
+:func:`calibrate` starts from closed forms (:mod:`xrlab.core.calib.closed_form`), refines all
+unknowns together with :func:`scipy.optimize.least_squares` (analytic Jacobian, robust loss),
+then, by default, re-solves them by generalised least squares under a noise model of the
+device's own tracking drift (:mod:`xrlab.core.calib.noise`): the drift of a headset during the
+run is slow and smooth, and ordinary least squares lets it pass for lever arm.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 from xrlab.core import frames as _frames
 from xrlab.core.align import check_mirror, mirror_message
 import xrlab.core.calib.closed_form as cf
+from xrlab.core.calib import noise as _noise
 from xrlab.core.offset import estimate_time_offset
 from xrlab.core.rotations import matrix_from_quat, pose_matrix, rotation_angle
 from xrlab.core.trajectory import Trajectory
@@ -35,6 +39,11 @@ from xrlab.errors import CalibrationError, FrameError, XrlabError
 __all__ = ["Calibration", "CalibrationOptions", "calibrate", "calibrate_devices", "ROBUST_LOSSES"]
 
 ROBUST_LOSSES = ("linear", "huber", "soft_l1", "cauchy", "arctan")
+NOISE_MODELS = ("arma", "white")
+#: generalised least squares: whitened residuals beyond this many innovation standard deviations
+#: are down-weighted (Huber) unless ``robust_loss="linear"``: a relocalisation jump or a glitch
+#: is one outlier after whitening, not a step the whole fit bends to
+GLS_HUBER_K = 3.0
 
 #: least-squares passes per offset window. The analytic Jacobian is the derivative with respect to
 #: a left perturbation of the *current* rotations, i.e. the true Jacobian times an invertible 3x3
@@ -88,20 +97,32 @@ class Calibration:
     n_device : int
         Device samples given; ``n_device - n_pairs`` were outside the reference or in a gap.
     std_errors : dict
-        1-sigma standard errors from the Jacobian at the solution, assuming independent residuals
-        (sandwich form of ``(J^T J)^-1 sigma^2`` with one ``sigma`` per residual block):
-        ``lever_arm_m`` (3), ``rotation_deg`` (3, small rotations of ``X`` about the marker axes;
-        full model only), ``world_translation_m`` (3), ``world_rotation_deg`` (3),
-        ``time_offset_s`` (when estimated). Tracking errors are correlated in time, so these are
-        optimistic: multiply by ``residual_stats["std_error_inflation_ar1"]``, the AR(1) variance
-        inflation ``sqrt((1 + rho) / (1 - rho))`` from the lag-1 autocorrelation ``rho`` of the
-        position residuals, for a rough correlated-noise figure.
+        1-sigma standard errors: ``lever_arm_m`` (3), ``rotation_deg`` (3, small rotations of
+        ``X`` about the marker axes; full model only), ``world_translation_m`` (3),
+        ``world_rotation_deg`` (3), ``time_offset_s`` (when estimated). Under the default
+        ``noise="arma"`` they allow for the residuals' autocorrelation: the larger, direction by
+        direction, of the generalised least squares' own covariance and a spectral sandwich
+        estimate (:mod:`xrlab.core.calib.noise`). Under ``noise="white"`` they assume independent
+        residuals (one ``sigma`` per residual block) and are optimistic for tracked poses:
+        ``residual_stats["std_error_inflation_ar1"]`` gives a rough AR(1) correction.
     initial : dict
         The closed-form start (lever arm, rotation, offset) before the nonlinear refinement.
     solver : dict
         ``least_squares`` summary: loss, f_scale, nfev, cost, status, message, passes.
     notes : list of str
         Conversions applied and other things a user should know.
+    noise : dict
+        The residual noise model: ``model`` (``"arma(2,2)"`` or ``"white"``), ``bin_s``, and per
+        residual component (``position_x`` ... ``rotation_z``) its ARMA coefficients and
+        innovation standard deviation; ``iterations`` of the generalised least squares.
+    lever_arm_covariance_m2 : ndarray (3, 3) or None
+        Covariance of the lever arm, m^2: the same estimate as ``std_errors["lever_arm_m"]``.
+    dof : float
+        Degrees of freedom of that covariance (Satterthwaite, the smallest over its principal
+        directions; ``inf`` under ``noise="white"``): the confidence region of
+        :meth:`lever_arm_region_threshold` allows for the covariance's own uncertainty.
+    time_offset_dof : float
+        The same for the time offset's standard error.
     pair_times_s : ndarray (n_pairs,)
         Device timestamps of the pairs (device clock).
     position_residuals_m : ndarray (n_pairs, 3)
@@ -123,6 +144,10 @@ class Calibration:
     initial: dict = field(default_factory=dict)
     solver: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    noise: dict = field(default_factory=dict)
+    lever_arm_covariance_m2: np.ndarray | None = None
+    dof: float = float("inf")
+    time_offset_dof: float = float("inf")
     pair_times_s: np.ndarray | None = None
     position_residuals_m: np.ndarray | None = None
     rotation_residuals_deg: np.ndarray | None = None
@@ -136,6 +161,39 @@ class Calibration:
     def rotation_deg(self):
         """Angle of the rotation of ``X`` (device axes vs marker axes), degrees."""
         return float(np.degrees(rotation_angle(self.extrinsic[:3, :3])))
+
+    def lever_arm_region_threshold(self, level=0.95):
+        """The bound on ``d^T C^-1 d`` (``C`` = :attr:`lever_arm_covariance_m2`) of the ``level``
+        confidence region of the lever arm: Hotelling's ``3 nu / (nu - 2) F(3, nu - 2)`` with
+        ``nu`` = :attr:`dof`, the chi-square(3) quantile for ``nu = inf``."""
+        from scipy import stats  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
+        nu = float(self.dof)
+        if not math.isfinite(nu):
+            return float(stats.chi2.ppf(level, 3))
+        if nu <= 3:
+            return float("inf")
+        return float(3 * nu / (nu - 2) * stats.f.ppf(level, 3, nu - 2))
+
+    def lever_arm_in_region(self, lever_arm_m, level=0.95):
+        """Whether a lever arm (3 numbers, m) lies in the ``level`` confidence region."""
+        d = np.asarray(lever_arm_m, dtype=float) - self.lever_arm_m
+        C = self.lever_arm_covariance_m2
+        if C is None:
+            return False
+        return bool(d @ np.linalg.solve(C, d) <= self.lever_arm_region_threshold(level))
+
+    def time_offset_interval(self, level=0.95):
+        """``(lo, hi)`` seconds: the offset's two-sided ``level`` interval (Student's t with
+        :attr:`time_offset_dof`), or None when the offset was not estimated."""
+        from scipy import stats  # local import: keeps scipy (~0.4 s) out of `import xrlab`
+
+        se = self.std_errors.get("time_offset_s")
+        if se is None:
+            return None
+        nu = float(self.time_offset_dof)
+        q = stats.norm.ppf(0.5 + level / 2) if not math.isfinite(nu) else stats.t.ppf(0.5 + level / 2, max(nu, 1.0))
+        return (self.time_offset_s - q * se, self.time_offset_s + q * se)
 
     def apply_to_reference(self, ref, *, to_device_clock=False):
         """The device-centred ground truth: ``T_W'M(t) @ X`` (``ref.transform(X, right=True)``).
@@ -181,6 +239,15 @@ class Calibration:
                            for k, v in self.std_errors.items()},
             "initial": _jsonable(self.initial),
             "solver": _jsonable(self.solver),
+            "noise": _jsonable(self.noise),
+            "lever_arm_covariance_m2": (None if self.lever_arm_covariance_m2 is None
+                                        else np.asarray(self.lever_arm_covariance_m2, float).tolist()),
+            "dof": _finite_or_none(self.dof),
+            "time_offset_dof": _finite_or_none(self.time_offset_dof),
+            "lever_arm_region_95": {"threshold": _finite_or_none(self.lever_arm_region_threshold(0.95)),
+                                    "rule": "(l - lever_arm_m)^T inv(lever_arm_covariance_m2) (l - lever_arm_m) <= threshold"},
+            "time_offset_interval_95_s": (None if self.time_offset_interval(0.95) is None
+                                          else [float(v) for v in self.time_offset_interval(0.95)]),
             "notes": list(self.notes),
         }
 
@@ -200,6 +267,10 @@ class Calibration:
         return "\n".join(lines)
 
 
+def _finite_or_none(v):
+    return float(v) if math.isfinite(float(v)) else None
+
+
 def _jsonable(d):
     out = {}
     for k, v in d.items():
@@ -207,6 +278,8 @@ def _jsonable(d):
             out[k] = v.tolist()
         elif isinstance(v, (np.floating, np.integer)):
             out[k] = v.item()
+        elif isinstance(v, dict):
+            out[k] = _jsonable(v)
         elif isinstance(v, (list, tuple)):
             out[k] = [x.item() if isinstance(x, (np.floating, np.integer)) else x for x in v]
         else:
@@ -362,16 +435,39 @@ class CalibrationOptions:
 
     Attributes
     ----------
+    noise : {"arma", "white"}
+        ``"arma"`` (default): after the least squares below, re-solve by generalised least
+        squares with an ARMA(2, 2) model of each residual component fitted to the residuals
+        themselves (:mod:`xrlab.core.calib.noise`), iterated; uncertainties that allow for
+        autocorrelated residuals. ``"white"``: stop at the least squares, residuals taken as
+        independent (the former solver; fine for white noise, biased by a drifting device).
+    noise_order : (int, int)
+        ``(p, q)`` of the ARMA model (``noise="arma"``); (2, 2) is a smooth second-order drift
+        plus white noise.
+    heteroscedastic : bool
+        Let the innovation variance of each residual component grow with the reference's speed
+        and angular speed (``noise="arma"``; :func:`xrlab.core.calib.noise.fit_variance`): a
+        tracker drifts while it moves, less while it holds still.
+    bin_s : float
+        Grid (s) the residuals are averaged on for the noise model (``noise="arma"``).
+    gls_iterations : int
+        Most Gauss-Newton steps of each phase of the generalised least squares (``noise="arma"``);
+        it stops earlier once no parameter moves by more than 0.1 % of its standard error.
     robust_loss : {"huber", "soft_l1", "cauchy", "arctan", "linear"}
-        ``scipy.optimize.least_squares`` loss, applied to each residual component.
+        ``scipy.optimize.least_squares`` loss, applied to each residual component. Under
+        ``noise="arma"`` anything but ``"linear"`` also down-weights single-pose glitches in the
+        bins (:func:`xrlab.core.calib.noise.outlier_weights`) and whitened residuals beyond
+        :data:`GLS_HUBER_K` innovation standard deviations (Huber).
     f_scale : float, optional
         Residual size (m) where the robust loss turns; default ``3 * 1.4826 * MAD`` of the
         closed-form start's position residuals (at least 0.1 mm).
     max_gap : float or None
         Reference samples further apart than this (s) are not interpolated across.
     rotation_weight_m : float
-        Length that scales rotation residuals (full model): 1 rad of rotation misfit costs as much
-        as ``rotation_weight_m`` metres of position misfit (default 0.1 m: 1 deg ~ 1.7 mm).
+        Length that scales rotation residuals (full model) in the first least squares: 1 rad of
+        rotation misfit costs as much as ``rotation_weight_m`` metres of position misfit (default
+        0.1 m: 1 deg ~ 1.7 mm). The generalised least squares weighs each residual component by
+        its own noise model instead.
     min_rotation_deg : float
         Refuse the calibration (:class:`~xrlab.errors.CalibrationError`) when the reference's
         relative rotations stay below this (RMS, degrees) about the dominant axis (no rotation) or
@@ -390,6 +486,11 @@ class CalibrationOptions:
         An unknown ``robust_loss`` (checked on construction).
     """
 
+    noise: str = "arma"
+    noise_order: tuple = (2, 2)
+    heteroscedastic: bool = True
+    bin_s: float = 0.05
+    gls_iterations: int = 8
     robust_loss: str = "huber"
     f_scale: float | None = None
     max_gap: float | None = 0.1
@@ -401,6 +502,12 @@ class CalibrationOptions:
     def __post_init__(self):
         if self.robust_loss not in ROBUST_LOSSES:
             raise XrlabError(f"robust_loss must be one of {ROBUST_LOSSES}, got {self.robust_loss!r}")
+        if self.noise not in NOISE_MODELS:
+            raise XrlabError(f"noise must be one of {NOISE_MODELS}, got {self.noise!r}")
+        if not (isinstance(self.bin_s, (int, float)) and math.isfinite(self.bin_s) and self.bin_s > 0):
+            raise XrlabError(f"bin_s must be positive seconds, got {self.bin_s!r}")
+        if not (isinstance(self.gls_iterations, int) and self.gls_iterations >= 1):
+            raise XrlabError(f"gls_iterations must be an integer >= 1, got {self.gls_iterations!r}")
 
 
 def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=None, max_offset=None,
@@ -465,6 +572,18 @@ def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=N
     the full model, 3 rotation components ``rotation_weight_m * log(R_A R_X R_B^T R_Y^T)``.
     The standard errors are evaluated at the solution, where the Jacobian is exact.
 
+    With ``options.noise="arma"`` (the default) that solution is the start of a generalised least
+    squares (:mod:`xrlab.core.calib.noise`): the residuals of each component (3 position, 3
+    rotation) and the matching Jacobian rows are averaged on a ``bin_s`` grid, an ARMA(2, 2) is
+    fitted to each residual series, the series and the Jacobian are whitened by it, and the
+    Gauss-Newton step is the least squares of the whitened problem; noise models and parameters
+    are re-fitted until the step is below 1e-7. Every component is then weighted by its own
+    noise, so the rotations, which a drifting position does not disturb, set the clock offset,
+    and the position drift's slow wander is not taken for lever arm. On the simulator's 60 s
+    calibration runs (``benchmarks/bench_calib_truth.py``) this halves the lever-arm error of the
+    ordinary least squares and reaches within about 15 % of the best any estimator can do there
+    (a generalised least squares that knows the true noise covariance).
+
     Examples
     --------
     >>> from xrlab.sim.calibration import simulate_calibration_run
@@ -490,6 +609,39 @@ def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=N
         window = float(opt.time_window_s)
     window = window if refine else 0.0
 
+    # the generalised least squares refines the offset itself; its start holds it (an ordinary least
+    # squares lets the position drift, which correlates with the velocity, pull it by milliseconds)
+    ls = _least_squares(ref, dev, rotation, delta0, window, refine and opt.noise == "white", opt, notes)
+    if opt.noise == "white":
+        return _result(ls.prob, ls.solution, ls.delta, ls.t, dev, rotation, refine, ls.f_scale, ls.res, ls.passes,
+                       ls.init, notes, opt)
+    prob = ls.prob
+    if refine:
+        prob = _Problem(ref, ls.t, ls.prob.p_b, ls.prob.R_b, rotation=rotation, refine_time=True, delta_fixed=ls.delta,
+                        rot_w=opt.rotation_weight_m, max_gap=opt.max_gap,
+                        delta_bounds=(ls.delta - window, ls.delta + window))
+    return _gls_result(prob, ls.solution, ls.delta, ls.t, dev, rotation, refine, ls.f_scale, ls.res, ls.passes,
+                       ls.init, notes, opt)
+
+
+@dataclass(frozen=True, eq=False)
+class _LeastSquares:
+    """The ordinary least squares' outcome: the problem, ``(R_x, p_x, R_y, p_y)``, the offset (s),
+    the pair times, scipy's result, the passes, the closed-form start and the robust scale (m)."""
+
+    prob: object
+    solution: tuple
+    delta: float
+    t: np.ndarray
+    res: object
+    passes: int
+    init: dict
+    f_scale: float
+
+
+def _least_squares(ref, dev, rotation, delta0, window, refine, opt, notes):
+    """The closed-form start and the robust least squares within the offset window, re-centred
+    (at most 3 times) when a refined offset runs into the window's edge."""
     R_b_all = dev.rotation_matrices()
     passes = 0
     for attempt in range(3):
@@ -505,16 +657,13 @@ def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=N
             prob, (R_x, p_x, R_y, p_y), delta0, window, refine, rotation, fs, opt)
         passes += n_passes
         if not hit_bound:
-            break
+            return _LeastSquares(prob, (R_x, p_x, R_y, p_y), delta_centre, t, res, passes, init, fs)
         notes.append(f"offset reached the bound {delta_new:.4f} s of the search window; re-centred")
         delta0 = delta_new
-    else:
-        raise CalibrationError(
-            f"the time offset kept running to the edge of its search window (last {delta_new:.3f} s): the start "
-            "from estimate_time_offset is probably wrong; pass a better time_offset or a larger time_window_s"
-        )
-    return _result(prob, (R_x, p_x, R_y, p_y), delta_centre, t, dev, rotation, refine, fs, res, passes, init,
-                   notes, opt)
+    raise CalibrationError(
+        f"the time offset kept running to the edge of its search window (last {delta_new:.3f} s): the start "
+        "from estimate_time_offset is probably wrong; pass a better time_offset or a larger time_window_s"
+    )
 
 
 def _start_offset(ref, dev, time_offset, refine_time_offset, max_offset, offset_search, notes):
@@ -649,7 +798,7 @@ def _result(prob, solution, delta_centre, t, dev, rotation, refine, fs, res, pas
     J = prob.jac(x)
     n = len(t)
     stats, r_p, rot_deg = _residual_stats(r, n, rotation, fs, opt)
-    std, undetermined = _std_errors(J, r, n, rotation, refine)
+    std, undetermined, cov = _std_errors(J, r, n, rotation, refine)
     if undetermined:
         notes.append("the Jacobian at the solution is singular: no standard error (NaN) for "
                      + ", ".join(undetermined) + " (not determined by the data)")
@@ -663,13 +812,212 @@ def _result(prob, solution, delta_centre, t, dev, rotation, refine, fs, res, pas
                 "status": int(res.status), "message": str(res.message), "passes": passes,
                 "rotation_weight_m": opt.rotation_weight_m, "max_gap_s": opt.max_gap},
         notes=notes, pair_times_s=t.copy(), position_residuals_m=r_p.copy(), rotation_residuals_deg=rot_deg,
+        noise={"model": "white"}, lever_arm_covariance_m2=_lever_arm_block(cov, rotation),
     )
+
+
+#: residual components in the order of the residual vector (3 position, then 3 rotation)
+_COMPONENTS = ("position_x", "position_y", "position_z", "rotation_x", "rotation_y", "rotation_z")
+
+
+def _whitened(t, r, J, n, rotation, opt, drivers, models=None, start=None):
+    """Bin, model and whiten every residual component: ``(pieces, models)`` where ``pieces`` is a
+    list of ``(whitened residual, whitened Jacobian)`` per component and segment and ``models``
+    ``{component: (Arma, variance coefficients)}``. The innovations are scaled by the variance the
+    motion ``drivers`` (per pose: the reference's speed and angular speed) predict for them
+    (:func:`xrlab.core.calib.noise.fit_variance`). ``models`` given: whiten by them instead of
+    fitting new ones; ``start`` given (models of an earlier iterate): fit new ones from them."""
+    k = J.shape[1]
+    blocks = [(r[:3 * n].reshape(n, 3), J[:3 * n].reshape(n, 3, k))]
+    if rotation:
+        blocks.append((r[3 * n:].reshape(n, 3), J[3 * n:].reshape(n, 3, k)))
+    nd = drivers.shape[1]
+    pieces, fitted = [], {}
+    for b, (rb, Jb) in enumerate(blocks):
+        both = np.concatenate([rb[:, :, None], Jb, np.repeat(drivers[:, None, :], 3, axis=1)], axis=2)
+        w = _noise.outlier_weights(rb) if opt.robust_loss != "linear" else None
+        segments = [seg for seg in _noise.bin_series(t, both, opt.bin_s, weights=w)
+                    if len(seg) > _noise.BURN_IN + 20]
+        if not segments:
+            raise CalibrationError(f"too few {opt.bin_s} s bins for a noise model; a longer recording, or "
+                                   "CalibrationOptions(noise='white')")
+        for ax in range(3):
+            name = _COMPONENTS[3 * b + ax]
+            if models is None:
+                arma = _noise.fit_arma(np.concatenate([seg[:, ax, 0] for seg in segments]),
+                                       p=opt.noise_order[0], q=opt.noise_order[1],
+                                       start=None if start is None else start[name][0])
+                e = np.concatenate([_noise.whiten(seg[:, ax, 0], arma) for seg in segments])
+                d = np.concatenate([seg[_noise.BURN_IN:, ax, -nd:] for seg in segments])
+                fitted[name] = (arma, _noise.fit_variance(e, d) if opt.heteroscedastic else None)
+            arma, coef = (fitted if models is None else models)[name]
+            for seg in segments:
+                wz = _noise.whiten(seg[:, ax, :-nd], arma)
+                if coef is not None:
+                    wz = wz * _noise.variance_scale(seg[_noise.BURN_IN:, ax, -nd:], coef)[:, None]
+                pieces.append((wz[:, 0], wz[:, 1:]))
+    return pieces, (fitted if models is None else models)
+
+
+def _motion_drivers(prob, t, delta):
+    """Per pair: the reference's speed (m/s) and angular speed (rad/s), from its interpolation."""
+    it = prob.ref.interpolate(t + delta, max_gap=prob.max_gap)
+    speed = np.linalg.norm(np.gradient(it.positions, t, axis=0), axis=1)
+    R = matrix_from_quat(it.orientations)
+    ang = np.zeros(len(t))
+    if len(t) > 1:
+        step = np.linalg.norm(cf.rotvec_from_matrix(np.swapaxes(R[:-1], 1, 2) @ R[1:]), axis=1) / np.diff(t)
+        ang[1:] += step
+        ang[:-1] += step
+        ang[1:-1] /= 2.0
+    return np.column_stack([speed, ang])
+
+
+def _huber_weights(e, robust):
+    """Square roots of the Huber weights of standardised (whitened) residuals, or ones."""
+    if not robust:
+        return np.ones_like(e)
+    return np.sqrt(np.minimum(1.0, GLS_HUBER_K / np.maximum(np.abs(e), 1e-300)))
+
+
+#: the generalised least squares stops when no parameter moves by more than this share of its
+#: standard error
+_GLS_TOL = 1e-3
+
+
+def _gls_step(prob, state, t, n, rotation, opt, drivers, models, free, start=None):
+    """One Gauss-Newton step of the whitened problem over the parameters ``free`` (a mask), the
+    noise models fitted anew (``models`` None) or given; returns the new state, the models and
+    the step's largest component."""
+    R_x, p_x, R_y, p_y, delta = state
+    prob.set_centre(R_x, p_x, R_y, p_y, delta)
+    x0 = prob.x0()
+    pieces, models = _whitened(t, prob.fun(x0), prob.jac(x0), n, rotation, opt, drivers, models, start)
+    e = np.concatenate([p[0] for p in pieces])
+    A = np.vstack([p[1] for p in pieces])[:, free]
+    w = _huber_weights(e, opt.robust_loss != "linear")
+    Aw = A * w[:, None]
+    step = np.zeros(len(free))
+    step[free] = np.linalg.lstsq(Aw, -e * w, rcond=None)[0]
+    # the step in units of the parameters' standard errors (the noise models are re-fitted at every
+    # iterate, so an absolute tolerance would chase their own sampling jitter)
+    se = np.sqrt(np.clip(np.diag(np.linalg.pinv(Aw.T @ Aw)), 1e-300, None))
+    return prob.unpack(step), models, float(np.max(np.abs(step[free]) / se))
+
+
+def _gls_solve(prob, start, delta, t, n, rotation, refine, opt, drivers):
+    """Iterated generalised least squares from ``start``, in two phases: first the extrinsic and
+    the world with the clock offset held at its start, the noise models re-fitted at every
+    iterate; then, when the offset is refined, every parameter with the noise models of phase
+    one held fixed (a noise model fitted to residuals that a wrong offset dominates would explain
+    the misfit away as coloured noise). Returns the solution, the offset, the whitened pieces and
+    the models at the solution (re-fitted there) and the number of steps."""
+    state = (*start, delta)
+    k = prob.n_params
+    hold = np.ones(k, bool)
+    if refine:
+        hold[-1] = False
+    models, steps = None, 0
+    for _ in range(opt.gls_iterations):
+        state, models, size = _gls_step(prob, state, t, n, rotation, opt, drivers, None, hold, start=models)
+        steps += 1
+        if size < _GLS_TOL:
+            break
+    if refine:
+        for _ in range(opt.gls_iterations):
+            state, _, size = _gls_step(prob, state, t, n, rotation, opt, drivers, models, np.ones(k, bool))
+            steps += 1
+            if size < _GLS_TOL:
+                break
+    R_x, p_x, R_y, p_y, delta = state
+    prob.set_centre(R_x, p_x, R_y, p_y, delta)
+    x0 = prob.x0()
+    pieces, models = _whitened(t, prob.fun(x0), prob.jac(x0), n, rotation, opt, drivers, start=models)
+    return (R_x, p_x, R_y, p_y), delta, pieces, models, steps
+
+
+def _gls_covariance(pieces, rotation, refine):
+    """``(covariance, lever-arm dof, offset dof, undetermined)``: the Loewner maximum of the
+    generalised least squares' covariance and the spectral sandwich (:mod:`xrlab.core.calib.noise`),
+    and which parameters the data do not determine (a singular normal matrix)."""
+    A = sum(J.T @ J for _, J in pieces)
+    B, spectra = _noise.spectral_sandwich(pieces)
+    undetermined = np.zeros(len(A), bool)
+    try:
+        A_inv = np.linalg.inv(A)
+        C = _noise.loewner_max(A_inv, A_inv @ B @ A_inv)
+    except np.linalg.LinAlgError:  # a parameter the data do not determine: NaN, named in the notes
+        A_inv = np.linalg.pinv(A)
+        C = A_inv @ B @ A_inv
+        undetermined = _null_parameters(A)
+    o = 3 if rotation else 0
+    _, V = np.linalg.eigh(C[o:o + 3, o:o + 3])
+    dofs = []
+    for j in range(3):
+        u = np.zeros(len(A))
+        u[o:o + 3] = V[:, j]
+        dofs.append(_noise.satterthwaite_dof(spectra, A_inv @ u))
+    dof_offset = float("inf")
+    if refine:
+        u = np.zeros(len(A))
+        u[-1] = 1.0
+        dof_offset = _noise.satterthwaite_dof(spectra, A_inv @ u)
+    return C, float(min(dofs)), float(dof_offset), undetermined
+
+
+def _gls_result(prob, start, delta, t, dev, rotation, refine, fs, res, passes, init, notes, opt):
+    """:func:`calibrate`'s generalised least squares (``noise="arma"``) from the least-squares
+    solution ``start``, and its result."""
+    n = len(t)
+    drivers = _motion_drivers(prob, t, delta)
+    solution, delta, pieces, models, iterations = _gls_solve(prob, start, delta, t, n, rotation, refine, opt, drivers)
+    lo, hi = prob.delta_bounds
+    if refine and min(delta - lo, hi - delta) < 1e-3 * (hi - lo):
+        notes.append(f"the generalised least squares put the offset on the edge of its window ({delta:.4f} s)")
+    C, dof, dof_offset, undetermined = _gls_covariance(pieces, rotation, refine)
+    R_x, p_x, R_y, p_y = solution
+    r = prob.fun(prob.x0())
+    stats, r_p, rot_deg = _residual_stats(r, n, rotation, fs, opt)
+    std, names = _named_std_errors(C, undetermined, rotation, refine)
+    if names:
+        notes.append("the normal matrix at the solution is singular: no standard error (NaN) for "
+                     + ", ".join(names) + " (not determined by the data)")
+    noise = {"model": "arma({},{})".format(*opt.noise_order), "bin_s": opt.bin_s, "iterations": iterations,
+             "robust": "huber" if opt.robust_loss != "linear" else "none",
+             "variance_drivers": ["1", "reference speed (m/s)", "reference angular speed (rad/s)"],
+             "order": list(opt.noise_order),
+             "components": {k: {**m.to_dict(), "variance": None if c is None else [float(v) for v in c]}
+                            for k, (m, c) in models.items()}}
+    return Calibration(
+        extrinsic=pose_matrix(R_x, p_x), world=pose_matrix(R_y, p_y), time_offset_s=float(delta),
+        time_offset_estimated=refine, rotation_estimated=bool(rotation), residual_rmse_m=stats["rmse"],
+        residual_stats=stats, n_pairs=n, n_device=len(dev), std_errors=std, initial=init,
+        solver={"loss": opt.robust_loss, "f_scale_m": fs, "nfev": int(res.nfev), "cost": float(res.cost),
+                "status": int(res.status), "message": str(res.message), "passes": passes,
+                "rotation_weight_m": opt.rotation_weight_m, "max_gap_s": opt.max_gap,
+                "generalised_least_squares_iterations": iterations},
+        notes=notes, pair_times_s=t.copy(), position_residuals_m=r_p.copy(), rotation_residuals_deg=rot_deg,
+        noise=noise, lever_arm_covariance_m2=_lever_arm_block(C, rotation), dof=dof, time_offset_dof=dof_offset,
+    )
+
+
+def _lever_arm_block(cov, rotation):
+    o = 3 if rotation else 0
+    return np.array(cov[o:o + 3, o:o + 3], dtype=float)
+
+
+def _null_parameters(M):
+    """Which parameters have a component along the null space of the singular normal matrix ``M``
+    (the directions ``pinv`` drops at its default ``rcond``): they have no finite variance."""
+    _, s, Vt = np.linalg.svd(M)
+    null = Vt[s <= 1e-15 * s[0]]
+    return np.sum(null ** 2, axis=0) > np.sqrt(np.finfo(float).eps)
 
 
 def _std_errors(J, r, n, rotation, refine):
     """Sandwich covariance ``(J^T J)^-1 J^T S J (J^T J)^-1`` with one variance per residual block.
 
-    Returns ``(std_errors, undetermined)``. When ``J^T J`` is singular, a parameter with a
+    Returns ``(std_errors, undetermined, covariance)``. When ``J^T J`` is singular, a parameter with a
     component along its null space has no finite variance: its standard error is NaN (the
     pseudo-inverse would give 0 there) and its name is listed in ``undetermined``.
     """
@@ -681,15 +1029,18 @@ def _std_errors(J, r, n, rotation, refine):
         inv = np.linalg.inv(JtJ)
     except np.linalg.LinAlgError:
         inv = np.linalg.pinv(JtJ)
-        _, s, Vt = np.linalg.svd(JtJ)
-        null = Vt[s <= 1e-15 * s[0]]                 # the directions pinv drops (its default rcond)
-        undetermined = np.sum(null ** 2, axis=0) > np.sqrt(np.finfo(float).eps)
+        undetermined = _null_parameters(JtJ)
     meat = np.zeros((k, k))
     for b in blocks:
         nb = b.stop - b.start
         s2 = float(r[b] @ r[b]) / max(nb - k * nb / m, 1.0)
         meat += s2 * (J[b].T @ J[b])
     cov = inv @ meat @ inv
+    return (*_named_std_errors(cov, undetermined, rotation, refine), cov)
+
+
+def _named_std_errors(cov, undetermined, rotation, refine):
+    """``(std_errors dict, names of the undetermined parameters)`` from a parameter covariance."""
     se = np.where(undetermined, np.nan, np.sqrt(np.clip(np.diag(cov), 0, None)))
     names = []
     out = {}
