@@ -147,6 +147,12 @@ ROWS = [
     ("estimate_time_offset max_offset str", lambda T: estimate_time_offset(T, T, max_offset="1"), "max_offset"),
     ("estimate_time_offset max_offset pair", lambda T: estimate_time_offset(T, T, max_offset=(1, np.inf)), "max_offset"),
     ("estimate_time_offset n_boot", lambda T: estimate_time_offset(T, T, search=OffsetSearch(n_boot=-1)), "n_boot"),
+    ("estimate_time_offset prior word", lambda T: estimate_time_offset(T, T, prior="soon"), "prior must be 'auto', None"),
+    ("estimate_time_offset prior nan", lambda T: estimate_time_offset(T, T, prior=np.nan), "prior (seconds)"),
+    ("estimate_time_offset prior window", lambda T: estimate_time_offset(T, T, search=OffsetSearch(prior_window_s=-1.0)),
+     "prior_window_s"),
+    ("CalibrationOptions noise", lambda T: CalibrationOptions(noise="pink"), "noise must be one of"),
+    ("CalibrationOptions bin_s", lambda T: CalibrationOptions(bin_s=0), "bin_s must be positive"),
     # find_dropouts / DropoutLimits
     ("find_dropouts str", lambda T: find_dropouts("gt.csv"), "ref"),
     ("find_dropouts limits dict", lambda T: find_dropouts(T, limits={"max_speed_m_s": 3}), "limits"),

@@ -150,8 +150,11 @@ def test_quest2_translation_only_agrees_on_lever_arm(quest, cli_result):
     print(f"\ntranslation-only lever arm {tonly.lever_arm_m * 1e3} mm, RMSE {tonly.residual_rmse_m * 1e3:.3f} mm, "
           f"offset {tonly.time_offset_s * 1e3:.3f} ms")
     # positions do not depend on the device's axes: both models give nearly the same lever arm
-    # (measured: 0.10 mm apart at most, offsets 0.10 ms apart; the full model's rotation residuals
-    # carry the clock offset and the world rotation, so the two generalised fits are not identical)
+    # (measured: 0.13 mm apart at most; the two generalised fits differ by their clock offsets and
+    # the full model's rotation residuals, which carry the world rotation)
     diff = np.abs(np.array(cli_result["lever_arm_m"]) - tonly.lever_arm_m).max()
     assert diff < 0.3e-3
-    assert abs(cli_result["time_offset_s"] - tonly.time_offset_s) < 0.3e-3
+    # the translation-only model keeps the rotations' offset (estimate_time_offset, 264.5 +- 0.7 ms),
+    # the full model refines it (265.2 ms): they agree within that uncertainty
+    assert tonly.std_errors["time_offset_s"] == pytest.approx(0.7e-3, abs=0.1e-3)
+    assert abs(cli_result["time_offset_s"] - tonly.time_offset_s) < 2 * tonly.std_errors["time_offset_s"]

@@ -209,3 +209,50 @@ def test_long_run_is_fast_enough_to_finish():
     ref, dev = make_pair(123.456, duration=3600.0, seed=7)
     res = estimate_time_offset(ref, dev, refine=False, search=OffsetSearch(grid_dt=0.01))
     assert abs(res.offset_s - 123.456) < 5e-3
+
+
+@pytest.fixture(scope="module")
+def periodic_recording():
+    """A metronome-paced head rotation (75 BPM, 60 s) of the simulated testbed: its angular speed
+    repeats every half bar, so correlation peaks 1.6 s apart are nearly as high as the true one."""
+    from xrlab.sim.specs import all_specs
+    from xrlab.sim.testbed import simulate_recording
+
+    (spec,) = [s for s in all_specs() if s.name == "S1_Rotation_Featurerich_75"]
+    return simulate_recording(spec, seed=0, duration_s=60.0, sensors=False)
+
+
+@pytest.mark.slow
+def test_prior_chooses_among_the_periodic_peaks_and_finds_the_truth(periodic_recording):
+    rec = periodic_recording
+    chose = 0
+    for dev in ("AVP", "MQ3", "XR2U"):
+        ref, d = rec.gt[dev], rec.xr[dev]
+        truth = rec.truth["devices"][dev]["time_offset_s"]
+        with pytest.raises(SyncError, match="ambiguous time offset"):
+            estimate_time_offset(ref, d, prior=None, search=OffsetSearch(n_boot=0))
+        res = estimate_time_offset(ref, d, search=OffsetSearch(n_boot=50))   # prior="auto": one clock
+        assert abs(res.offset_s - truth) < 2e-3, dev
+        assert res.details["prior"].startswith("0 +- 1 s")
+        chose += "prior_choice" in res.details
+        # the sync protocol's offset as the prior works alike
+        net = TimeOffset(0.004, 0.002, "mean", None, 80)
+        assert abs(estimate_time_offset(ref, d, prior=net, search=OffsetSearch(n_boot=0)).offset_s - truth) < 2e-3
+        assert abs(estimate_time_offset(ref, d, prior=0.01, search=OffsetSearch(n_boot=0)).offset_s - truth) < 2e-3
+    assert chose == 3
+
+
+def test_prior_never_overrides_a_clearly_stronger_peak():
+    """Overlapping files whose clocks differ by 2.46 s (outside the prior's 1 s): the motion is not
+    periodic, the true peak stands alone, and it is taken."""
+    ref, dev = make_pair(-2.4567, seed=3)
+    shift = dev.timestamps[0] - ref.timestamps[0]
+    assert abs(shift) < 10.0                      # the two files overlap: the 'auto' prior applies
+    res = estimate_time_offset(ref, dev)
+    assert abs(res.offset_s + 2.4567) < 2e-3 and "prior_choice" not in res.details
+
+
+def test_recordings_on_other_clocks_are_searched_everywhere():
+    ref, dev = make_pair(1003.25, seed=4)         # no overlap in time: no prior
+    res = estimate_time_offset(ref, dev)
+    assert abs(res.offset_s - 1003.25) < 2e-3 and res.details["prior"] is None

@@ -47,6 +47,7 @@ from xrlab.core.associate import associate
 from xrlab.core.calib import calibrate
 from xrlab.core.calib.grid import AVP_RANGES_M, grid_search_authors, ranges_around
 from xrlab.core.calib.closed_form import hand_eye_rotation, relative_rotation_vectors
+from xrlab.core.hygiene import find_dropouts
 from xrlab.core.rotations import pose_matrix
 from xrlab.errors import FormatError, SyncError, XrlabError
 from xrlab.io import discover
@@ -287,15 +288,18 @@ def write_authors_calibration(root):
 def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
     """Full, translation-only and the authors' grid calibration of one Calib_<Device> recording
     (module level: picklable)."""
-    ref = io.read(gt_path, format="vicon")
+    raw = io.read(gt_path, format="vicon")
     dev = io.read(dev_path, format=dev_format)
     if dev.frame == "unity":
         dev = dev.in_frame("arkit")
+    # motion-capture dropouts (zero or held poses, jumps) out of xrlab's calibrations, as the sound
+    # way drops them from a scenario's ground truth; the authors' grid keeps its own speed rule
+    dropouts = find_dropouts(raw)
+    ref = dropouts.trajectory
 
     offset_start = "data-driven estimate (xrlab.core.offset), refined"
     try:
         # the recording is UDP-synchronised: a residual offset is milliseconds, so search +-0.5 s
-        # (a periodic calibration motion makes an unbounded search ambiguous)
         full = calibrate(ref, dev, rotation=True, time_offset="estimate", max_offset=0.5)
     except SyncError as exc:
         # too little rotation for the angular-speed correlation (a short or gentle run): the
@@ -303,14 +307,20 @@ def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
         full = calibrate(ref, dev, rotation=True, time_offset=0.0, refine_time_offset=True)
         offset_start = f"0 (UDP-synchronised recording), refined; the data-driven start failed: {exc}"
     t_only = calibrate(ref, dev, rotation=False, time_offset=full.time_offset_s)
+    se = full.std_errors
     info = {
-        "method": "xrlab.core.calib.calibrate (hand-eye + robust least squares) on " + Path(rec_path).parent.name,
+        "method": "xrlab.core.calib.calibrate (hand-eye + generalised least squares) on " + Path(rec_path).parent.name,
         "time_offset_start": offset_start,
         "rotation_deg": float(full.rotation_deg),
         "residual_rmse_m": float(full.residual_rmse_m),
         "n_pairs": int(full.n_pairs),
         "recording_time_offset_s": float(full.time_offset_s),
+        "recording_time_offset_std_error_s": None if se.get("time_offset_s") is None else float(se["time_offset_s"]),
+        "lever_arm_std_error_m": [float(v) for v in se["lever_arm_m"]],
+        "lever_arm_covariance_m2": np.asarray(full.lever_arm_covariance_m2, float).tolist(),
+        "lever_arm_dof": float(full.dof) if np.isfinite(full.dof) else None,
         "translation_only_residual_rmse_m": float(t_only.residual_rmse_m),
+        "reference_rows_dropped": {k: v for k, v in dropouts.counts.items() if v},
     }
     t_only_m = np.asarray(t_only.extrinsic)[:3, 3]
     grid, grid_info = _authors_grid(ref, dev, device, t_only_m)

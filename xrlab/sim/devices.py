@@ -51,6 +51,7 @@ class DeviceRun:
     q: np.ndarray           # feature visibility per frame
     lost: np.ndarray        # dead-reckoning frames
     truth: dict
+    noise: object = None    # xrlab.sim.tracking.TrackingNoise of the position error
 
 
 def _yaw_matrix(psi):
@@ -142,4 +143,4 @@ def simulate_device(dev, name, motion, T_HD, env, prof, clock, rng, *, t_start, 
         "lost_fraction": float(np.mean(est.lost)),
         "n_frames": int(len(t_cap)),
     }
-    return DeviceRun(traj, t_cap, q, est.lost, truth)
+    return DeviceRun(traj, t_cap, q, est.lost, truth, est.noise)

@@ -43,7 +43,9 @@ class SimulatedRecording:
 
     ``gt``: device id -> marker Trajectory (Vicon world, epoch s); ``xr``: device id -> device log
     Trajectory (as written: ARKit or Unity convention); ``sensors``: :class:`xrlab.sim.sensors.SensorData`
-    or None; ``truth``: JSON-serialisable dict (truth.json).
+    or None; ``truth``: JSON-serialisable dict (truth.json); ``tracking_noise``: device id ->
+    :class:`xrlab.sim.tracking.TrackingNoise` of its log's position error, one value per log row
+    (kept in memory only: :mod:`xrlab.sim.calibration_floor`).
     """
 
     spec: RecordingSpec
@@ -53,6 +55,7 @@ class SimulatedRecording:
     truth: dict = field(default_factory=dict)
     motion: object = None
     rig: object = None
+    tracking_noise: dict = field(default_factory=dict)
 
 
 def _shared_error(spec, seed, motion, prof, weight, t0, t1):
@@ -124,7 +127,7 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         "devices": {},
     }
     t_mocap = mocap_times(0.0, duration)
-    gt, xr = {}, {}
+    gt, xr, noise = {}, {}, {}
     case_weight = 0.0
     if spec.kind == "avpgt":
         case_weight = float(profiles.get("_case_study", {}).get("shared_weight", {}).get(spec.motion, 0.0))
@@ -152,6 +155,7 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
                               drift_scale=float(np.sqrt(1.0 - case_weight)) if dev == "XR2U" else 1.0,
                               view=view)
         xr[dev] = run.traj
+        noise[dev] = run.noise
         T_MD = rig.marker_to_device[dev]
         # the same extrinsic with the device's body axes as its right-handed log gives them
         # (ARKit convention: the AVP log, or a Unity log mirrored z -> -z): what calibrate() finds
@@ -172,4 +176,4 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         sens = simulate_sensors(spec, motion, rig, gt["AVP"], profiles, seed=seed, duration=duration,
                                 frames=frames, sample_every_s=sample_every_s, image_dir=image_dir, view=view)
         truth["realsense"] = sens.truth
-    return SimulatedRecording(spec, gt, xr, sens, truth, motion, rig)
+    return SimulatedRecording(spec, gt, xr, sens, truth, motion, rig, noise)

@@ -54,7 +54,7 @@ from scipy.spatial.transform import Rotation
 
 from xrlab.sim.motion import Kinematics
 
-__all__ = ["TrackingResult", "simulate_tracking", "feature_penalty", "smooth_walk"]
+__all__ = ["TrackingResult", "TrackingNoise", "simulate_tracking", "feature_penalty", "smooth_walk"]
 
 
 @dataclass(frozen=True)
@@ -62,13 +62,33 @@ class TrackingResult:
     """A simulated estimate in the Vicon world (before the device's world frame is applied).
 
     ``p`` (N, 3) m, ``R`` (N, 3, 3); ``lost`` (N,) bool (dead reckoning); ``events`` dict of
-    the event times (s, trial clock) and drawn constants, for truth.json.
+    the event times (s, trial clock) and drawn constants, for truth.json; ``noise``: the
+    second-order statistics of the position error's Gaussian parts (:class:`TrackingNoise`), for
+    the best-possible-estimator bounds of :mod:`xrlab.sim.calibration_floor`.
     """
 
     p: np.ndarray
     R: np.ndarray
     lost: np.ndarray
     events: dict
+    noise: object = None
+
+
+@dataclass(frozen=True)
+class TrackingNoise:
+    """What generated a simulated position error's Gaussian parts, per frame (see the module
+    docstring, items 2 and 4): the drift's diffusion rate ``drift_rate`` (m/sqrt(s)), its time
+    constant ``tau_drift_s`` and step ``dt_s`` (:func:`smooth_walk`), the vertical scale
+    ``vertical``, the jitter's standard deviation ``jitter_sd_m`` (m) and correlation time
+    ``tau_jitter_s``. Scale, heading drift, jumps and tracking loss are not included."""
+
+    drift_rate: np.ndarray
+    tau_drift_s: float
+    dt_s: float
+    vertical: float
+    jitter_sd_m: np.ndarray
+    tau_jitter_s: float
+    drift_scale: float = 1.0
 
 
 def feature_penalty(q, beta, q_min):
@@ -235,4 +255,6 @@ def simulate_tracking(kin: Kinematics, q, prof, rng, *, shared=None, body=None, 
     # 7: orientation
     dR = Rotation.from_rotvec(rng.normal(0, prof["rot_jitter"], (n, 3))).as_matrix()
     R_est = _rz(theta) @ kin.R @ dR
-    return TrackingResult(p_est, R_est, lost, events)
+    noise = TrackingNoise(np.asarray(rate, float), float(prof["tau_drift"] * g_mean), dt, float(prof["vertical"]),
+                          np.asarray(jit_sd, float), float(prof["tau_jitter"]), float(drift_scale))
+    return TrackingResult(p_est, R_est, lost, events, noise)

@@ -23,14 +23,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from xrlab.core import frames as _frames
 from xrlab.core.align import check_mirror, mirror_message
 import xrlab.core.calib.closed_form as cf
-from xrlab.core.calib import noise as _noise
+from xrlab.core.calib.gls import gls_result
+from xrlab.core.calib.result import (Calibration, _lever_arm_block, _named_std_errors, _null_parameters,
+                                     _residual_stats)
 from xrlab.core.offset import estimate_time_offset
 from xrlab.core.rotations import matrix_from_quat, pose_matrix, rotation_angle
 from xrlab.core.trajectory import Trajectory
@@ -40,10 +42,6 @@ __all__ = ["Calibration", "CalibrationOptions", "calibrate", "calibrate_devices"
 
 ROBUST_LOSSES = ("linear", "huber", "soft_l1", "cauchy", "arctan")
 NOISE_MODELS = ("arma", "white")
-#: generalised least squares: whitened residuals beyond this many innovation standard deviations
-#: are down-weighted (Huber) unless ``robust_loss="linear"``: a relocalisation jump or a glitch
-#: is one outlier after whitening, not a step the whole fit bends to
-GLS_HUBER_K = 3.0
 
 #: least-squares passes per offset window. The analytic Jacobian is the derivative with respect to
 #: a left perturbation of the *current* rotations, i.e. the true Jacobian times an invertible 3x3
@@ -66,225 +64,6 @@ def _exp(phi):
     from scipy.spatial.transform import Rotation  # local import: keeps scipy (~0.4 s) out of `import xrlab`
 
     return Rotation.from_rotvec(phi).as_matrix()
-
-
-# ------------------------------------------------------------------------------------ result
-@dataclass(frozen=True, eq=False)
-class Calibration:
-    """The result of :func:`calibrate`.
-
-    Attributes
-    ----------
-    extrinsic : ndarray (4, 4)
-        ``X = T_MD``: the device pose in the reference body (marker) frame.
-    world : ndarray (4, 4)
-        ``Y = T_W'W``: the device world in the reference world.
-    time_offset_s : float
-        ``t_reference = t_device + time_offset_s``.
-    time_offset_estimated : bool
-        Whether the offset was estimated (True) or given and held fixed.
-    rotation_estimated : bool
-        False for the authors' translation-only model (rotation of ``X`` fixed to identity).
-    residual_rmse_m : float
-        RMSE of the position residual norms ``|p(T_W'M X) - p(Y T_WD)|`` over the pairs, metres.
-    residual_stats : dict
-        Position residual norms (m): ``rmse mean median std p95 max``; rotation residual angles
-        (deg, full model only): ``rot_rmse_deg rot_median_deg rot_max_deg``; ``lag1_autocorr``
-        of the position residuals and ``std_error_inflation_ar1`` (see ``std_errors``);
-        ``n_downweighted`` residual components beyond ``f_scale``.
-    n_pairs : int
-        Device samples used (the reference was interpolable at ``t_dev + offset``).
-    n_device : int
-        Device samples given; ``n_device - n_pairs`` were outside the reference or in a gap.
-    std_errors : dict
-        1-sigma standard errors: ``lever_arm_m`` (3), ``rotation_deg`` (3, small rotations of
-        ``X`` about the marker axes; full model only), ``world_translation_m`` (3),
-        ``world_rotation_deg`` (3), ``time_offset_s`` (when estimated). Under the default
-        ``noise="arma"`` they allow for the residuals' autocorrelation: the larger, direction by
-        direction, of the generalised least squares' own covariance and a spectral sandwich
-        estimate (:mod:`xrlab.core.calib.noise`). Under ``noise="white"`` they assume independent
-        residuals (one ``sigma`` per residual block) and are optimistic for tracked poses:
-        ``residual_stats["std_error_inflation_ar1"]`` gives a rough AR(1) correction.
-    initial : dict
-        The closed-form start (lever arm, rotation, offset) before the nonlinear refinement.
-    solver : dict
-        ``least_squares`` summary: loss, f_scale, nfev, cost, status, message, passes.
-    notes : list of str
-        Conversions applied and other things a user should know.
-    noise : dict
-        The residual noise model: ``model`` (``"arma(2,2)"`` or ``"white"``), ``bin_s``, and per
-        residual component (``position_x`` ... ``rotation_z``) its ARMA coefficients and
-        innovation standard deviation; ``iterations`` of the generalised least squares.
-    lever_arm_covariance_m2 : ndarray (3, 3) or None
-        Covariance of the lever arm, m^2: the same estimate as ``std_errors["lever_arm_m"]``.
-    dof : float
-        Degrees of freedom of that covariance (Satterthwaite, the smallest over its principal
-        directions; ``inf`` under ``noise="white"``): the confidence region of
-        :meth:`lever_arm_region_threshold` allows for the covariance's own uncertainty.
-    time_offset_dof : float
-        The same for the time offset's standard error.
-    pair_times_s : ndarray (n_pairs,)
-        Device timestamps of the pairs (device clock).
-    position_residuals_m : ndarray (n_pairs, 3)
-        Per-pair position residuals in the reference world, metres.
-    rotation_residuals_deg : ndarray (n_pairs,) or None
-        Per-pair rotation residual angles, degrees (full model only).
-    """
-
-    extrinsic: np.ndarray
-    world: np.ndarray
-    time_offset_s: float
-    time_offset_estimated: bool
-    rotation_estimated: bool
-    residual_rmse_m: float
-    residual_stats: dict
-    n_pairs: int
-    n_device: int
-    std_errors: dict
-    initial: dict = field(default_factory=dict)
-    solver: dict = field(default_factory=dict)
-    notes: list = field(default_factory=list)
-    noise: dict = field(default_factory=dict)
-    lever_arm_covariance_m2: np.ndarray | None = None
-    dof: float = float("inf")
-    time_offset_dof: float = float("inf")
-    pair_times_s: np.ndarray | None = None
-    position_residuals_m: np.ndarray | None = None
-    rotation_residuals_deg: np.ndarray | None = None
-
-    @property
-    def lever_arm_m(self):
-        """(3,) the device origin in the marker frame, metres."""
-        return self.extrinsic[:3, 3].copy()
-
-    @property
-    def rotation_deg(self):
-        """Angle of the rotation of ``X`` (device axes vs marker axes), degrees."""
-        return float(np.degrees(rotation_angle(self.extrinsic[:3, :3])))
-
-    def lever_arm_region_threshold(self, level=0.95):
-        """The bound on ``d^T C^-1 d`` (``C`` = :attr:`lever_arm_covariance_m2`) of the ``level``
-        confidence region of the lever arm: Hotelling's ``3 nu / (nu - 2) F(3, nu - 2)`` with
-        ``nu`` = :attr:`dof`, the chi-square(3) quantile for ``nu = inf``."""
-        from scipy import stats  # local import: keeps scipy (~0.4 s) out of `import xrlab`
-
-        nu = float(self.dof)
-        if not math.isfinite(nu):
-            return float(stats.chi2.ppf(level, 3))
-        if nu <= 3:
-            return float("inf")
-        return float(3 * nu / (nu - 2) * stats.f.ppf(level, 3, nu - 2))
-
-    def lever_arm_in_region(self, lever_arm_m, level=0.95):
-        """Whether a lever arm (3 numbers, m) lies in the ``level`` confidence region."""
-        d = np.asarray(lever_arm_m, dtype=float) - self.lever_arm_m
-        C = self.lever_arm_covariance_m2
-        if C is None:
-            return False
-        return bool(d @ np.linalg.solve(C, d) <= self.lever_arm_region_threshold(level))
-
-    def time_offset_interval(self, level=0.95):
-        """``(lo, hi)`` seconds: the offset's two-sided ``level`` interval (Student's t with
-        :attr:`time_offset_dof`), or None when the offset was not estimated."""
-        from scipy import stats  # local import: keeps scipy (~0.4 s) out of `import xrlab`
-
-        se = self.std_errors.get("time_offset_s")
-        if se is None:
-            return None
-        nu = float(self.time_offset_dof)
-        q = stats.norm.ppf(0.5 + level / 2) if not math.isfinite(nu) else stats.t.ppf(0.5 + level / 2, max(nu, 1.0))
-        return (self.time_offset_s - q * se, self.time_offset_s + q * se)
-
-    def apply_to_reference(self, ref, *, to_device_clock=False):
-        """The device-centred ground truth: ``T_W'M(t) @ X`` (``ref.transform(X, right=True)``).
-
-        Parameters
-        ----------
-        ref : Trajectory
-            Reference (marker) poses, on the reference clock.
-        to_device_clock : bool
-            Also shift the timestamps by ``-time_offset_s`` onto the device clock.
-        """
-        out = ref.transform(self.extrinsic, right=True)
-        if to_device_clock:
-            out = out.shifted(-self.time_offset_s)
-        meta = dict(ref.meta, calibration="T_W'M @ X (device-centred ground truth)")
-        return out.replace(name=f"{ref.name}@device" if ref.name else "reference@device", meta=meta)
-
-    def apply_to_device(self, dev, *, to_reference_clock=True):
-        """The device trajectory in the reference world: ``Y @ T_WD`` (optionally on the reference clock)."""
-        out = dev.transform(self.world)
-        if to_reference_clock:
-            out = out.shifted(self.time_offset_s)
-        return out.replace(meta=dict(dev.meta, calibration="Y @ T_WD (device in the reference world)"))
-
-    def to_dict(self):
-        """A JSON-ready summary (lists and floats only; per-pair residual arrays are left out)."""
-        return {
-            "model": "T_W'M(t_device + time_offset_s) @ extrinsic = world @ T_WD(t_device)",
-            "time_offset_s": float(self.time_offset_s),
-            "time_offset_convention": "t_reference = t_device + time_offset_s",
-            "time_offset_estimated": bool(self.time_offset_estimated),
-            "rotation_estimated": bool(self.rotation_estimated),
-            "lever_arm_m": [float(v) for v in self.lever_arm_m],
-            "rotation_deg": self.rotation_deg,
-            "extrinsic": np.asarray(self.extrinsic, float).tolist(),
-            "world": np.asarray(self.world, float).tolist(),
-            "residual_rmse_m": float(self.residual_rmse_m),
-            "residual_stats": {k: (int(v) if isinstance(v, (int, np.integer)) else float(v))
-                               for k, v in self.residual_stats.items()},
-            "n_pairs": int(self.n_pairs),
-            "n_device": int(self.n_device),
-            "std_errors": {k: (None if v is None else (float(v) if np.ndim(v) == 0 else [float(x) for x in v]))
-                           for k, v in self.std_errors.items()},
-            "initial": _jsonable(self.initial),
-            "solver": _jsonable(self.solver),
-            "noise": _jsonable(self.noise),
-            "lever_arm_covariance_m2": (None if self.lever_arm_covariance_m2 is None
-                                        else np.asarray(self.lever_arm_covariance_m2, float).tolist()),
-            "dof": _finite_or_none(self.dof),
-            "time_offset_dof": _finite_or_none(self.time_offset_dof),
-            "lever_arm_region_95": {"threshold": _finite_or_none(self.lever_arm_region_threshold(0.95)),
-                                    "rule": "(l - lever_arm_m)^T inv(lever_arm_covariance_m2) (l - lever_arm_m) <= threshold"},
-            "time_offset_interval_95_s": (None if self.time_offset_interval(0.95) is None
-                                          else [float(v) for v in self.time_offset_interval(0.95)]),
-            "notes": list(self.notes),
-        }
-
-    def summary(self):
-        """A few human-readable lines (mm, degrees, ms)."""
-        se = self.std_errors
-        la = self.lever_arm_m * 1e3
-        lines = [
-            f"lever arm (marker frame): ({la[0]:.2f}, {la[1]:.2f}, {la[2]:.2f}) mm"
-            + (f"  +- ({', '.join(f'{v * 1e3:.2f}' for v in se['lever_arm_m'])}) mm" if se.get("lever_arm_m") is not None else ""),
-            f"rotation of X: {self.rotation_deg:.3f} deg" + ("" if self.rotation_estimated else " (fixed: translation-only model)"),
-            f"time offset: {self.time_offset_s * 1e3:.2f} ms (t_reference = t_device + offset)"
-            + (f" +- {se['time_offset_s'] * 1e3:.3f} ms" if se.get("time_offset_s") is not None else " (fixed)"),
-            f"residual RMSE: {self.residual_rmse_m * 1e3:.2f} mm over {self.n_pairs} pairs"
-            + (f"; rotation RMSE {self.residual_stats['rot_rmse_deg']:.3f} deg" if self.rotation_estimated else ""),
-        ]
-        return "\n".join(lines)
-
-
-def _finite_or_none(v):
-    return float(v) if math.isfinite(float(v)) else None
-
-
-def _jsonable(d):
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, np.ndarray):
-            out[k] = v.tolist()
-        elif isinstance(v, (np.floating, np.integer)):
-            out[k] = v.item()
-        elif isinstance(v, dict):
-            out[k] = _jsonable(v)
-        elif isinstance(v, (list, tuple)):
-            out[k] = [x.item() if isinstance(x, (np.floating, np.integer)) else x for x in v]
-        else:
-            out[k] = v
-    return out
 
 
 # ------------------------------------------------------------------------------------ problem
@@ -457,7 +236,7 @@ class CalibrationOptions:
         ``scipy.optimize.least_squares`` loss, applied to each residual component. Under
         ``noise="arma"`` anything but ``"linear"`` also down-weights single-pose glitches in the
         bins (:func:`xrlab.core.calib.noise.outlier_weights`) and whitened residuals beyond
-        :data:`GLS_HUBER_K` innovation standard deviations (Huber).
+        :data:`xrlab.core.calib.gls.GLS_HUBER_K` innovation standard deviations (Huber).
     f_scale : float, optional
         Residual size (m) where the robust loss turns; default ``3 * 1.4826 * MAD`` of the
         closed-form start's position residuals (at least 0.1 mm).
@@ -534,7 +313,9 @@ def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=N
         ``"estimate"``: :func:`xrlab.core.offset.estimate_time_offset` gives the start, then the
         least squares refines it (``t_reference = t_device + offset``).
     refine_time_offset : bool, optional
-        Refine the offset in the least squares. Default: True for ``"estimate"``, False otherwise;
+        Refine the offset in the least squares. Default: True for ``"estimate"`` in the full
+        model, False otherwise (the translation-only model keeps the offset the rotations gave,
+        with its uncertainty: positions alone let the drift pull it);
         ``time_offset=<float>, refine_time_offset=True`` starts from a known rough offset (e.g.
         the sync protocol's) and refines it.
     max_offset : float or (float, float), optional
@@ -603,12 +384,28 @@ def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=N
     notes = []
     delta0, uncertainty, refine = _start_offset(ref, dev, time_offset, refine_time_offset, max_offset,
                                                 offset_search, notes)
+    keep_estimate = time_offset == "estimate" and refine_time_offset is None and not rotation
+    if keep_estimate:
+        # positions alone would let the drift, which correlates with the velocity, pull the offset
+        # by milliseconds: the translation-only model keeps the one the rotations gave
+        refine = False
+        notes.append("translation-only model: the offset from the rotations (estimate_time_offset) is kept, "
+                     "not refined on the positions")
     if opt.time_window_s is None:
         window = float(np.clip(5 * uncertainty, 0.05, 1.0)) if uncertainty is not None else 0.2
     else:
         window = float(opt.time_window_s)
     window = window if refine else 0.0
 
+    cal = _solve(ref, dev, rotation, delta0, window, refine, opt, notes)
+    if keep_estimate and uncertainty is not None:
+        cal = dataclasses.replace(cal, time_offset_estimated=True,
+                                  std_errors={**cal.std_errors, "time_offset_s": float(uncertainty)})
+    return cal
+
+
+def _solve(ref, dev, rotation, delta0, window, refine, opt, notes):
+    """The least squares, then (``noise="arma"``) the generalised least squares from it."""
     # the generalised least squares refines the offset itself; its start holds it (an ordinary least
     # squares lets the position drift, which correlates with the velocity, pull it by milliseconds)
     ls = _least_squares(ref, dev, rotation, delta0, window, refine and opt.noise == "white", opt, notes)
@@ -617,10 +414,10 @@ def calibrate(ref, dev, *, rotation=True, time_offset=None, refine_time_offset=N
                        ls.init, notes, opt)
     prob = ls.prob
     if refine:
-        prob = _Problem(ref, ls.t, ls.prob.p_b, ls.prob.R_b, rotation=rotation, refine_time=True, delta_fixed=ls.delta,
-                        rot_w=opt.rotation_weight_m, max_gap=opt.max_gap,
+        prob = _Problem(ref, ls.t, ls.prob.p_b, ls.prob.R_b, rotation=rotation, refine_time=True,
+                        delta_fixed=ls.delta, rot_w=opt.rotation_weight_m, max_gap=opt.max_gap,
                         delta_bounds=(ls.delta - window, ls.delta + window))
-    return _gls_result(prob, ls.solution, ls.delta, ls.t, dev, rotation, refine, ls.f_scale, ls.res, ls.passes,
+    return gls_result(prob, ls.solution, ls.delta, ls.t, dev, rotation, refine, ls.f_scale, ls.res, ls.passes,
                        ls.init, notes, opt)
 
 
@@ -760,35 +557,6 @@ def _solve_window(prob, start, delta0, window, refine, rotation, fs, opt):
     return R_x, p_x, R_y, p_y, delta_centre, delta_new, hit_bound, res, passes
 
 
-def _residual_stats(r, n, rotation, fs, opt):
-    """Position (m) and rotation (deg) residual statistics at the solution, with the lag-1
-    autocorrelation of the position residuals."""
-    r_p = r[:3 * n].reshape(n, 3)
-    norms = np.linalg.norm(r_p, axis=1)
-    stats = {
-        "rmse": float(np.sqrt(np.mean(norms ** 2))),
-        "mean": float(norms.mean()),
-        "median": float(np.median(norms)),
-        "std": float(norms.std()),
-        "p95": float(np.percentile(norms, 95)),
-        "max": float(norms.max()),
-    }
-    rot_deg = None
-    if rotation:
-        r_r = r[3 * n:].reshape(n, 3) / opt.rotation_weight_m
-        rot_deg = np.degrees(np.linalg.norm(r_r, axis=1))
-        stats.update(rot_rmse_deg=float(np.sqrt(np.mean(rot_deg ** 2))), rot_median_deg=float(np.median(rot_deg)),
-                     rot_max_deg=float(rot_deg.max()))
-    rc = r_p - r_p.mean(axis=0)
-    den = float(np.sum(rc * rc))
-    rho = float(np.sum(rc[1:] * rc[:-1]) / den) if den > 0 else 0.0
-    stats["lag1_autocorr"] = rho
-    rho_c = min(max(rho, 0.0), 0.999)
-    stats["std_error_inflation_ar1"] = float(np.sqrt((1 + rho_c) / (1 - rho_c)))
-    stats["n_downweighted"] = int(np.sum(np.abs(r) > fs)) if opt.robust_loss != "linear" else 0
-    return stats, r_p, rot_deg
-
-
 def _result(prob, solution, delta_centre, t, dev, rotation, refine, fs, res, passes, init, notes, opt):
     """Residuals, statistics and standard errors at the solution (x = 0: centre = solution)."""
     R_x, p_x, R_y, p_y = solution
@@ -816,204 +584,6 @@ def _result(prob, solution, delta_centre, t, dev, rotation, refine, fs, res, pas
     )
 
 
-#: residual components in the order of the residual vector (3 position, then 3 rotation)
-_COMPONENTS = ("position_x", "position_y", "position_z", "rotation_x", "rotation_y", "rotation_z")
-
-
-def _whitened(t, r, J, n, rotation, opt, drivers, models=None, start=None):
-    """Bin, model and whiten every residual component: ``(pieces, models)`` where ``pieces`` is a
-    list of ``(whitened residual, whitened Jacobian)`` per component and segment and ``models``
-    ``{component: (Arma, variance coefficients)}``. The innovations are scaled by the variance the
-    motion ``drivers`` (per pose: the reference's speed and angular speed) predict for them
-    (:func:`xrlab.core.calib.noise.fit_variance`). ``models`` given: whiten by them instead of
-    fitting new ones; ``start`` given (models of an earlier iterate): fit new ones from them."""
-    k = J.shape[1]
-    blocks = [(r[:3 * n].reshape(n, 3), J[:3 * n].reshape(n, 3, k))]
-    if rotation:
-        blocks.append((r[3 * n:].reshape(n, 3), J[3 * n:].reshape(n, 3, k)))
-    nd = drivers.shape[1]
-    pieces, fitted = [], {}
-    for b, (rb, Jb) in enumerate(blocks):
-        both = np.concatenate([rb[:, :, None], Jb, np.repeat(drivers[:, None, :], 3, axis=1)], axis=2)
-        w = _noise.outlier_weights(rb) if opt.robust_loss != "linear" else None
-        segments = [seg for seg in _noise.bin_series(t, both, opt.bin_s, weights=w)
-                    if len(seg) > _noise.BURN_IN + 20]
-        if not segments:
-            raise CalibrationError(f"too few {opt.bin_s} s bins for a noise model; a longer recording, or "
-                                   "CalibrationOptions(noise='white')")
-        for ax in range(3):
-            name = _COMPONENTS[3 * b + ax]
-            if models is None:
-                arma = _noise.fit_arma(np.concatenate([seg[:, ax, 0] for seg in segments]),
-                                       p=opt.noise_order[0], q=opt.noise_order[1],
-                                       start=None if start is None else start[name][0])
-                e = np.concatenate([_noise.whiten(seg[:, ax, 0], arma) for seg in segments])
-                d = np.concatenate([seg[_noise.BURN_IN:, ax, -nd:] for seg in segments])
-                fitted[name] = (arma, _noise.fit_variance(e, d) if opt.heteroscedastic else None)
-            arma, coef = (fitted if models is None else models)[name]
-            for seg in segments:
-                wz = _noise.whiten(seg[:, ax, :-nd], arma)
-                if coef is not None:
-                    wz = wz * _noise.variance_scale(seg[_noise.BURN_IN:, ax, -nd:], coef)[:, None]
-                pieces.append((wz[:, 0], wz[:, 1:]))
-    return pieces, (fitted if models is None else models)
-
-
-def _motion_drivers(prob, t, delta):
-    """Per pair: the reference's speed (m/s) and angular speed (rad/s), from its interpolation."""
-    it = prob.ref.interpolate(t + delta, max_gap=prob.max_gap)
-    speed = np.linalg.norm(np.gradient(it.positions, t, axis=0), axis=1)
-    R = matrix_from_quat(it.orientations)
-    ang = np.zeros(len(t))
-    if len(t) > 1:
-        step = np.linalg.norm(cf.rotvec_from_matrix(np.swapaxes(R[:-1], 1, 2) @ R[1:]), axis=1) / np.diff(t)
-        ang[1:] += step
-        ang[:-1] += step
-        ang[1:-1] /= 2.0
-    return np.column_stack([speed, ang])
-
-
-def _huber_weights(e, robust):
-    """Square roots of the Huber weights of standardised (whitened) residuals, or ones."""
-    if not robust:
-        return np.ones_like(e)
-    return np.sqrt(np.minimum(1.0, GLS_HUBER_K / np.maximum(np.abs(e), 1e-300)))
-
-
-#: the generalised least squares stops when no parameter moves by more than this share of its
-#: standard error
-_GLS_TOL = 1e-3
-
-
-def _gls_step(prob, state, t, n, rotation, opt, drivers, models, free, start=None):
-    """One Gauss-Newton step of the whitened problem over the parameters ``free`` (a mask), the
-    noise models fitted anew (``models`` None) or given; returns the new state, the models and
-    the step's largest component."""
-    R_x, p_x, R_y, p_y, delta = state
-    prob.set_centre(R_x, p_x, R_y, p_y, delta)
-    x0 = prob.x0()
-    pieces, models = _whitened(t, prob.fun(x0), prob.jac(x0), n, rotation, opt, drivers, models, start)
-    e = np.concatenate([p[0] for p in pieces])
-    A = np.vstack([p[1] for p in pieces])[:, free]
-    w = _huber_weights(e, opt.robust_loss != "linear")
-    Aw = A * w[:, None]
-    step = np.zeros(len(free))
-    step[free] = np.linalg.lstsq(Aw, -e * w, rcond=None)[0]
-    # the step in units of the parameters' standard errors (the noise models are re-fitted at every
-    # iterate, so an absolute tolerance would chase their own sampling jitter)
-    se = np.sqrt(np.clip(np.diag(np.linalg.pinv(Aw.T @ Aw)), 1e-300, None))
-    return prob.unpack(step), models, float(np.max(np.abs(step[free]) / se))
-
-
-def _gls_solve(prob, start, delta, t, n, rotation, refine, opt, drivers):
-    """Iterated generalised least squares from ``start``, in two phases: first the extrinsic and
-    the world with the clock offset held at its start, the noise models re-fitted at every
-    iterate; then, when the offset is refined, every parameter with the noise models of phase
-    one held fixed (a noise model fitted to residuals that a wrong offset dominates would explain
-    the misfit away as coloured noise). Returns the solution, the offset, the whitened pieces and
-    the models at the solution (re-fitted there) and the number of steps."""
-    state = (*start, delta)
-    k = prob.n_params
-    hold = np.ones(k, bool)
-    if refine:
-        hold[-1] = False
-    models, steps = None, 0
-    for _ in range(opt.gls_iterations):
-        state, models, size = _gls_step(prob, state, t, n, rotation, opt, drivers, None, hold, start=models)
-        steps += 1
-        if size < _GLS_TOL:
-            break
-    if refine:
-        for _ in range(opt.gls_iterations):
-            state, _, size = _gls_step(prob, state, t, n, rotation, opt, drivers, models, np.ones(k, bool))
-            steps += 1
-            if size < _GLS_TOL:
-                break
-    R_x, p_x, R_y, p_y, delta = state
-    prob.set_centre(R_x, p_x, R_y, p_y, delta)
-    x0 = prob.x0()
-    pieces, models = _whitened(t, prob.fun(x0), prob.jac(x0), n, rotation, opt, drivers, start=models)
-    return (R_x, p_x, R_y, p_y), delta, pieces, models, steps
-
-
-def _gls_covariance(pieces, rotation, refine):
-    """``(covariance, lever-arm dof, offset dof, undetermined)``: the Loewner maximum of the
-    generalised least squares' covariance and the spectral sandwich (:mod:`xrlab.core.calib.noise`),
-    and which parameters the data do not determine (a singular normal matrix)."""
-    A = sum(J.T @ J for _, J in pieces)
-    B, spectra = _noise.spectral_sandwich(pieces)
-    undetermined = np.zeros(len(A), bool)
-    try:
-        A_inv = np.linalg.inv(A)
-        C = _noise.loewner_max(A_inv, A_inv @ B @ A_inv)
-    except np.linalg.LinAlgError:  # a parameter the data do not determine: NaN, named in the notes
-        A_inv = np.linalg.pinv(A)
-        C = A_inv @ B @ A_inv
-        undetermined = _null_parameters(A)
-    o = 3 if rotation else 0
-    _, V = np.linalg.eigh(C[o:o + 3, o:o + 3])
-    dofs = []
-    for j in range(3):
-        u = np.zeros(len(A))
-        u[o:o + 3] = V[:, j]
-        dofs.append(_noise.satterthwaite_dof(spectra, A_inv @ u))
-    dof_offset = float("inf")
-    if refine:
-        u = np.zeros(len(A))
-        u[-1] = 1.0
-        dof_offset = _noise.satterthwaite_dof(spectra, A_inv @ u)
-    return C, float(min(dofs)), float(dof_offset), undetermined
-
-
-def _gls_result(prob, start, delta, t, dev, rotation, refine, fs, res, passes, init, notes, opt):
-    """:func:`calibrate`'s generalised least squares (``noise="arma"``) from the least-squares
-    solution ``start``, and its result."""
-    n = len(t)
-    drivers = _motion_drivers(prob, t, delta)
-    solution, delta, pieces, models, iterations = _gls_solve(prob, start, delta, t, n, rotation, refine, opt, drivers)
-    lo, hi = prob.delta_bounds
-    if refine and min(delta - lo, hi - delta) < 1e-3 * (hi - lo):
-        notes.append(f"the generalised least squares put the offset on the edge of its window ({delta:.4f} s)")
-    C, dof, dof_offset, undetermined = _gls_covariance(pieces, rotation, refine)
-    R_x, p_x, R_y, p_y = solution
-    r = prob.fun(prob.x0())
-    stats, r_p, rot_deg = _residual_stats(r, n, rotation, fs, opt)
-    std, names = _named_std_errors(C, undetermined, rotation, refine)
-    if names:
-        notes.append("the normal matrix at the solution is singular: no standard error (NaN) for "
-                     + ", ".join(names) + " (not determined by the data)")
-    noise = {"model": "arma({},{})".format(*opt.noise_order), "bin_s": opt.bin_s, "iterations": iterations,
-             "robust": "huber" if opt.robust_loss != "linear" else "none",
-             "variance_drivers": ["1", "reference speed (m/s)", "reference angular speed (rad/s)"],
-             "order": list(opt.noise_order),
-             "components": {k: {**m.to_dict(), "variance": None if c is None else [float(v) for v in c]}
-                            for k, (m, c) in models.items()}}
-    return Calibration(
-        extrinsic=pose_matrix(R_x, p_x), world=pose_matrix(R_y, p_y), time_offset_s=float(delta),
-        time_offset_estimated=refine, rotation_estimated=bool(rotation), residual_rmse_m=stats["rmse"],
-        residual_stats=stats, n_pairs=n, n_device=len(dev), std_errors=std, initial=init,
-        solver={"loss": opt.robust_loss, "f_scale_m": fs, "nfev": int(res.nfev), "cost": float(res.cost),
-                "status": int(res.status), "message": str(res.message), "passes": passes,
-                "rotation_weight_m": opt.rotation_weight_m, "max_gap_s": opt.max_gap,
-                "generalised_least_squares_iterations": iterations},
-        notes=notes, pair_times_s=t.copy(), position_residuals_m=r_p.copy(), rotation_residuals_deg=rot_deg,
-        noise=noise, lever_arm_covariance_m2=_lever_arm_block(C, rotation), dof=dof, time_offset_dof=dof_offset,
-    )
-
-
-def _lever_arm_block(cov, rotation):
-    o = 3 if rotation else 0
-    return np.array(cov[o:o + 3, o:o + 3], dtype=float)
-
-
-def _null_parameters(M):
-    """Which parameters have a component along the null space of the singular normal matrix ``M``
-    (the directions ``pinv`` drops at its default ``rcond``): they have no finite variance."""
-    _, s, Vt = np.linalg.svd(M)
-    null = Vt[s <= 1e-15 * s[0]]
-    return np.sum(null ** 2, axis=0) > np.sqrt(np.finfo(float).eps)
-
-
 def _std_errors(J, r, n, rotation, refine):
     """Sandwich covariance ``(J^T J)^-1 J^T S J (J^T J)^-1`` with one variance per residual block.
 
@@ -1037,27 +607,6 @@ def _std_errors(J, r, n, rotation, refine):
         meat += s2 * (J[b].T @ J[b])
     cov = inv @ meat @ inv
     return (*_named_std_errors(cov, undetermined, rotation, refine), cov)
-
-
-def _named_std_errors(cov, undetermined, rotation, refine):
-    """``(std_errors dict, names of the undetermined parameters)`` from a parameter covariance."""
-    se = np.where(undetermined, np.nan, np.sqrt(np.clip(np.diag(cov), 0, None)))
-    names = []
-    out = {}
-    if rotation:
-        out["rotation_deg"] = np.degrees(se[0:3])
-        names += ["rotation_deg[x]", "rotation_deg[y]", "rotation_deg[z]"]
-        o = 3
-    else:
-        out["rotation_deg"] = None
-        o = 0
-    out["lever_arm_m"] = se[o:o + 3]
-    out["world_rotation_deg"] = np.degrees(se[o + 3:o + 6])
-    out["world_translation_m"] = se[o + 6:o + 9]
-    out["time_offset_s"] = float(se[-1]) if refine else None
-    names += [f"{key}[{ax}]" for key in ("lever_arm_m", "world_rotation_deg", "world_translation_m") for ax in "xyz"]
-    names += ["time_offset_s"] if refine else []
-    return out, [nm for nm, u in zip(names, undetermined) if u]
 
 
 def calibrate_devices(dev_a, dev_b, **kwargs):
