@@ -11,8 +11,13 @@ extrinsic rotation, a known world transform and a 0.2373 s clock offset) is cali
   point: transform the reference, SE(3)-align the device, APE RMSE; association once, nearest,
   ``max_diff`` 0.05 s), given the true offset as the authors' synchronised clocks would;
 - the same objective evaluated in closed form for every grid point (``method="vectorised"``);
-- :func:`xrlab.core.calib.calibrate` in the authors' translation-only model, in the full model, and
-  in the full model with the clock offset estimated from the data.
+- :func:`xrlab.core.calib.calibrate` (its default: the generalised least squares under a fitted
+  noise model) in the authors' translation-only model, in the full model, and in the full model
+  with the clock offset estimated from the data; and the ordinary least squares
+  (``CalibrationOptions(noise="white")``), the right model for this white-noise run, for comparison.
+
+This run has white noise and no drift: it measures the solver. Against a drifting device's truth
+see ``benchmarks/bench_calib_truth.py``.
 
 For each: wall and CPU time, the speed-up over the authors' grid (CPU time), the lever-arm
 error against the truth, the rotation error, and the APE RMSE at the solution on the grid's
@@ -37,7 +42,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402  (text bar: tqdm.auto warns in kernels without ipywidgets)
 
 from xrlab.sim.calibration import MQ3_LEVER_ARM_M, rigid, simulate_calibration_run
-from xrlab.core.calib import calibrate, grid_search_lever_arm  # noqa: E402
+from xrlab.core.calib import CalibrationOptions, calibrate, grid_search_lever_arm  # noqa: E402
 from xrlab.core.rotations import rotation_angle  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -60,9 +65,10 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=None, help="run length, seconds (default 60; 30 with --quick)")
     ap.add_argument("--repeat", type=int, default=3, help="repeats of the fast methods (best time kept)")
     ap.add_argument("--out", default=str(HERE / "results" / "bench_calib.md"))
-    ap.add_argument("--check", action="store_true", help="exit 1 when the README's claims fail: least squares >= 100x "
-                    "the grid (CPU), a lower APE than the grid, lever-arm error <= 0.035 mm and rotation error "
-                    "<= 0.00155 deg for the full model (the README prints 0.03 mm, 0.0015 deg)")
+    ap.add_argument("--check", action="store_true", help="exit 1 when the README's claims fail: the default "
+                    "translation-only calibration >= 10x faster than the grid (CPU), a lower APE than the grid, "
+                    "lever-arm error <= 0.035 mm and rotation error <= 0.004 deg for the full model (the README "
+                    "prints 0.03 mm, 0.003 deg)")
     args = ap.parse_args(argv)
     duration = args.duration or (30.0 if args.quick else 60.0)
 
@@ -84,10 +90,13 @@ def main(argv=None):
                  w, c, grid.rmse_m))
     vec, w, c = _timed(lambda: grid_search_lever_arm(ref, dev, ranges=ranges, offset=off, method="vectorised"), args.repeat)
     rows.append(("same grid, objective in closed form (vectorised)", vec.lever_arm_m, None, w, c, vec.rmse_m))
+    white = CalibrationOptions(noise="white")
     cases = [
         ("calibrate, translation-only (authors' model), offset given", dict(rotation=False, time_offset=off)),
         ("calibrate, full model (rotation), offset given", dict(rotation=True, time_offset=off)),
         ("calibrate, full model, offset estimated + refined", dict(rotation=True, time_offset="estimate")),
+        ("ordinary least squares, translation-only, offset given", dict(rotation=False, time_offset=off, options=white)),
+        ("ordinary least squares, full model, offset given", dict(rotation=True, time_offset=off, options=white)),
     ]
     cals = {}
     for label, kw in cases:
@@ -125,8 +134,9 @@ def main(argv=None):
     ratio = c_grid / lsq[4]
     lines += [
         "",
-        f"Targets: least squares (translation-only) {ratio:.0f}x faster than the authors' grid by CPU time "
-        f"({'meets' if ratio >= 100 else 'MISSES'} >= 100x; full model {c_grid / lsq_full[4]:.0f}x); APE RMSE at the "
+        f"Targets: the default calibration (translation-only) {ratio:.0f}x faster than the authors' grid by CPU time "
+        f"({'meets' if ratio >= 10 else 'MISSES'} >= 10x; full model {c_grid / lsq_full[4]:.0f}x; the ordinary least "
+        f"squares {c_grid / rows[5][4]:.0f}x: the noise model costs the rest); APE RMSE at the "
         f"least-squares solution {lsq[5] * 1e3:.5f} mm vs {grid.rmse_m * 1e3:.5f} mm at the grid's best point "
         f"({'lower' if lsq[5] < grid.rmse_m else 'NOT lower'}). The closed-form grid evaluates the same objective "
         f"(equal to the loop to ~1e-13 m) {c_grid / rows[1][4]:.0f}x faster than the loop, so the brute force is slow "
@@ -149,10 +159,10 @@ def main(argv=None):
         full = cals[cases[1][0]]
         la_err = np.abs(full.lever_arm_m - run.lever_arm_m).max()
         rot_err = np.degrees(rotation_angle(full.extrinsic[:3, :3].T @ X[:3, :3]))
-        fails = [m for ok, m in ((ratio >= 100, f"speed-up {ratio:.0f}x < 100x"),
+        fails = [m for ok, m in ((ratio >= 10, f"speed-up {ratio:.0f}x < 10x"),
                                  (lsq[5] < grid.rmse_m, "least-squares APE not lower than the grid's"),
                                  (la_err <= 0.035e-3, f"lever-arm error {la_err * 1e3:.4f} mm > 0.035 mm"),
-                                 (rot_err <= 0.00155, f"rotation error {rot_err:.5f} deg > 0.00155 deg")) if not ok]
+                                 (rot_err <= 0.004, f"rotation error {rot_err:.5f} deg > 0.004 deg")) if not ok]
         print("check: " + ("; ".join(fails) if fails else "the README's calibration claims hold"))
         return 1 if fails else 0
     return 0

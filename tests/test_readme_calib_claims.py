@@ -46,7 +46,7 @@ def _rotation_error_deg(cal):
 
 
 def test_translation_only_and_grid_rows(run):
-    row = row_with(SECTION, "translation-only least squares")
+    row = row_with(SECTION, "lever-arm calibration, translation-only")
     m_lsq = re.fullmatch(r"[\d.]+ s, APE ([\d.]+) mm", row["xrlab"])
     m_grid = re.fullmatch(r"grid: [\d.]+ s, APE ([\d.]+) mm", row["baseline"])
     assert m_lsq and m_grid, f"README row changed shape: {row}"

@@ -1,7 +1,9 @@
 """``xrlab calibrate REF DEV``: the device frame in the reference body frame, world and clock.
 
-Prints the lever arm, the rotation of the extrinsic, the time offset, residuals and standard
-errors (or, with ``--json``, one JSON object). See :func:`xrlab.core.calib.calibrate`.
+Prints the lever arm, the rotation of the extrinsic, the time offset, residuals, the noise model
+and standard errors (or, with ``--json``, one JSON object, with the lever arm's covariance, its
+degrees of freedom and 95 % region, and the offset's 95 % interval). See
+:func:`xrlab.core.calib.calibrate`.
 """
 
 from __future__ import annotations
@@ -70,12 +72,13 @@ def run_calibrate(args):
     print(f"pairs: {cal.n_pairs} of {cal.n_device} device poses")
     print(cal.summary())
     se = cal.std_errors
-    print("std errors (1 sigma, independent residuals; x{:.1f} for the residuals' autocorrelation): "
-          "rotation ({}) deg, world rotation ({}) deg, world translation ({}) mm".format(
-              cal.residual_stats["std_error_inflation_ar1"],
-              ", ".join(f"{v:.4f}" for v in se["rotation_deg"]) if se["rotation_deg"] is not None else "-",
-              ", ".join(f"{v:.4f}" for v in se["world_rotation_deg"]),
-              ", ".join(f"{v * 1e3:.3f}" for v in se["world_translation_m"])))
+    how = ("independent residuals; x{:.1f} for the residuals' autocorrelation".format(
+        cal.residual_stats["std_error_inflation_ar1"]) if cal.noise.get("model", "white") == "white"
+        else "the noise model's, autocorrelation allowed for")
+    print("std errors (1 sigma, {}): rotation ({}) deg, world rotation ({}) deg, world translation ({}) mm".format(
+        how, ", ".join(f"{v:.4f}" for v in se["rotation_deg"]) if se["rotation_deg"] is not None else "-",
+        ", ".join(f"{v:.4f}" for v in se["world_rotation_deg"]),
+        ", ".join(f"{v * 1e3:.3f}" for v in se["world_translation_m"])))
     with np.printoptions(precision=6, suppress=True):
         print("extrinsic T_MD (device pose in the reference body frame):")
         print(np.asarray(cal.extrinsic))

@@ -215,10 +215,20 @@ class Calibration:
             f"residual RMSE: {self.residual_rmse_m * 1e3:.2f} mm over {self.n_pairs} pairs"
             + (f"; rotation RMSE {self.residual_stats['rot_rmse_deg']:.3f} deg" if self.rotation_estimated else ""),
         ]
+        model = self.noise.get("model", "white")
+        if model == "white":
+            lines.append("noise model: independent residuals (ordinary least squares); the standard errors ignore "
+                         f"the residuals' autocorrelation (lag 1: {self.residual_stats['lag1_autocorr']:.3f})")
+        else:
+            lines.append(f"noise model: {model} per residual component on {self.noise['bin_s']:g} s bins "
+                         f"(generalised least squares, {self.noise['iterations']} steps); 95 % region of the lever arm: "
+                         f"Mahalanobis^2 <= {self.lever_arm_region_threshold(0.95):.2f} ({self.dof:.0f} degrees of freedom)")
         return "\n".join(lines)
+
 
 def _finite_or_none(v):
     return float(v) if math.isfinite(float(v)) else None
+
 
 def _jsonable(d):
     out = {}
