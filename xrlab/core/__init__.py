@@ -4,11 +4,13 @@ inside the functions that return tables (``to_frame``, ``to_dataframe``,
 
 Conventions everywhere: positions in metres, time in seconds, quaternions ``x y z w`` (scalar
 last, as scipy; Hamilton, unit), poses ``T_world_body`` (4x4, body to world), clock offsets
-``t_reference = t_device + offset_s``, and arguments in the order ``(ref, est, *, options)``
+``t_reference = t_device + offset_s`` (with latency and the sync residual:
+:mod:`~xrlab.core.conventions`), and arguments in the order ``(ref, est, *, options)``
 (options keyword-only).
 
 Modules, from the bottom up (a module imports only those above it in this list):
 
+- :mod:`~xrlab.core.conventions` -- the clock-offset, latency and sync-residual conventions (text, no code);
 - :mod:`~xrlab.core.checks` -- argument validation (:class:`xrlab.errors.ArgumentError`);
 - :mod:`~xrlab.core.rotations` -- quaternions, rotation matrices, slerp, nearest rotation;
 - :mod:`~xrlab.core.frames` -- coordinate conventions (ARKit, Unity, ...), handedness;

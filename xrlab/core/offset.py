@@ -30,11 +30,9 @@ world) are known, from quantities that do not depend on either:
    both are in ``details``. Neither covers a genuine latency difference between the two
    systems (e.g. a pose stamped at render time), which is part of the offset by definition.
 
-Sign convention (used everywhere in xrlab)::
-
-    t_reference = t_device + offset_s
-
-so ``dev.shifted(result.offset_s)`` puts the device trajectory on the reference clock.
+Conventions: ``t_reference = t_device + offset_s``, so ``dev.shifted(result.offset_s)`` puts the
+device trajectory on the reference clock; how a pose latency enters the offset and what the UDP
+sync's residual is: :mod:`xrlab.core.conventions` (the one place they are written).
 """
 
 from __future__ import annotations

@@ -1,13 +1,11 @@
 """Device clocks and the authors' UDP time-sync protocol (reference-testbed §2), simulated.
 
-Sign conventions (seconds):
-
-- ``t`` is true time on the mocap (ROS) clock.
-- A device's local clock reads ``l(t) = l_0 + (t - t_sync) (1 + drift)``.
-- The protocol yields an ``offset``; the device writes ``t_written = l(t_capture) + offset``.
-- The **residual** is ``r(t) = t_written - t_capture`` (what sync left behind); a data-driven
-  estimator that finds ``t_reference = t_file + offset_est`` should find ``offset_est = -(r + latency)``
-  (``latency`` from the tracking profile: the pose in a frame is ``latency`` old).
+Clock model (seconds; ``t`` is true time on the mocap (ROS) clock): a device's local clock reads
+``l(t) = l_0 + (t - t_sync) (1 + drift)``; the protocol yields an ``offset`` and the device writes
+``t_written = l(t_capture) + offset``. What that leaves, the **residual** ``r(t) = t_written -
+t_capture``, the sign of an offset, how the pose latency enters it and so the offset a
+data-driven estimator should find (``truth.json``'s ``time_offset_s``) are defined once in
+:mod:`xrlab.core.conventions` (``SYNC_RESIDUAL``, ``TIME_OFFSET``, ``LATENCY``, ``TRUE_OFFSET``).
 
 Protocol (as the code does it, not as the paper says): the server streams its "current time"
 every 0.1 s for 8 s. That time is the stamp of the latest Vicon ``wand`` message, which is

@@ -134,6 +134,7 @@ def simulate_device(dev, name, motion, T_HD, env, prof, clock, rng, *, t_start, 
         "sync_residual_mean_s": float(np.mean(clock.residual(epoch + t_cap))),
         "clock_drift": clock.drift,
         "sync_offset_applied_s": clock.offset,
+        # xrlab.core.conventions.TRUE_OFFSET
         "time_offset_s": float(-(np.mean(clock.residual(epoch + t_cap)) + lat)),
         "T_deviceworld_vicon_internal": T_world.tolist(),
         "world_convention": conv,

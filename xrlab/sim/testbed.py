@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from xrlab.core.conventions import CLOCK
 from xrlab.core.frames import conversion_matrix
 from xrlab.sim.clocks import simulate_sync
 from xrlab.sim.devices import simulate_device
@@ -114,9 +115,8 @@ def simulate_recording(spec, *, seed=0, duration_s=None, profiles=None, sensors=
         "seed_derivation": "numpy SeedSequence(seed, spawn_key=(crc32(recording), crc32(component)))",
         "profiles": {d: d for d in spec.devices},
         "epoch_s": epoch, "conventions": {
-            "time_offset": "t_mocap = t_file + time_offset_s (what a data-driven estimator should find)",
-            "sync_residual": "t_file - t_true_capture (what the UDP sync left)",
-            "latency": "the pose in a frame is the true pose latency_s before its capture",
+            # the clock conventions, from the one place they are written (xrlab.core.conventions)
+            **CLOCK, "clock_conventions_from": "xrlab.core.conventions",
             "lever_arm": "device centre in the marker body frame, m (Vicon marker axes: x fwd, y left, z up)",
             "T_marker_device": "true extrinsic, device axes internal (x fwd, y left, z up)",
             "T_marker_device_rh_axes": "the same with the device's right-handed log axes (ARKit: x right, y up, z back)",
