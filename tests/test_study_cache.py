@@ -262,6 +262,6 @@ def test_scoring_jobs_carry_the_settings_not_the_way_names(tmp_path, monkeypatch
     assert job[2] == (changed, study.SOUND)
     # and the job scores with exactly those settings
     got = {}
-    monkeypatch.setattr(study, "score_recording", lambda rec, ex, ways, keep: got.setdefault("ways", ways))
+    monkeypatch.setattr(study, "score_recording", lambda rec, ex, ways, keep, **kw: got.setdefault("ways", ways))
     seen["fn"](*job)
     assert got["ways"] == [changed, study.SOUND]

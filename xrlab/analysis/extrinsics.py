@@ -29,6 +29,11 @@ simulated dataset never the simulator's truth), and :func:`ensure_calibration` k
 calibration in xrlab's cache folder (:func:`xrlab.config.cache_dir`), keyed on the calibration
 recordings and the xrlab source: the dataset folder is only read. :func:`write_calibration` writes
 a ``calibration.json`` into a dataset, only when called (``xrlab study --write-calibration``).
+Each derived entry also keeps what the calibration states about its own uncertainty (the lever
+arm's covariance, degrees of freedom and 95 % region; the recording's clock offset, its standard
+error and 95 % interval). :func:`truth_extrinsics` reads a simulated recording's true calibration
+and clock offsets from its ``truth.json`` in the same form, for scoring with the truth
+(``xrlab.analysis.study.score_dataset(..., truth=True)``).
 """
 
 from __future__ import annotations
@@ -60,6 +65,8 @@ __all__ = [
     "calibration_doc",
     "write_calibration",
     "authors_extrinsics",
+    "truth_extrinsics",
+    "TRUTH_SOURCE",
     "write_authors_calibration",
     "calibrate_dataset",
     "ensure_calibration",
@@ -278,6 +285,87 @@ def authors_extrinsics():
     return ext
 
 
+#: the ``source`` of a calibration read from the simulator's truth (:func:`truth_extrinsics`)
+TRUTH_SOURCE = "the simulator's truth.json of each recording (true extrinsics and clock offsets)"
+
+
+def truth_extrinsics(truth_path, *, estimated=None):
+    """The true calibration and clock offsets of one simulated recording, from its ``truth.json``.
+
+    Parameters
+    ----------
+    truth_path : path
+        A recording's ``truth.json`` (:attr:`xrlab.io.Recording.truth`).
+    estimated : dict[str, DeviceExtrinsics], optional
+        The dataset's estimated calibration (:func:`ensure_calibration`): ORB3's entry is taken
+        from it when the truth has no RealSense rotation (and said so in the entry's ``method``).
+
+    Returns
+    -------
+    dict[str, DeviceExtrinsics]
+        Per device of the truth: ``extrinsic`` = ``T_marker_device_rh_axes`` (the extrinsic with
+        the device's right-handed log axes, what :func:`xrlab.core.calib.calibrate` finds), and its
+        lever arm also as ``lever_arm_translation_only_m`` and ``lever_arm_grid_m`` (the true lever
+        arm replaces the authors' translation-only and grid ones); ``time_offset_s`` = the
+        recording's true clock offset of the device (``truth.json``'s ``time_offset_s``;
+        :data:`xrlab.core.conventions.TRUE_OFFSET`), which :func:`xrlab.analysis.study.prepare_pair`
+        applies. ORB3 (a recording with the RealSense): ``extrinsic`` = the RealSense body
+        ``T_marker_body`` relative to ``gt/gt_ORB.csv`` (the AVP markers times ``[I | the published
+        ORB3 lever arm]``, as the simulator writes it), ``time_offset_s`` = ``orb_time_offset_s``
+        (the error the end alignment of its stamps left).
+
+    Raises
+    ------
+    FormatError
+        The file cannot be read, is not JSON, or a device entry lacks ``T_marker_device_rh_axes``
+        (a 4x4) or ``time_offset_s``.
+    """
+    p = Path(truth_path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(p, None, f"cannot read the truth file: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise FormatError(p, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    fix = "a truth.json as xrlab.sim writes it (xrlab simulate --out DIR) is needed"
+
+    def bad(what):
+        raise FormatError(p, None, f"{what}; {fix}")
+
+    devices = doc.get("devices") if isinstance(doc, dict) else None
+    if not isinstance(devices, dict):
+        bad('no "devices" object')
+    out = {}
+    for dev, d in devices.items():
+        if not isinstance(d, dict):
+            bad(f"device {dev!r}: expected an object, got a JSON {_json_type(d)}")
+        X = _numbers(d.get("T_marker_device_rh_axes"), (4, 4), f"device {dev!r}: 'T_marker_device_rh_axes'", bad)
+        offset = d.get("time_offset_s")
+        if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not np.isfinite(offset):
+            bad(f"device {dev!r}: 'time_offset_s' must be a finite number of seconds, got {_shown(offset)}")
+        out[dev] = DeviceExtrinsics(dev, X, X[:3, 3].copy(), float(offset),
+                                    {"method": "truth.json: T_marker_device_rh_axes, time_offset_s", "truth": str(p)},
+                                    lever_arm_grid_m=X[:3, 3].copy())
+    rs = doc.get("realsense")
+    if isinstance(rs, dict) and "T_marker_body" in rs:
+        T_MB = _numbers(rs["T_marker_body"], (4, 4), "realsense 'T_marker_body'", bad)
+        offset = rs.get("orb_time_offset_s", 0.0)
+        if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not np.isfinite(offset):
+            bad(f"realsense 'orb_time_offset_s' must be a finite number of seconds, got {_shown(offset)}")
+        X = np.linalg.inv(pose_matrix(t=AUTHORS_LEVER_ARMS_M["ORB3"])) @ T_MB
+        out["ORB3"] = DeviceExtrinsics("ORB3", X, X[:3, 3].copy(), float(offset),
+                                       {"method": "truth.json: realsense T_marker_body relative to gt_ORB.csv, "
+                                                  "orb_time_offset_s", "truth": str(p)},
+                                       lever_arm_grid_m=X[:3, 3].copy())
+    elif estimated is not None and "ORB3" in estimated:
+        e = estimated["ORB3"]
+        out["ORB3"] = DeviceExtrinsics("ORB3", e.extrinsic, e.lever_arm_translation_only_m, e.time_offset_s,
+                                       {**e.info, "method": "estimated (truth.json has no RealSense rotation): "
+                                                            + str(e.info.get("method", ""))},
+                                       lever_arm_grid_m=e.lever_arm_grid_m)
+    return out
+
+
 def write_authors_calibration(root):
     """Write :func:`authors_extrinsics` as the dataset's calibration file
     (``<root>/calibration.json``: a write into the dataset, done only when you call it)."""
@@ -311,11 +399,28 @@ def _calibrate_one(rec_path, device, gt_path, dev_path, dev_format):
         "n_pairs": int(full.n_pairs),
         "recording_time_offset_s": float(full.time_offset_s),
         "translation_only_residual_rmse_m": float(t_only.residual_rmse_m),
+        **_stated_uncertainty(full),
     }
     t_only_m = np.asarray(t_only.extrinsic)[:3, 3]
     grid, grid_info = _authors_grid(ref, dev, device, t_only_m)
     info.update(grid_info)
     return DeviceExtrinsics(device, np.asarray(full.extrinsic), t_only_m, 0.0, info, lever_arm_grid_m=grid)
+
+
+def _stated_uncertainty(cal):
+    """What a full calibration states about its own uncertainty, as JSON values for its entry: the
+    lever arm's covariance (m^2), its degrees of freedom and 95 % region
+    (:meth:`xrlab.core.calib.Calibration.lever_arm_in_region`'s threshold and rule), and the
+    recording's clock offset's standard error and 95 % interval (s): what
+    :func:`xrlab.analysis.truth.calibration_against_truth` holds against the truth."""
+    d = cal.to_dict()
+    return {"lever_arm_std_m": d["std_errors"].get("lever_arm_m"),
+            "lever_arm_covariance_m2": d.get("lever_arm_covariance_m2"),
+            "lever_arm_dof": d.get("dof"),
+            "lever_arm_region_95": d.get("lever_arm_region_95"),
+            "recording_time_offset_std_s": d["std_errors"].get("time_offset_s"),
+            "recording_time_offset_dof": d.get("time_offset_dof"),
+            "recording_time_offset_interval_95_s": d.get("time_offset_interval_95_s")}
 
 
 def _authors_grid(ref, dev, device, guess_m):

@@ -63,7 +63,8 @@ from xrlab.core import authors as _authors
 from xrlab.core.align import align, align_piecewise
 from xrlab.core.rotations import pose_matrix
 from xrlab.errors import ArgumentError, XrlabError
-from xrlab.analysis.extrinsics import calibration_doc, calibration_path, ensure_calibration
+from xrlab.analysis.extrinsics import (TRUTH_SOURCE, calibration_doc, calibration_path, ensure_calibration,
+                                      truth_extrinsics)
 from xrlab.analysis.stats import bootstrap_ci
 from xrlab.core.metrics import ape, rpe
 from xrlab.core.associate import associate
@@ -92,6 +93,10 @@ __all__ = [
     "qualitative_checks",
     "way_differences",
     "prepare_pair",
+    "without_dropouts",
+    "sound_offset",
+    "SOUND_MAX_OFFSET_S",
+    "recording_meta",
     "score_devices",
     "LoadedRecording",
     "score_loaded",
@@ -320,17 +325,22 @@ def prepare_pair(raw, dev, extrinsics, settings, *, where="recording"):
     ref, est : Trajectory
         ``ref`` = marker poses (cleaned by the authors' rules when ``settings.gt_cleaning_mps``
         is set) right-multiplied by the extrinsic; ``est`` shifted by the calibration's
-        ``time_offset_s`` (``t_reference = t_device + offset``) when it is not 0.
+        ``time_offset_s`` (:data:`xrlab.core.conventions.TIME_OFFSET`) when it is not 0, in every
+        way and for ORB3 too (a dataset's calibration file holds 0; the truth,
+        :func:`xrlab.analysis.extrinsics.truth_extrinsics`, each recording's true offset).
         ``ref.meta["scoring_notes"]`` lists what the cleaning removed and any stand-in used.
     """
     gt, est = raw
     if dev == "ORB3":
         ref = gt
-        if settings.extrinsic == "full" and "ORB3" in extrinsics:
+        orb = extrinsics.get("ORB3")
+        if settings.extrinsic == "full" and orb is not None:
             # gt_ORB.csv carries the lever arm; the body rotation comes from the calibration file
-            ref = ref.transform(extrinsics["ORB3"].extrinsic, right=True)
+            ref = ref.transform(orb.extrinsic, right=True)
         if settings.orb_end_align:
             est = est.shifted(ref.timestamps[-1] - est.timestamps[-1])
+        if orb is not None and orb.time_offset_s:  # the truth's end-alignment error (truth_extrinsics)
+            est = est.shifted(orb.time_offset_s)
         return ref, est
     if dev not in extrinsics:
         raise XrlabError(f"{where}: no calibration for {dev} in the dataset's calibration.json (it has "
@@ -373,9 +383,42 @@ def _authors_cleaning(gt, est, speed_mps):
     return gt, est, notes
 
 
+#: the sound way's search range for a recording's residual clock offset, seconds: the recordings
+#: are UDP-synchronised (milliseconds are left), and a periodic motion makes a wider search ambiguous
+SOUND_MAX_OFFSET_S = 0.5
+
+
+def sound_offset(ref, est, *, n_boot=0):
+    """The data-driven clock offset the sound way matches one device of a recording with.
+
+    Parameters
+    ----------
+    ref, est : Trajectory
+        The pair :func:`prepare_pair` gives for :data:`SOUND` (a clock offset only needs their
+        rotations: any extrinsic gives the same estimate to the optimiser's tolerance).
+    n_boot : int
+        Block-bootstrap resamples of the uncertainty (0, the scoring's setting, states the
+        curvature estimate only; more add the bootstrap's, and do not move the offset).
+
+    Returns
+    -------
+    xrlab.core.offset.TimeOffset
+        :func:`xrlab.core.offset.estimate_time_offset` within ``+-`` :data:`SOUND_MAX_OFFSET_S`,
+        refined by the rotation fit (conventions: :mod:`xrlab.core.conventions`).
+
+    Raises
+    ------
+    SyncError
+        Too little rotation, a weak or an ambiguous correlation peak (the scoring then matches
+        with 0 and says so in the log).
+    """
+    return estimate_time_offset(ref, est, max_offset=SOUND_MAX_OFFSET_S, refine=True,
+                                search=OffsetSearch(n_boot=n_boot))
+
+
 def _estimate_offset(ref, est):
     try:
-        off = estimate_time_offset(ref, est, max_offset=0.5, refine=True, search=OffsetSearch(n_boot=0))
+        off = sound_offset(ref, est)
     except XrlabError as exc:  # too little rotation: keep the UDP-synchronised clocks, and say so in the log
         return 0.0, f"offset not estimated ({exc}); 0 used"
     return float(off.offset_s), ""
@@ -391,7 +434,7 @@ def _missing_file_reason(rec, dev):
 
 
 def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("authors",), recording="",
-                  where=None):
+                  where=None, truth=False):
     """Score every device of one recording from its trajectories, every way in ``ways``.
 
     Parameters
@@ -409,6 +452,10 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
         Written in the log rows.
     where : str or path, optional
         Named in error messages (default ``recording``).
+    truth : bool
+        ``extrinsics`` is this recording's truth (:func:`xrlab.analysis.extrinsics.truth_extrinsics`):
+        its ``time_offset_s`` are the true clock offsets, applied in every way (by
+        :func:`prepare_pair`), and no way estimates one.
 
     Returns
     -------
@@ -418,7 +465,10 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
         Per-pose/per-pair errors for the ways in ``keep_errors`` (``t`` on the reference clock, s).
     log : list of dict
         One per device x way: ``recording device way problem scored`` and, when scored, the
-        counts and offset used; a way with ``clean_reference`` adds ``ref_file``,
+        counts, ``offset_s`` (the clock offset applied: the calibration's ``time_offset_s`` plus
+        the way's estimate; :data:`xrlab.core.conventions.TIME_OFFSET`) and ``offset_from``
+        (``"truth"``, ``"estimate"``, ``"calibration"``, joined by ``" + "``, or ``"none"``: the
+        recorded clocks); a way with ``clean_reference`` adds ``ref_file``,
         ``ref_rows`` and ``ref_dropped_<kind>``, ``ref_dropped_share`` (share of the time).
     """
     rows, errors, log = [], [], []
@@ -434,14 +484,17 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
             try:
                 pair = raw
                 if st.clean_reference:
-                    cleaned = cleaned or _without_dropouts(raw)
+                    cleaned = cleaned or without_dropouts(raw)
                     pair = cleaned[0]
                     entry.update(cleaned[1])
                 ref, est = prepare_pair(pair, dev, extrinsics, st, where=where or recording)
                 offset = 0.0
-                if st.estimate_offset and dev != "ORB3":
+                cal_offset = extrinsics[dev].time_offset_s if dev in extrinsics else 0.0
+                sources = ["truth" if truth else "calibration"] if cal_offset else []
+                if st.estimate_offset and dev != "ORB3" and not truth:
                     offset, note = _estimate_offset(ref, est)
                     entry["problem"] = note
+                    sources += [] if note else ["estimate"]
                 a, p, info = score_trajectory(ref, est, st, device=dev, offset_s=offset)
             except XrlabError as exc:
                 entry["problem"] = str(exc)
@@ -449,7 +502,8 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
                 continue
             notes = [entry["problem"], *ref.meta.get("scoring_notes", ()), info.get("note", "")]
             entry["problem"] = "; ".join(n for n in notes if n)
-            entry.update({k: v for k, v in info.items() if k not in ("segments", "note")}, offset_s=offset, scored=True)
+            entry.update({k: v for k, v in info.items() if k not in ("segments", "note")}, offset_s=cal_offset + offset,
+                         offset_from=" + ".join(sources) or "none", scored=True)
             log.append(entry)
             rows += [(dev, st.name) + r for r in _stats_rows(a, "APE") + _stats_rows(p, "RPE")]
             if st.name in keep_errors:
@@ -462,8 +516,11 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
     return rows, errors, log
 
 
-def _without_dropouts(raw):
-    """``((ground truth without its dropouts, device poses), log fields)`` of a raw pair."""
+def without_dropouts(raw):
+    """``((ground truth without its dropouts, device poses), log fields)`` of a raw pair
+    (:func:`read_device`'s): what a way with ``clean_reference`` scores, the dropouts found by
+    :func:`xrlab.core.hygiene.find_dropouts` with its default limits; the fields are the log's
+    ``ref_file ref_rows ref_dropped_<kind> ref_dropped_share``."""
     gt, est = raw
     found = find_dropouts(gt)
     source = gt.meta.get("source")
@@ -485,8 +542,11 @@ def _cleaned(log):
     return out
 
 
-def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",)):
+def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",), *, truth=False):
     """Score every device of one scenario or case-study recording (:class:`xrlab.io.Recording`).
+
+    ``extrinsics``: the dataset's calibration, or with ``truth=True`` this recording's truth
+    (:func:`xrlab.analysis.extrinsics.truth_extrinsics`; see :func:`score_devices`).
 
     Each device's files are read once (:func:`read_device`) and scored every way
     (:func:`score_devices`). A device with a ground-truth file but no log (or the reverse), an
@@ -506,17 +566,17 @@ def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("author
         else:
             pairs[dev] = _missing_file_reason(rec, dev)
     rows, errors, log = score_devices(pairs, extrinsics, ways=ways, keep_errors=keep_errors, recording=rec.name,
-                                      where=rec.path)
+                                      where=rec.path, truth=truth)
     if not rec.device_files and not rec.gt_files and not rec.duplicates:
         log.append({"recording": rec.name, "device": None, "way": None, "scored": False,
                     "problem": f"{rec.path}: no device logs in xr/ and no ground truth in gt/"})
     return rows, errors, log
 
 
-def _score_job(rec, extrinsics, ways, keep_errors):
+def _score_job(rec, extrinsics, ways, keep_errors, truth=False):
     # ``ways`` are the ScoringSettings themselves, resolved in the caller's process: a worker
     # (a fork server's child, a dask worker) has its own WAYS, without a notebook's changes to it
-    return score_recording(rec, extrinsics, list(ways), keep_errors)
+    return score_recording(rec, extrinsics, list(ways), keep_errors, truth=truth)
 
 
 @dataclass(frozen=True)
@@ -600,7 +660,9 @@ def _log_omissions(log):
              "reason": r.get("problem") or "not scored"} for r in log if not r.get("scored", False)]
 
 
-def _meta(rec):
+def recording_meta(rec):
+    """The columns every output row of a recording carries: ``recording kind group motion
+    environment pace_bpm scenario scenario_id`` (canonical motion and environment names)."""
     motion = _paper.canonical_motion(rec.motion) if rec.motion else None
     env = _paper.canonical_environment(rec.environment) if rec.environment else None
     scen = _paper.scenario_label(motion, env, rec.pace_bpm) if motion and env and rec.pace_bpm else None
@@ -610,7 +672,7 @@ def _meta(rec):
 
 
 def score_dataset(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=("authors",),
-                  executor=None, progress=True, work=None):
+                  executor=None, progress=True, work=None, truth=False):
     """Score every recording of a testbed dataset (the dataset folder is only read).
 
     Parameters
@@ -636,23 +698,79 @@ def score_dataset(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=(
     work : path, optional
         Folder for caches and derived files (default :func:`xrlab.config.cache_dir`); refused
         when it is a file or cannot be written.
+    truth : bool
+        Score a simulated dataset with the simulator's truth instead of what xrlab estimates:
+        each recording's extrinsics and clock offsets from its own ``truth.json``
+        (:func:`xrlab.analysis.extrinsics.truth_extrinsics`): the full extrinsic
+        ``T_marker_device_rh_axes`` for the sound way, its lever arm in place of the
+        translation-only and the grid ones for the authors' ways, ORB3's body rotation from the
+        RealSense truth (from the estimated calibration where a truth has none; the entry's
+        ``method`` says which), and every device's true offset applied in every way (the sound
+        way estimates none; the authors' ways, which match the recorded clocks with offset 0,
+        match with the true offset). Refused (an :class:`~xrlab.errors.XrlabError` naming them)
+        when a recording to score has no ``truth.json``.
 
     Returns
     -------
     StudyResult
         Its frames' ``attrs["not_scored"]`` name every recording/device that could not be
-        scored, with why.
+        scored, with why; ``log.attrs["calibration"]`` names the calibration used.
     """
     root = Path(checks.path(root, "root"))
     _check_ways(ways)  # before any work
+    _check_truth(truth)
     if work is not None:
         work = _cache.work_dir(work, option="work=")
     _check_root(root)
-    extrinsics, source = ensure_calibration(root, executor=executor, progress=progress, work=work)
+    extrinsics, source, where = _calibration(root, kinds, truth=truth, executor=executor, progress=progress,
+                                             work=work)
     res = _score(root, extrinsics, ways=ways, kinds=kinds, keep_errors=keep_errors, executor=executor,
-                 progress=progress)
-    res.log.attrs["calibration"] = {"source": source, "path": str(calibration_path(root, work=work))}
+                 progress=progress, truth=truth)
+    res.log.attrs["calibration"] = {"source": source, "path": where, **_orb3_note(extrinsics, truth)}
     return res
+
+
+def _orb3_note(extrinsics, truth):
+    """With the truth, ``{"orb3": where ORB3's extrinsic came from}`` (truth.json, or the estimated
+    calibration where a truth has no RealSense rotation), counted over the recordings."""
+    if not truth:
+        return {}
+    methods = [e["ORB3"].info.get("method", "") for e in extrinsics.values() if "ORB3" in e]
+    n_est = sum(m.startswith("estimated") for m in methods)
+    return {"orb3": f"truth.json (realsense T_marker_body, orb_time_offset_s) in {len(methods) - n_est} recordings"
+                    + (f", the estimated calibration's rotation in {n_est} (no RealSense truth)" if n_est else "")}
+
+
+def _calibration(root, kinds, *, truth, executor, progress, work):
+    """``(extrinsics, source, path)``: the dataset's calibration (:func:`ensure_calibration`), or with
+    ``truth`` ``{recording name: its truth extrinsics}`` (:func:`_truth_calibrations`)."""
+    if not truth:
+        extrinsics, source = ensure_calibration(root, executor=executor, progress=progress, work=work)
+        return extrinsics, source, str(calibration_path(root, work=work))
+    return _truth_calibrations(root, kinds, executor=executor, progress=progress, work=work), TRUTH_SOURCE, None
+
+
+def _truth_calibrations(root, kinds, *, executor, progress, work):
+    """``{recording name: truth_extrinsics(its truth.json)}`` for the recordings of ``kinds``, the
+    dataset's estimated ORB3 entry standing in where a truth has no RealSense rotation; refuses a
+    dataset whose recordings to score lack a ``truth.json``."""
+    recs = [r for r in _io.discover(root) if r.kind in kinds]
+    missing = [r.name for r in recs if r.truth is None]
+    if missing:
+        raise XrlabError(f"{root}: scoring with the truth (truth=True) needs the simulator's truth.json in every "
+                         f"recording scored; {len(missing)} of {len(recs)} have none ({', '.join(missing[:5])}"
+                         f"{', ...' if len(missing) > 5 else ''}): a dataset xrlab simulate wrote has them; "
+                         "score this one with truth=False")
+    out = {r.name: truth_extrinsics(r.truth) for r in recs}
+    if any("ORB3" in r.device_files and "ORB3" not in out[r.name] for r in recs):
+        estimated, _ = ensure_calibration(root, executor=executor, progress=progress, work=work)
+        out = {r.name: truth_extrinsics(r.truth, estimated=estimated) for r in recs}
+    return out
+
+
+def _check_truth(truth):
+    if not isinstance(truth, bool):  # a string "False" would be truthy
+        raise ArgumentError("truth", f"must be True or False, got {truth!r}")
 
 
 def _check_ways(ways):
@@ -668,15 +786,15 @@ def _check_root(root):
                          "`xrlab simulate --out DIR`")
 
 
-def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress):
-    """:func:`score_dataset` with the calibration given."""
+def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress, truth=False):
+    """:func:`score_dataset` with the calibration given (with ``truth``, one per recording name)."""
     found = _io.discover(root)
     recs = [r for r in found if r.kind in kinds]
     if not recs:
         raise XrlabError(f"{root}: no {'/'.join(kinds)} recordings found (expected folders like "
                          "S1_Rotation_Featurerich_50/data0/); generate one with `xrlab simulate --out DIR`")
     settings = tuple(WAYS[w] for w in ways)
-    jobs = [(r, extrinsics, settings, tuple(keep_errors)) for r in recs]
+    jobs = [(r, extrinsics[r.name] if truth else extrinsics, settings, tuple(keep_errors), truth) for r in recs]
     results = map_jobs(_score_job, jobs, executor=executor, progress=progress, desc="scoring")
     return _study_result(recs, results, lambda logs: _not_scored(found, kinds, logs))
 
@@ -699,7 +817,7 @@ def _assemble(recs, results):
     (:func:`score_devices`' triples, in the order of ``recs``)."""
     score_frames, error_frames, logs = [], [], []
     for rec, (rows, errs, log) in zip(recs, results):
-        meta = _meta(rec)
+        meta = recording_meta(rec)
         if rows:
             df = pd.DataFrame(rows, columns=["device", "way", "metric", "statistic", "value_m"])
             score_frames.append(df.assign(**meta))
@@ -716,28 +834,31 @@ def _assemble(recs, results):
 
 
 # --------------------------------------------------------------------------- cached scoring
-def _cache_args(ways, kinds, keep_errors):
+def _cache_args(ways, kinds, keep_errors, truth=False):
     """The arguments that shape a study entry, as JSON values (what the entry's stamp holds after
     a round trip through JSON, so that the comparison with a stored stamp is exact): the ways by
     name with every field of their settings (``dataclasses.asdict``, whatever fields
-    :class:`ScoringSettings` has), the kinds and the ways whose errors are kept."""
+    :class:`ScoringSettings` has), the kinds, the ways whose errors are kept and whether the
+    truth was scored with."""
     import json
     from dataclasses import asdict
 
     _check_ways(ways)
-    doc = {"ways": [[w, asdict(WAYS[w])] for w in ways], "kinds": list(kinds), "keep_errors": list(keep_errors)}
+    _check_truth(truth)
+    doc = {"ways": [[w, asdict(WAYS[w])] for w in ways], "kinds": list(kinds), "keep_errors": list(keep_errors),
+           "truth": truth}
     return json.loads(json.dumps(doc, default=str))
 
 
 def load_or_score(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=("authors",),
-                  executor=None, progress=True, refresh=False, work=None):
+                  executor=None, progress=True, refresh=False, work=None, truth=False):
     """:func:`score_dataset`, cached so that several notebooks (and ``xrlab study``) share it.
 
     The entry lives in the cache folder (``work``, else :func:`xrlab.config.cache_dir`), never
     in the dataset, as data only (``.npz`` read without pickle; :mod:`xrlab.analysis.cache`). It is keyed
     on the dataset's absolute path and the arguments (``ways``, with every field of each way's
     :class:`ScoringSettings` as :data:`WAYS` holds it at the call, so a changed ``WAYS["authors"]``
-    is scored again; ``kinds``; ``keep_errors``) and is valid while the dataset's files (paths, sizes and modification times), the calibration
+    is scored again; ``kinds``; ``keep_errors``; ``truth``) and is valid while the dataset's files (paths, sizes and modification times), the calibration
     used and the whole xrlab source (:func:`xrlab.analysis.cache.package_hash`) are unchanged; otherwise,
     or when it cannot be read, the dataset is scored again and the entry replaced. The file is
     written atomically, so concurrent notebooks never read a half-written one; an unwritable
@@ -748,8 +869,8 @@ def load_or_score(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=(
     ----------
     root : path
         Dataset root.
-    ways, kinds, keep_errors, executor, progress, work
-        As for :func:`score_dataset`.
+    ways, kinds, keep_errors, executor, progress, work, truth
+        As for :func:`score_dataset` (with ``truth``, the calibration in the stamp is the truth's).
     refresh : bool
         Score again even when a valid entry exists.
 
@@ -764,19 +885,22 @@ def load_or_score(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=(
     import json
 
     root = Path(root)
-    args = _cache_args(ways, kinds, keep_errors)  # checks the ways before any work
+    args = _cache_args(ways, kinds, keep_errors, truth)  # checks the ways before any work
     if work is not None:
         work = _cache.work_dir(work, option="work=")
     _check_root(root)
     # the calibration is part of the input: make sure it exists before fingerprinting
-    extrinsics, source = ensure_calibration(root, executor=executor, progress=progress, work=work)
+    extrinsics, source, cal_path = _calibration(root, kinds, truth=truth, executor=executor, progress=progress,
+                                                work=work)
     where = str(root.resolve())
     path = _cache.entry_path("study", {"root": where, "args": args}, ".npz", work=work)
     fingerprint, n_files = _cache.tree_fingerprint(root)
-    cal = hashlib.sha256(json.dumps(calibration_doc(extrinsics, source), sort_keys=True).encode()).hexdigest()[:16]
+    docs = ({name: calibration_doc(e, source) for name, e in sorted(extrinsics.items())} if truth
+            else calibration_doc(extrinsics, source))
+    cal = hashlib.sha256(json.dumps(docs, sort_keys=True).encode()).hexdigest()[:16]
     stamp = {"format": _cache.FORMAT, "root": where, "args": args, "data": fingerprint, "calibration": cal,
              "code": _cache.package_hash()}
-    calibration = {"source": source, "path": str(calibration_path(root, work=work))}
+    calibration = {"source": source, "path": cal_path, **_orb3_note(extrinsics, truth)}
     reason = "refresh asked for"
     if not refresh:
         frames, reason = _cache.load_frames(path, stamp)
@@ -787,7 +911,7 @@ def load_or_score(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=(
             return result
         reason = reason or "entry without the three frames"
     result = _score(root, extrinsics, ways=ways, kinds=kinds, keep_errors=keep_errors, executor=executor,
-                    progress=progress)
+                    progress=progress, truth=truth)
     written = _cache.save_frames(path, {"scores": result.scores, "errors": result.errors, "log": result.log}, stamp)
     result.log.attrs["calibration"] = calibration
     result.log.attrs["cache"] = {"status": "miss", "path": str(path), "files": n_files, "reason": reason,
