@@ -29,11 +29,19 @@ Three ways of scoring (:data:`WAYS`), each labelled in every output (the ``way``
 ``sound``
     What the paper's text describes, done carefully: the full 6-DoF extrinsic, the ground truth
     interpolated (lerp + slerp) at the device's stamps after a data-driven clock-offset
-    estimate, one SE(3) fit for every system (ORB3 included), RPE as the translation of the
+    estimate (:func:`sound_offset`; sign and latency: :mod:`xrlab.core.conventions`), one SE(3) fit for every system (ORB3 included), RPE as the translation of the
     relative-pose error over 0.1 m sub-trajectories (all pairs), both mean and RMSE, both
     groups, and bootstrap confidence intervals over scenarios. Motion-capture dropouts (zero
     rows, held values, jumps no head makes: :func:`xrlab.core.hygiene.find_dropouts`) are
     dropped from each ground-truth file first, and counted (``attrs["cleaned"]``).
+
+The clock offsets each way applies: the dataset calibration's ``time_offset_s`` (0 in a derived
+calibration and in the authors' published one) in every way, plus, in the sound way, each
+recording's data-driven estimate; the authors' ways match the recorded clocks (offset 0), as their
+code does. With ``truth=True`` (:func:`score_dataset`, a simulated dataset) every way is scored
+with each recording's true extrinsics and true clock offsets instead, read from its
+``truth.json`` (:func:`xrlab.analysis.extrinsics.truth_extrinsics`): how much the calibration and
+the clock matter (:func:`xrlab.analysis.truth.overall_against_truth`).
 
 Entry points: :func:`score_dataset` and its cached form :func:`load_or_score` (a dataset's
 files), :func:`score_loaded` (recordings already in memory, e.g. the simulator's:
