@@ -40,8 +40,9 @@ calibration and in the authors' published one) in every way, plus, in the sound 
 recording's data-driven estimate; the authors' ways match the recorded clocks (offset 0), as their
 code does. With ``truth=True`` (:func:`score_dataset`, a simulated dataset) every way is scored
 with each recording's true extrinsics and true clock offsets instead, read from its
-``truth.json`` (:func:`xrlab.analysis.extrinsics.truth_extrinsics`): how much the calibration and
-the clock matter (:func:`xrlab.analysis.truth.overall_against_truth`).
+``truth.json`` (:func:`xrlab.analysis.extrinsics.truth_extrinsics`; ``truth="extrinsics"`` or
+``"offsets"``: one of the two): how much the calibration and the clock matter
+(:func:`xrlab.analysis.truth.overall_against_truth`).
 
 Entry points: :func:`score_dataset` and its cached form :func:`load_or_score` (a dataset's
 files), :func:`score_loaded` (recordings already in memory, e.g. the simulator's:
@@ -461,8 +462,8 @@ def score_devices(pairs, extrinsics, *, ways=(AUTHORS, SOUND), keep_errors=("aut
     where : str or path, optional
         Named in error messages (default ``recording``).
     truth : bool
-        ``extrinsics`` is this recording's truth (:func:`xrlab.analysis.extrinsics.truth_extrinsics`):
-        its ``time_offset_s`` are the true clock offsets, applied in every way (by
+        The ``time_offset_s`` of ``extrinsics`` are this recording's true clock offsets
+        (:func:`xrlab.analysis.extrinsics.truth_extrinsics`), applied in every way (by
         :func:`prepare_pair`), and no way estimates one.
 
     Returns
@@ -553,8 +554,9 @@ def _cleaned(log):
 def score_recording(rec, extrinsics, ways=(AUTHORS, SOUND), keep_errors=("authors",), *, truth=False):
     """Score every device of one scenario or case-study recording (:class:`xrlab.io.Recording`).
 
-    ``extrinsics``: the dataset's calibration, or with ``truth=True`` this recording's truth
-    (:func:`xrlab.analysis.extrinsics.truth_extrinsics`; see :func:`score_devices`).
+    ``extrinsics``: the dataset's calibration, or this recording's truth
+    (:func:`xrlab.analysis.extrinsics.truth_extrinsics`); ``truth=True``: its ``time_offset_s``
+    are the recording's true clock offsets, applied in every way, none estimated (:func:`score_devices`).
 
     Each device's files are read once (:func:`read_device`) and scored every way
     (:func:`score_devices`). A device with a ground-truth file but no log (or the reverse), an
@@ -706,17 +708,20 @@ def score_dataset(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=(
     work : path, optional
         Folder for caches and derived files (default :func:`xrlab.config.cache_dir`); refused
         when it is a file or cannot be written.
-    truth : bool
-        Score a simulated dataset with the simulator's truth instead of what xrlab estimates:
-        each recording's extrinsics and clock offsets from its own ``truth.json``
+    truth : bool, "extrinsics" or "offsets"
+        ``True``: score a simulated dataset with the simulator's truth instead of what xrlab
+        estimates: each recording's extrinsics and clock offsets from its own ``truth.json``
         (:func:`xrlab.analysis.extrinsics.truth_extrinsics`): the full extrinsic
         ``T_marker_device_rh_axes`` for the sound way, its lever arm in place of the
         translation-only and the grid ones for the authors' ways, ORB3's body rotation from the
         RealSense truth (from the estimated calibration where a truth has none; the entry's
-        ``method`` says which), and every device's true offset applied in every way (the sound
-        way estimates none; the authors' ways, which match the recorded clocks with offset 0,
-        match with the true offset). Refused (an :class:`~xrlab.errors.XrlabError` naming them)
-        when a recording to score has no ``truth.json``.
+        ``method`` and ``log.attrs["calibration"]["orb3"]`` say which), and every device's true
+        offset applied in every way (the sound way estimates none; the authors' ways, which match
+        the recorded clocks with offset 0, match with the true offset). ``"extrinsics"``: the true
+        extrinsics, the clocks as without the truth; ``"offsets"``: the estimated calibration, the
+        true clock offsets (so the two parts can be told apart). Refused (an
+        :class:`~xrlab.errors.XrlabError` naming them) when a recording to score has no
+        ``truth.json``.
 
     Returns
     -------
@@ -741,27 +746,39 @@ def score_dataset(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=(
 def _orb3_note(extrinsics, truth):
     """With the truth, ``{"orb3": where ORB3's extrinsic came from}`` (truth.json, or the estimated
     calibration where a truth has no RealSense rotation), counted over the recordings."""
-    if not truth:
+    if truth is False or truth == "offsets":
         return {}
     methods = [e["ORB3"].info.get("method", "") for e in extrinsics.values() if "ORB3" in e]
     n_est = sum(m.startswith("estimated") for m in methods)
-    return {"orb3": f"truth.json (realsense T_marker_body, orb_time_offset_s) in {len(methods) - n_est} recordings"
+    what = "realsense T_marker_body, orb_time_offset_s" if truth is True else "realsense T_marker_body"
+    return {"orb3": f"truth.json ({what}) in {len(methods) - n_est} recordings"
                     + (f", the estimated calibration's rotation in {n_est} (no RealSense truth)" if n_est else "")}
 
 
 def _calibration(root, kinds, *, truth, executor, progress, work):
     """``(extrinsics, source, path)``: the dataset's calibration (:func:`ensure_calibration`), or with
     ``truth`` ``{recording name: its truth extrinsics}`` (:func:`_truth_calibrations`)."""
-    if not truth:
+    if truth is False:
         extrinsics, source = ensure_calibration(root, executor=executor, progress=progress, work=work)
         return extrinsics, source, str(calibration_path(root, work=work))
-    return _truth_calibrations(root, kinds, executor=executor, progress=progress, work=work), TRUTH_SOURCE, None
+    out = _truth_calibrations(root, kinds, truth, executor=executor, progress=progress, work=work)
+    return out, TRUTH_PARTS[truth], None
 
 
-def _truth_calibrations(root, kinds, *, executor, progress, work):
-    """``{recording name: truth_extrinsics(its truth.json)}`` for the recordings of ``kinds``, the
-    dataset's estimated ORB3 entry standing in where a truth has no RealSense rotation; refuses a
-    dataset whose recordings to score lack a ``truth.json``."""
+#: what each ``truth`` of :func:`score_dataset` takes from the simulator's truth.json
+TRUTH_PARTS = {True: TRUTH_SOURCE,
+               "extrinsics": "the simulator's truth.json of each recording: true extrinsics, clocks as estimated",
+               "offsets": "the dataset's calibration, with the true clock offsets of each recording's truth.json"}
+
+
+def _truth_calibrations(root, kinds, truth, *, executor, progress, work):
+    """``{recording name: {device: DeviceExtrinsics}}`` for the recordings of ``kinds``: their
+    :func:`truth_extrinsics` (the dataset's estimated ORB3 entry standing in where a truth has no
+    RealSense rotation), without its offsets for ``truth="extrinsics"``, its offsets on the
+    dataset's calibration for ``truth="offsets"``; refuses a dataset whose recordings to score
+    lack a ``truth.json``."""
+    from dataclasses import replace
+
     recs = [r for r in _io.discover(root) if r.kind in kinds]
     missing = [r.name for r in recs if r.truth is None]
     if missing:
@@ -770,15 +787,21 @@ def _truth_calibrations(root, kinds, *, executor, progress, work):
                          f"{', ...' if len(missing) > 5 else ''}): a dataset xrlab simulate wrote has them; "
                          "score this one with truth=False")
     out = {r.name: truth_extrinsics(r.truth) for r in recs}
-    if any("ORB3" in r.device_files and "ORB3" not in out[r.name] for r in recs):
+    estimated = None
+    if truth == "offsets" or any("ORB3" in r.device_files and "ORB3" not in out[r.name] for r in recs):
         estimated, _ = ensure_calibration(root, executor=executor, progress=progress, work=work)
         out = {r.name: truth_extrinsics(r.truth, estimated=estimated) for r in recs}
+    if truth == "extrinsics":
+        return {n: {d: replace(e, time_offset_s=0.0) for d, e in ext.items()} for n, ext in out.items()}
+    if truth == "offsets":
+        return {n: {d: replace(e, time_offset_s=ext[d].time_offset_s) for d, e in estimated.items() if d in ext}
+                for n, ext in out.items()}
     return out
 
 
 def _check_truth(truth):
-    if not isinstance(truth, bool):  # a string "False" would be truthy
-        raise ArgumentError("truth", f"must be True or False, got {truth!r}")
+    if not (isinstance(truth, bool) or truth in ("extrinsics", "offsets")):  # a string "False" would be truthy
+        raise ArgumentError("truth", f"must be True, False, 'extrinsics' or 'offsets', got {truth!r}")
 
 
 def _check_ways(ways):
@@ -802,7 +825,9 @@ def _score(root, extrinsics, *, ways, kinds, keep_errors, executor, progress, tr
         raise XrlabError(f"{root}: no {'/'.join(kinds)} recordings found (expected folders like "
                          "S1_Rotation_Featurerich_50/data0/); generate one with `xrlab simulate --out DIR`")
     settings = tuple(WAYS[w] for w in ways)
-    jobs = [(r, extrinsics[r.name] if truth else extrinsics, settings, tuple(keep_errors), truth) for r in recs]
+    true_offsets = truth is True or truth == "offsets"  # the entries' time_offset_s are the truth's: no estimate
+    jobs = [(r, extrinsics if truth is False else extrinsics[r.name], settings, tuple(keep_errors), true_offsets)
+            for r in recs]
     results = map_jobs(_score_job, jobs, executor=executor, progress=progress, desc="scoring")
     return _study_result(recs, results, lambda logs: _not_scored(found, kinds, logs))
 
@@ -903,8 +928,8 @@ def load_or_score(root, *, ways=DEFAULT_WAYS, kinds=("scenario",), keep_errors=(
     where = str(root.resolve())
     path = _cache.entry_path("study", {"root": where, "args": args}, ".npz", work=work)
     fingerprint, n_files = _cache.tree_fingerprint(root)
-    docs = ({name: calibration_doc(e, source) for name, e in sorted(extrinsics.items())} if truth
-            else calibration_doc(extrinsics, source))
+    docs = (calibration_doc(extrinsics, source) if truth is False
+            else {name: calibration_doc(e, source) for name, e in sorted(extrinsics.items())})
     cal = hashlib.sha256(json.dumps(docs, sort_keys=True).encode()).hexdigest()[:16]
     stamp = {"format": _cache.FORMAT, "root": where, "args": args, "data": fingerprint, "calibration": cal,
              "code": _cache.package_hash()}

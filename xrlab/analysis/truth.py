@@ -313,7 +313,8 @@ def _calibration_truth_row(rec, entry, truth):
     }
 
 
-def overall_against_truth(estimated, truth, *, ways=_study.DEFAULT_WAYS, statistic="mean"):
+def overall_against_truth(estimated, truth, *, true_extrinsics=None, true_offsets=None, ways=_study.DEFAULT_WAYS,
+                          statistic="mean"):
     """The overall tables (mean per device, RPE and APE) scored two ways side by side: with the
     estimated calibration and clock offsets, and with the truth.
 
@@ -322,42 +323,57 @@ def overall_against_truth(estimated, truth, *, ways=_study.DEFAULT_WAYS, statist
     estimated, truth : pandas.DataFrame
         Scores frames of one dataset: :func:`xrlab.analysis.study.load_or_score` (or
         ``score_dataset``) with ``truth=False`` and with ``truth=True``.
+    true_extrinsics, true_offsets : pandas.DataFrame, optional
+        The same with ``truth="extrinsics"`` (the clocks as estimated) and ``truth="offsets"``
+        (the calibration as estimated): each gives the share of one of the two.
     ways : sequence of str
-        The ways to compare (each must be in both frames).
+        The ways to compare (each must be in every frame).
     statistic : str
 
     Returns
     -------
     pandas.DataFrame
         ``way device metric estimated_cm truth_cm change_pct`` (``100 (estimated / truth - 1)``:
-        how much the estimated calibration and offsets move the number from what the truth gives),
-        in the ways' order, then metric (RPE, APE) and the paper's device order.
+        how much the estimated calibration and offsets move the number from what the truth gives)
+        and, when given, ``calibration_pct`` (``100 (true_offsets / truth - 1)``: the estimated
+        calibration alone) and ``clock_pct`` (``100 (true_extrinsics / truth - 1)``: the estimated
+        clocks alone), in the ways' order, then metric (RPE, APE) and the paper's device order.
     """
     if isinstance(ways, str) or not ways:
         raise ArgumentError("ways", f"must be a non-empty sequence of way names; got {ways!r}")
+    frames = {"estimated_cm": estimated, "truth_cm": truth, "_offsets_cm": true_offsets, "_extrinsics_cm": true_extrinsics}
     parts = []
     for w in ways:
-        a = _study.overall_table(estimated, way=w, statistic=statistic)[["device", "metric", "value_cm"]]
-        b = _study.overall_table(truth, way=w, statistic=statistic)[["device", "metric", "value_cm"]]
-        m = a.merge(b, on=["device", "metric"], how="outer", suffixes=("_estimated", "_truth"))
-        parts.append(m.rename(columns={"value_cm_estimated": "estimated_cm", "value_cm_truth": "truth_cm"})
-                     .assign(way=w))
+        m = None
+        for col, scores in frames.items():
+            if scores is None:
+                continue
+            t = _study.overall_table(scores, way=w, statistic=statistic)[["device", "metric", "value_cm"]]
+            t = t.rename(columns={"value_cm": col})
+            m = t if m is None else m.merge(t, on=["device", "metric"], how="outer")
+        parts.append(m.assign(way=w))
     out = pd.concat(parts, ignore_index=True)
     out["change_pct"] = 100.0 * (out["estimated_cm"] / out["truth_cm"] - 1.0)
+    extra = []
+    for col, name in (("_offsets_cm", "calibration_pct"), ("_extrinsics_cm", "clock_pct")):
+        if col in out:
+            out[name] = 100.0 * (out[col] / out["truth_cm"] - 1.0)
+            extra.append(name)
     order = {d: i for i, d in enumerate(("AVP", "MQ3", "HL2", "ML2", "XR2U", "ORB3"))}
     out["_w"] = out["way"].map({w: i for i, w in enumerate(ways)})
     out["_m"] = out["metric"].map({"RPE": 0, "APE": 1})
     out["_d"] = out["device"].map(order)
     out = out.sort_values(["_w", "_m", "_d"]).drop(columns=["_w", "_m", "_d"]).reset_index(drop=True)
-    return out[["way", "device", "metric", "estimated_cm", "truth_cm", "change_pct"]].assign(statistic=statistic)
+    return out[["way", "device", "metric", "estimated_cm", "truth_cm", "change_pct", *extra]].assign(statistic=statistic)
 
 
 def describe_overall_against_truth(table, *, threshold_pct=1.0):
     """Sentences (markdown) that say what :func:`overall_against_truth`'s table shows, from its numbers.
 
     Per way: the largest change and where, how many of the device x metric values move by more
-    than ``threshold_pct`` %, and whether the estimated calibration and offsets mostly raise or
-    lower the scores.
+    than ``threshold_pct`` %, how many the estimated calibration and offsets raise and lower (by
+    more than 0.1 %) and, when the table has ``calibration_pct`` and ``clock_pct``, which of the two
+    moves them more.
     """
     lines = []
     for way, g in table.groupby("way", sort=False):
@@ -367,11 +383,25 @@ def describe_overall_against_truth(table, *, threshold_pct=1.0):
             continue
         big = g.iloc[int(np.argmax(g["change_pct"].abs().to_numpy()))]
         n_big = int((g["change_pct"].abs() > threshold_pct).sum())
-        n_up = int((g["change_pct"] > 0).sum())
-        lines.append(
-            f"- **{way}**: the estimated calibration and offsets change the overall values by "
-            f"{g['change_pct'].min():+.1f} % to {g['change_pct'].max():+.1f} % against the truth; "
-            f"{n_big} of {len(g)} device × metric values move by more than {threshold_pct:g} %, the most "
-            f"{big['device']} {big['metric']} ({big['estimated_cm']:.2f} cm estimated, {big['truth_cm']:.2f} cm "
-            f"with the truth, {big['change_pct']:+.1f} %); {n_up} of {len(g)} are larger with the estimates.")
+        n_up, n_down = int((g["change_pct"] > 0.1).sum()), int((g["change_pct"] < -0.1).sum())
+        text = (f"- **{way}**: the estimated calibration and offsets change the overall values by "
+                f"{_pct(g['change_pct'].min())} to {_pct(g['change_pct'].max())} against the truth; "
+                f"{n_big} of {len(g)} device × metric values move by more than {threshold_pct:g} %, the most "
+                f"{big['device']} {big['metric']} ({big['estimated_cm']:.2f} cm estimated, {big['truth_cm']:.2f} cm "
+                f"with the truth, {_pct(big['change_pct'])}); by more than 0.1 %, {n_up} are larger with the estimates "
+                f"and {n_down} smaller.")
+        if {"calibration_pct", "clock_pct"} <= set(g.columns):
+            cal, clk = g["calibration_pct"].abs(), g["clock_pct"].abs()
+            who = ("the calibration" if cal.mean() > clk.mean() else "the clock offsets")
+            c, k = g.loc[cal.idxmax()], g.loc[clk.idxmax()]
+            text += (f" Alone, the estimated calibration moves them by up to {cal.max():.1f} % ({c['device']} "
+                     f"{c['metric']}), the estimated clocks by up to {clk.max():.1f} % ({k['device']} {k['metric']}): "
+                     f"{who} matter more here (mean |change| {cal.mean():.2f} % against {clk.mean():.2f} %).")
+        lines.append(text)
     return "\n".join(lines)
+
+
+def _pct(v):
+    """A signed percentage to one decimal, without a negative zero."""
+    r = round(float(v), 1)
+    return f"{r + 0.0:+.1f} %"
