@@ -96,7 +96,8 @@ def main(argv=None):
         f"truth=True)`; ORB3: {orb3}). Change = 100 (estimated / truth − 1); *calibration alone*: the "
         "estimated calibration with the true clock offsets (`truth=\"offsets\"`) against the truth, *clocks alone*: "
         "the true extrinsics with the clocks as estimated (`truth=\"extrinsics\"`).", "",
-        table_markdown(table), "", prose, ""])
+        table_markdown(table), "", prose, "",
+        "## The README's table (the same numbers without the parts)", "", table_markdown(table, parts=False), ""])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text)

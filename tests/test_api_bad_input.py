@@ -18,7 +18,9 @@ from xrlab.core.calib import CalibrationOptions, calibrate
 from xrlab.errors import ArgumentError, XrlabError
 from xrlab.core.metrics import rpe_pairs
 from xrlab.analysis.extrinsics import read_calibration
-from xrlab.analysis.study import SOUND, prepare_pair, score_dataset, way_differences
+from xrlab.analysis.study import SOUND, load_or_score, prepare_pair, score_dataset, way_differences
+from xrlab.analysis.extrinsics import truth_extrinsics
+from xrlab.analysis.truth import offsets_against_truth, overall_against_truth
 from xrlab.core import authors
 from xrlab.core.calib.grid import grid_search_authors, ranges_around
 from xrlab.core.hygiene import DropoutLimits, find_dropouts
@@ -45,6 +47,30 @@ def _calibration_file(doc):
     p = Path(tempfile.mkdtemp()) / "calibration.json"
     p.write_text(json.dumps(doc))
     return p
+
+
+def _a_folder(name="", text=None):
+    """A fresh temporary folder, or a file ``name`` holding ``text`` in one."""
+    import tempfile
+    from pathlib import Path
+
+    d = Path(tempfile.mkdtemp())
+    if not name:
+        return d
+    (d / name).write_text(text)
+    return d / name
+
+
+def _dataset_without_truth():
+    """A dataset root with one scenario recording (a ground truth and a log) and no truth.json."""
+    import tempfile
+    from pathlib import Path
+
+    d = Path(tempfile.mkdtemp()) / "S1_Rotation_Featurerich_50" / "data0"
+    for sub, name in (("gt", "MetaQuest3_2025-02-20_14-00-00.csv"), ("xr", "MetaQuest3_2025_02_20_14_00.csv")):
+        (d / sub).mkdir(parents=True)
+        (d / sub / name).write_text("1 0 0 0 0 0 0 1\n")
+    return d.parents[1]
 
 
 def _two_logs_of_one_device():
@@ -178,6 +204,26 @@ ROWS = [
     ("score_dataset missing", lambda T: score_dataset("/nonexistent"), "/nonexistent"),
     ("score_dataset ways", lambda T: score_dataset("/nonexistent", ways=["bogus"]), "ways"),
     ("score_dataset ways str", lambda T: score_dataset("/nonexistent", ways="authors"), "ways"),
+    ("score_dataset truth str", lambda T: score_dataset("/nonexistent", truth="yes"), "truth: must be True, False"),
+    ("load_or_score truth 'False'", lambda T: load_or_score("/nonexistent", truth="False"), "truth: must be True"),
+    ("score_dataset truth without truth.json", lambda T: score_dataset(_dataset_without_truth(), truth=True),
+     "needs the simulator's truth.json in every recording scored; 1 of 1 have none (S1_Rotation_Featurerich_50)"),
+    ("load_or_score truth without truth.json", lambda T: load_or_score(_dataset_without_truth(), truth="offsets"),
+     "1 of 1 have none"),
+    # the simulator's truth
+    ("truth_extrinsics not JSON", lambda T: truth_extrinsics(_a_folder("truth.json", "{")), "not valid JSON"),
+    ("truth_extrinsics no devices", lambda T: truth_extrinsics(_a_folder("truth.json", "{}")), 'no "devices" object'),
+    ("truth_extrinsics no extrinsic", lambda T: truth_extrinsics(_a_folder("truth.json", '{"devices": {"MQ3": {}}}')),
+     "device 'MQ3': 'T_marker_device_rh_axes' must be 4x4"),
+    ("truth_extrinsics offset str", lambda T: truth_extrinsics(_a_folder(
+        "truth.json", '{"devices": {"MQ3": {"time_offset_s": "0.01", "T_marker_device_rh_axes": %s}}}' % EYE)),
+     "'time_offset_s' must be a finite number of seconds"),
+    ("offsets_against_truth kinds str", lambda T: offsets_against_truth(_a_folder(), kinds="scenario"), "kinds"),
+    ("offsets_against_truth kinds bogus", lambda T: offsets_against_truth(_a_folder(), kinds=["bogus"]), "kinds"),
+    ("offsets_against_truth n_boot", lambda T: offsets_against_truth(_a_folder(), n_boot=-1), "n_boot"),
+    ("offsets_against_truth no truth", lambda T: offsets_against_truth(_dataset_without_truth()),
+     "no scenario/calibration recording with a truth.json (1 found)"),
+    ("overall_against_truth ways str", lambda T: overall_against_truth(None, None, ways="sound"), "ways"),
     # statistics and the claims ledger's verdicts
     ("bootstrap_ci no finite value", lambda T: bootstrap_ci([np.nan, np.inf]), "no finite values"),
     ("bootstrap_ci nan_policy", lambda T: bootstrap_ci([1.0, 2.0], nan_policy="drop"), "nan_policy"),
