@@ -450,7 +450,7 @@ class LatencyWindows:
     (:func:`~xrlab.core.offset.estimate_time_offset` on that window; ``t_ref = t_dev +
     offset``); ``constant_offset_s`` (+ ``constant_uncertainty_s``): the whole recording's
     estimate. A device that reports the pose of ``lag`` seconds ago has ``offset = c - lag``
-    (``c`` the clock offset), so ``lag_s = constant_offset_s - offset_s`` is the lag's
+    (``c`` the clock offset; :data:`xrlab.core.conventions.LATENCY`), so ``lag_s = constant_offset_s - offset_s`` is the lag's
     deviation from its recording mean (the mean is inseparable from the clock offset without an
     independent clock measurement), and, when ``clock_offset_s`` is known (e.g. from
     :mod:`xrlab.netsync.protocol`), ``latency_s = clock_offset_s - offset_s`` the absolute lag.

@@ -42,7 +42,8 @@ refused and counted)::
     40     8    t2: server receive time (reply); uncertainty_s in a report
     48     8    t3: server send time (reply); rtt_s in a report
 
-Sign convention (everywhere in xrlab): ``t_reference = t_device + offset_s``.
+Sign convention (everywhere in xrlab): ``t_reference = t_device + offset_s`` (with what a pose
+latency and the sync's residual do to it: :mod:`xrlab.core.conventions`).
 """
 
 from __future__ import annotations
