@@ -29,7 +29,7 @@ def rows(small_dataset, tmp_path_factory):
 
 def test_offsets_report_lists_every_device_and_passes_the_check(rows):
     bench = _bench("bench_offsets_truth")
-    text, bad = bench.report(rows, [(3, 1.0, 1.0)], [3], 10.0)
+    text, bad = bench.report(rows, [(3, 1.0, 1.0, True)], [3], 10.0)
     assert len(bad) == 0
     for dev in ("AVP", "MQ3", "XR2U", "HL2", "ML2"):
         assert f"| sound | {dev} |" in text
@@ -44,7 +44,7 @@ def test_offsets_check_fails_on_an_error_beyond_2_ms_or_a_refusal(rows):
     worse.loc[i, "error_ms"] = 2.5
     j = worse.index[(worse.device == "AVP") & (worse.estimator == "calibration")][0]
     worse.loc[j, "refused"] = "ambiguous time offset (test)"
-    text, bad = bench.report(worse, [(3, 1.0, 1.0)], [3], 10.0)
+    text, bad = bench.report(worse, [(3, 1.0, 1.0, True)], [3], 10.0)
     assert sorted(bad.device) == ["AVP", "MQ3"]
     assert "refused: ambiguous time offset (test)" in text and "error +2.50 ms" in text
     # ORB3's end-alignment error (tens of ms) is never part of the check
