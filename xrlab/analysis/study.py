@@ -29,7 +29,8 @@ Three ways of scoring (:data:`WAYS`), each labelled in every output (the ``way``
 ``sound``
     What the paper's text describes, done carefully: the full 6-DoF extrinsic, the ground truth
     interpolated (lerp + slerp) at the device's stamps after a data-driven clock-offset
-    estimate (:func:`sound_offset`; sign and latency: :mod:`xrlab.core.conventions`), one SE(3) fit for every system (ORB3 included), RPE as the translation of the
+    estimate (:func:`sound_offset`; sign and latency: :mod:`xrlab.core.conventions`), one SE(3)
+    fit for every system (ORB3 included), RPE as the translation of the
     relative-pose error over 0.1 m sub-trajectories (all pairs), both mean and RMSE, both
     groups, and bootstrap confidence intervals over scenarios. Motion-capture dropouts (zero
     rows, held values, jumps no head makes: :func:`xrlab.core.hygiene.find_dropouts`) are

@@ -341,7 +341,8 @@ def overall_against_truth(estimated, truth, *, true_extrinsics=None, true_offset
     """
     if isinstance(ways, str) or not ways:
         raise ArgumentError("ways", f"must be a non-empty sequence of way names; got {ways!r}")
-    frames = {"estimated_cm": estimated, "truth_cm": truth, "_offsets_cm": true_offsets, "_extrinsics_cm": true_extrinsics}
+    frames = {"estimated_cm": estimated, "truth_cm": truth, "_offsets_cm": true_offsets,
+              "_extrinsics_cm": true_extrinsics}
     parts = []
     for w in ways:
         m = None
@@ -364,7 +365,8 @@ def overall_against_truth(estimated, truth, *, true_extrinsics=None, true_offset
     out["_m"] = out["metric"].map({"RPE": 0, "APE": 1})
     out["_d"] = out["device"].map(order)
     out = out.sort_values(["_w", "_m", "_d"]).drop(columns=["_w", "_m", "_d"]).reset_index(drop=True)
-    return out[["way", "device", "metric", "estimated_cm", "truth_cm", "change_pct", *extra]].assign(statistic=statistic)
+    cols = ["way", "device", "metric", "estimated_cm", "truth_cm", "change_pct", *extra]
+    return out[cols].assign(statistic=statistic)
 
 
 def describe_overall_against_truth(table, *, threshold_pct=1.0):

@@ -23,8 +23,8 @@ TIME_OFFSET = (
 LATENCY = (
     "a device whose logged pose is latency_s old (the pose it stamps t is the true pose of t - latency_s; "
     "negative for a device that predicts ahead) carries stamps latency_s too large for its poses: its "
-    "data-driven offset is shifted by -latency_s. The motion alone cannot tell a latency from a clock error, so the latency "
-    "is part of the offset by definition (the offset is what makes the poses agree)"
+    "data-driven offset is shifted by -latency_s. The motion alone cannot tell a latency from a clock error, "
+    "so the latency is part of the offset by definition (the offset is what makes the poses agree)"
 )
 #: what the UDP time sync leaves on a device
 SYNC_RESIDUAL = (
